@@ -1,0 +1,145 @@
+"""The ``railvib`` command line: a thin shell over functions a notebook can call.
+
+Exit status: 0 done; 2 bad input or usage, with one line ``railvib: error: ...``
+on stderr naming the file, channel or key; 1 an internal error. Command
+handlers live in the modules that own the work and are imported lazily so
+``railvib --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from .errors import InputError
+
+PROG = "railvib"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors follow our one-line, exit-2 rule."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(f"{self.prog}: {message}")
+
+
+def _handler(module: str, func: str) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        return getattr(importlib.import_module(module), func)(args)
+
+    return run
+
+
+def _add_process(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "process",
+        help="ingest, check, analyse, fit and report one or more runs",
+        description="Process runs (an .mcap file, a .csv file, or a directory of CSV files each).",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help=".mcap file, .csv file or CSV directory")
+    p.add_argument("--config", "-c", required=True, metavar="C.toml", help="campaign config (TOML)")
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output root directory")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler, tcp://HOST:PORT")
+    p.add_argument("--no-report", action="store_true", help="do not write report.html")
+    p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
+    p.add_argument("--force", action="store_true", help="re-process runs even when unchanged")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    p.set_defaults(func=_handler("pipeline.process", "cmd_process"))
+
+
+def _add_design(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("design", help="classify equipment (types A-D) and check its suspension design")
+    p.add_argument("--config", "-c", required=True, metavar="C.toml")
+    p.add_argument("--json", action="store_true", help="print the contract's JSON")
+    p.set_defaults(func=_handler("pipeline.model_commands", "cmd_design"))
+
+
+def _add_model(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("model", help="vehicle model: frequency response, seed figures")
+    msub = p.add_subparsers(dest="model_command", metavar="SUBCOMMAND", required=True)
+    f = msub.add_parser("frf", help="model frequency response to CSV")
+    f.add_argument("--config", "-c", required=True, metavar="C.toml")
+    f.add_argument("--direction", required=True, choices=("vertical", "lateral"))
+    f.add_argument(
+        "--excitation", required=True, choices=("wheelsets-in-phase", "bogie1", "bogie2")
+    )
+    f.add_argument("--freq", required=True, metavar="START:STOP:STEP", help="Hz, e.g. 0.5:20:0.01")
+    f.add_argument("--out", "-o", required=True, metavar="F.csv")
+    f.set_defaults(func=_handler("pipeline.model_commands", "cmd_model_frf"))
+    s = msub.add_parser("seed-figures", help="reproduce the seed paper's Figures 6 and 7")
+    s.add_argument("--out", "-o", required=True, metavar="DIR")
+    s.set_defaults(func=_handler("pipeline.model_commands", "cmd_seed_figures"))
+
+
+def _add_simulate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="synthetic on-track run from the model")
+    p.add_argument("--config", "-c", required=True, metavar="C.toml")
+    p.add_argument("--duration", required=True, type=float, metavar="S", help="seconds")
+    p.add_argument("--out", "-o", required=True, metavar="RUN.mcap|RUN_DIR")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--encoding", choices=("json", "protobuf"), default="json", help="MCAP encoding")
+    p.set_defaults(func=_handler("pipeline.model_commands", "cmd_simulate"))
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="process the shipped sample campaign into reports/sample/")
+    p.add_argument("--out", "-o", default="reports/sample", metavar="DIR")
+    p.add_argument("--quiet", "-q", action="store_true")
+    p.set_defaults(func=_handler("pipeline.demo", "cmd_demo"))
+
+
+def _add_view(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
+    p.add_argument("run_dir", metavar="DIR/RUN")
+    p.set_defaults(func=_handler("pipeline.view", "cmd_view"))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Railway vehicle on-track vibration analysis.")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("railvib")
+    except PackageNotFoundError:  # running from a source tree
+        ver = "unknown"
+    parser.add_argument("--version", action="version", version=f"%(prog)s {ver}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
+    for add in (_add_process, _add_design, _add_model, _add_simulate, _add_demo, _add_view):
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"{PROG}: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:  # an internal error: exit 1, traceback only on request
+        if os.environ.get("RAILVIB_DEBUG"):
+            raise
+        print(
+            f"{PROG}: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
+            "(set RAILVIB_DEBUG=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _one_line(msg: str) -> str:
+    return " ".join(msg.split())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

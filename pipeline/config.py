@@ -1,0 +1,414 @@
+"""The TOML config of the contract, parsed once into typed, validated objects.
+
+Every table is a pydantic model with ``extra="forbid"``, so a typo is an error
+that names the key. :func:`load_config` turns any parse or validation error
+into one :class:`~pipeline.errors.ConfigError` line naming the file, the key
+(dotted, with list indices such as ``equipment[1].mass_kg``), the value and
+what was expected.
+
+Units follow the key names (``_kg``, ``_m``, ``_n_per_m``, ``_n_per_mm``,
+``_hz``). Precedence, where a value can also come from the command line:
+command-line flag > config file > default.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ConfigError
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+G0 = 9.80665  # standard gravity, m/s^2
+
+#: Default excitation frequency of each equipment excitation kind, Hz.
+DEFAULT_EXCITATION_HZ = {"electromagnetic": 50.0, "rotating": 20.0, "impact": 20.0}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class RunTable(_Strict):
+    name: str | None = None
+
+
+class ModeConfig(_Strict):
+    """A flexible car-body mode with a free-free Euler-Bernoulli shape."""
+
+    name: str
+    direction: Literal["lateral", "vertical"]
+    order: Annotated[int, Field(ge=1, le=20)]
+    frequency_hz: Positive
+    damping_ratio: Annotated[float, Field(ge=0, lt=1)]
+
+
+class VehicleConfig(_Strict):
+    """Vehicle parameters; distances are full distances (see DESIGN.md errata 3)."""
+
+    carbody_mass_kg: Positive
+    carbody_length_m: Positive
+    carbody_pitch_inertia_kg_m2: Positive | None = None
+    carbody_yaw_inertia_kg_m2: Positive | None = None
+    bogie_centre_distance_m: Positive
+    wheelbase_m: Positive
+    bogie_mass_kg: Positive
+    bogie_pitch_inertia_kg_m2: Positive
+    wheelset_mass_kg: Positive
+    primary_vertical_stiffness_n_per_m: Positive
+    primary_vertical_damping_ns_per_m: NonNegative
+    secondary_vertical_stiffness_n_per_m: Positive
+    secondary_vertical_damping_ns_per_m: NonNegative
+    secondary_lateral_stiffness_n_per_m: Positive
+    secondary_lateral_damping_ns_per_m: NonNegative
+    bogie_mass_t_for_stability: Positive | None = None
+    modes: list[ModeConfig] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _geometry(self) -> VehicleConfig:
+        if self.bogie_centre_distance_m >= self.carbody_length_m:
+            raise ValueError(
+                f"bogie_centre_distance_m={self.bogie_centre_distance_m} must be less than "
+                f"carbody_length_m={self.carbody_length_m}"
+            )
+        if self.wheelbase_m >= self.bogie_centre_distance_m:
+            raise ValueError(
+                f"wheelbase_m={self.wheelbase_m} must be less than "
+                f"bogie_centre_distance_m={self.bogie_centre_distance_m}"
+            )
+        names = [m.name for m in self.modes]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"duplicate mode name {sorted(dup)[0]!r} in [[vehicle.modes]]")
+        return self
+
+    @property
+    def pitch_inertia_kg_m2(self) -> float:
+        """Car-body pitch inertia, default m L^2 / 12 (uniform beam)."""
+        return self.carbody_pitch_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
+
+    @property
+    def yaw_inertia_kg_m2(self) -> float:
+        """Car-body yaw inertia, default m L^2 / 12 (uniform beam)."""
+        return self.carbody_yaw_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
+
+    @property
+    def stability_bogie_mass_t(self) -> float:
+        """Bogie mass in t for the EN 14363 limit (12 - m_b/5)/2."""
+        return self.bogie_mass_t_for_stability or self.bogie_mass_kg / 1000.0
+
+
+class EquipmentConfig(_Strict):
+    """One piece of car-body suspended equipment on front and back mount lines."""
+
+    name: str
+    mass_kg: Positive
+    position_m: NonNegative
+    length_m: Positive
+    pitch_inertia_kg_m2: Positive | None = None
+    yaw_inertia_kg_m2: Positive | None = None
+    mount_count: Annotated[int, Field(ge=1)]
+    mount_stiffness_n_per_mm: Positive
+    lateral_mount_stiffness_n_per_mm: Positive | None = None
+    mount_damping_ratio: Annotated[float, Field(ge=0, lt=1)] = 0.1
+    excitation: Literal["none", "electromagnetic", "rotating", "impact"] = "none"
+    excitation_frequency_hz: Positive | None = None
+    design_mode: str | None = None
+
+    @property
+    def pitch_inertia(self) -> float:
+        """Pitch inertia, kg m^2; default m length^2 / 12."""
+        return self.pitch_inertia_kg_m2 or self.mass_kg * self.length_m**2 / 12
+
+    @property
+    def yaw_inertia(self) -> float:
+        """Yaw inertia, kg m^2; default the pitch inertia."""
+        return self.yaw_inertia_kg_m2 or self.pitch_inertia
+
+    @property
+    def vertical_stiffness_n_per_m(self) -> float:
+        """Total vertical mount stiffness, N/m."""
+        return self.mount_count * self.mount_stiffness_n_per_mm * 1e3
+
+    @property
+    def lateral_stiffness_n_per_m(self) -> float:
+        """Total lateral mount stiffness, N/m; default the vertical one."""
+        per = self.lateral_mount_stiffness_n_per_mm or self.mount_stiffness_n_per_mm
+        return self.mount_count * per * 1e3
+
+    @property
+    def nominal_frequency_hz(self) -> float:
+        """Vertical suspension frequency sqrt(k/m)/(2 pi) from the mounts, Hz."""
+        return math.sqrt(self.vertical_stiffness_n_per_m / self.mass_kg) / (2 * math.pi)
+
+    @property
+    def excitation_hz(self) -> float | None:
+        """Excitation frequency, Hz (the kind's default when not given); None without one."""
+        if self.excitation == "none":
+            return None
+        return self.excitation_frequency_hz or DEFAULT_EXCITATION_HZ[self.excitation]
+
+
+AccelUnit = Literal["g", "m/s^2"]
+_UNITS_BY_ROLE = {
+    "bogie_frame": ("g", "m/s^2"),
+    "axle_box": ("g", "m/s^2"),
+    "car_body": ("g", "m/s^2"),
+    "equipment": ("g", "m/s^2"),
+    "speed": ("km/h", "m/s"),
+    "position": ("km", "m"),
+}
+
+#: Factor from each accepted unit to SI.
+TO_SI = {"g": G0, "m/s^2": 1.0, "km/h": 1 / 3.6, "m/s": 1.0, "km": 1000.0, "m": 1.0}
+
+
+class ChannelConfig(_Strict):
+    """A channel: where it is in the file, what it measures, in which unit."""
+
+    name: str
+    source: str
+    role: Literal["bogie_frame", "axle_box", "car_body", "equipment", "speed", "position"]
+    direction: Literal["lateral", "vertical", "longitudinal"] | None = None
+    unit: Literal["g", "m/s^2", "km/h", "m/s", "km", "m"]
+    position_m: NonNegative | None = None
+    at_equipment: str | None = None
+    bogie: Literal[1, 2] | None = None
+    equipment: str | None = None
+    range: Positive | None = None
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ChannelConfig:
+        if self.unit not in _UNITS_BY_ROLE[self.role]:
+            raise ValueError(
+                f"unit={self.unit!r} is not a unit of role {self.role!r} "
+                f"(expected one of {_UNITS_BY_ROLE[self.role]})"
+            )
+        accel = self.role in ("bogie_frame", "axle_box", "car_body", "equipment")
+        if accel and self.direction is None:
+            raise ValueError(f"direction is required for a {self.role} channel")
+        if not accel and self.direction is not None:
+            raise ValueError(f"direction is for accelerations only, not role {self.role!r}")
+        if self.role in ("bogie_frame", "axle_box") and self.bogie is None:
+            raise ValueError(f"bogie (1 or 2) is required for a {self.role} channel")
+        if self.role == "equipment" and not self.equipment:
+            raise ValueError("equipment (the equipment's name) is required for an equipment channel")
+        return self
+
+    @property
+    def to_si(self) -> float:
+        """Factor from the channel's unit to SI."""
+        return TO_SI[self.unit]
+
+
+class InputConfig(_Strict):
+    time_column: str | None = None
+
+
+class HuntingConfig(_Strict):
+    criterion: Literal["uic515", "en14363", "both"] = "uic515"
+    band_hz: tuple[Positive, Positive] = (0.5, 10.0)
+    peak_threshold_ms2: Positive = 8.0
+    consecutive_peaks: Annotated[int, Field(ge=2)] = 6
+    merge_gap_s: NonNegative = 2.0
+    en14363_window_m: Positive = 100.0
+    en14363_window_s: Positive = 2.0
+
+    @model_validator(mode="after")
+    def _band(self) -> HuntingConfig:
+        if self.band_hz[0] >= self.band_hz[1]:
+            raise ValueError(f"band_hz={list(self.band_hz)} must be [low, high] with low < high")
+        return self
+
+
+class AnalysisConfig(_Strict):
+    band_hz: tuple[Positive, Positive] = (0.5, 15.0)
+    rate_hz: Positive = 400.0
+    bin_width_hz: Positive = 0.1
+    hunting: HuntingConfig = Field(default_factory=HuntingConfig)
+
+    @model_validator(mode="after")
+    def _band(self) -> AnalysisConfig:
+        if self.band_hz[0] >= self.band_hz[1]:
+            raise ValueError(f"band_hz={list(self.band_hz)} must be [low, high] with low < high")
+        if self.band_hz[1] >= self.rate_hz / 2:
+            raise ValueError(
+                f"band_hz upper edge {self.band_hz[1]} Hz must be below the analysis "
+                f"Nyquist frequency rate_hz/2 = {self.rate_hz / 2} Hz"
+            )
+        return self
+
+
+class HuntingEpisode(_Strict):
+    """A simulated hunting episode of one bogie (or both), with ramped onset and end."""
+
+    t_start_s: NonNegative
+    t_end_s: Positive
+    frequency_hz: Positive
+    amplitude_ms2: Positive
+    bogie: Literal[1, 2] | None = None  # None: both bogies
+    ramp_s: NonNegative = 1.0
+
+    @model_validator(mode="after")
+    def _order(self) -> HuntingEpisode:
+        if self.t_end_s <= self.t_start_s:
+            raise ValueError(f"t_end_s={self.t_end_s} must be after t_start_s={self.t_start_s}")
+        return self
+
+
+class SimulateConfig(_Strict):
+    """Optional ``[simulate]`` table for ``railvib simulate`` (a railvib extension)."""
+
+    speed_kmh: Positive = 250.0
+    start_km: float = 0.0
+    hunting: list[HuntingEpisode] = Field(default_factory=list)
+    noise_ms2: NonNegative = 0.05
+
+
+class Config(_Strict):
+    """The whole config file."""
+
+    run: RunTable = Field(default_factory=RunTable)
+    vehicle: VehicleConfig | None = None
+    equipment: list[EquipmentConfig] = Field(default_factory=list)
+    channels: list[ChannelConfig] = Field(default_factory=list)
+    input: InputConfig = Field(default_factory=InputConfig)
+    analysis: AnalysisConfig = Field(default_factory=AnalysisConfig)
+    simulate: SimulateConfig = Field(default_factory=SimulateConfig)
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> Config:
+        names = [e.name for e in self.equipment]
+        for i, e in enumerate(self.equipment):
+            if names.count(e.name) > 1:
+                raise _KeyError(f"equipment[{i}].name", e.name, "a unique equipment name")
+            if self.vehicle is not None:
+                half = e.length_m / 2
+                if not (half <= e.position_m <= self.vehicle.carbody_length_m - half):
+                    raise _KeyError(
+                        f"equipment[{i}].position_m",
+                        e.position_m,
+                        f"a position with both mount lines on the car body "
+                        f"({half:g} to {self.vehicle.carbody_length_m - half:g} m for "
+                        f"length_m={e.length_m:g})",
+                    )
+            if e.design_mode is not None and self.vehicle is not None:
+                if e.design_mode not in {m.name for m in self.vehicle.modes}:
+                    raise _KeyError(
+                        f"equipment[{i}].design_mode", e.design_mode, "a name in [[vehicle.modes]]"
+                    )
+        cnames = [c.name for c in self.channels]
+        for i, c in enumerate(self.channels):
+            if cnames.count(c.name) > 1:
+                raise _KeyError(f"channels[{i}].name", c.name, "a unique channel name")
+            for key in ("at_equipment", "equipment"):
+                ref = getattr(c, key)
+                if ref is not None and ref not in names:
+                    raise _KeyError(f"channels[{i}].{key}", ref, "the name of an [[equipment]]")
+            if c.position_m is not None and self.vehicle is not None:
+                if c.position_m > self.vehicle.carbody_length_m:
+                    raise _KeyError(
+                        f"channels[{i}].position_m",
+                        c.position_m,
+                        f"a position on the car body (0 to {self.vehicle.carbody_length_m:g} m)",
+                    )
+        return self
+
+    @property
+    def run_name(self) -> str | None:
+        return self.run.name
+
+    def channel(self, name: str) -> ChannelConfig:
+        for c in self.channels:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def equipment_by_name(self, name: str) -> EquipmentConfig:
+        for e in self.equipment:
+            if e.name == name:
+                return e
+        raise KeyError(name)
+
+
+class _KeyError(ValueError):
+    """A cross-check failure that knows the exact key, so the message can name it."""
+
+    def __init__(self, key: str, value: object, expected: str) -> None:
+        super().__init__(f"{key}={value!r}: expected {expected}")
+        self.key = key
+
+
+def _loc(loc: tuple[object, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _lookup(data: object, loc: tuple[object, ...]) -> object:
+    for part in loc:
+        try:
+            data = data[part]  # type: ignore[index]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return data
+
+
+def _format_validation_error(path: str, err: ValidationError, data: dict) -> str:
+    e = err.errors(include_url=False)[0]
+    # pydantic reports the member of a Literal/union as part of the location; drop it
+    loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith(("literal[", "function-"))))
+    key = _loc(loc)
+    ctx_err = (e.get("ctx") or {}).get("error")
+    if isinstance(ctx_err, _KeyError):
+        return f"{path}: {ctx_err}"
+    msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] == "extra_forbidden":
+        return f"{path}: unknown key {key!r}"
+    if e["type"] == "missing":
+        return f"{path}: missing required key {key!r}"
+    value = _lookup(data, loc)
+    if value is None or isinstance(value, dict):
+        return f"{path}: {key or 'config'}: {msg}"
+    return f"{path}: {key}={value!r}: {msg}"
+
+
+def parse_config(data: dict, path: str = "<config>") -> Config:
+    """Validate a config mapping (as read from TOML) into a :class:`Config`."""
+    try:
+        return Config.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation_error(path, err, data)) from None
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a TOML config file.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, is not TOML, or does not validate; the message names
+        the file and the key.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: config file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: cannot read config: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    return parse_config(data, str(p))
