@@ -42,8 +42,12 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
     p.add_argument("runs", nargs="+", metavar="RUN", help=".mcap file, .csv file or CSV directory")
     p.add_argument("--config", "-c", required=True, metavar="C.toml", help="campaign config (TOML)")
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output root directory")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: cores)")
-    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler, tcp://HOST:PORT")
+    p.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: cores)"
+    )
+    p.add_argument(
+        "--scheduler", default=None, metavar="ADDR", help="Dask scheduler, tcp://HOST:PORT"
+    )
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
     p.add_argument("--force", action="store_true", help="re-process runs even when unchanged")
@@ -52,7 +56,9 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("design", help="classify equipment (types A-D) and check its suspension design")
+    p = sub.add_parser(
+        "design", help="classify equipment (types A-D) and check its suspension design"
+    )
     p.add_argument("--config", "-c", required=True, metavar="C.toml")
     p.add_argument("--json", action="store_true", help="print the contract's JSON")
     p.set_defaults(func=_handler("pipeline.model_commands", "cmd_design"))
@@ -107,7 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
     except PackageNotFoundError:  # running from a source tree
         ver = "unknown"
     parser.add_argument("--version", action="version", version=f"%(prog)s {ver}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, parser_class=_Parser
+    )
     for add in (_add_process, _add_design, _add_model, _add_simulate, _add_demo, _add_view):
         add(sub)
     return parser

@@ -91,12 +91,16 @@ class VehicleConfig(_Strict):
     @property
     def pitch_inertia_kg_m2(self) -> float:
         """Car-body pitch inertia, default m L^2 / 12 (uniform beam)."""
-        return self.carbody_pitch_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
+        return (
+            self.carbody_pitch_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
+        )
 
     @property
     def yaw_inertia_kg_m2(self) -> float:
         """Car-body yaw inertia, default m L^2 / 12 (uniform beam)."""
-        return self.carbody_yaw_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
+        return (
+            self.carbody_yaw_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
+        )
 
     @property
     def stability_bogie_mass_t(self) -> float:
@@ -198,7 +202,9 @@ class ChannelConfig(_Strict):
         if self.role in ("bogie_frame", "axle_box") and self.bogie is None:
             raise ValueError(f"bogie (1 or 2) is required for a {self.role} channel")
         if self.role == "equipment" and not self.equipment:
-            raise ValueError("equipment (the equipment's name) is required for an equipment channel")
+            raise ValueError(
+                "equipment (the equipment's name) is required for an equipment channel"
+            )
         return self
 
     @property
@@ -367,7 +373,9 @@ def _lookup(data: object, loc: tuple[object, ...]) -> object:
 def _format_validation_error(path: str, err: ValidationError, data: dict) -> str:
     e = err.errors(include_url=False)[0]
     # pydantic reports the member of a Literal/union as part of the location; drop it
-    loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith(("literal[", "function-"))))
+    loc = tuple(
+        p for p in e["loc"] if not (isinstance(p, str) and p.startswith(("literal[", "function-")))
+    )
     key = _loc(loc)
     ctx_err = (e.get("ctx") or {}).get("error")
     if isinstance(ctx_err, _KeyError):

@@ -111,7 +111,9 @@ def make_table(name: str, rows: Iterable[Mapping[str, object]]) -> pa.Table:
             raise KeyError(f"table {name!r} has no column(s) {sorted(unknown)}")
         for k in cols:
             cols[k].append(r.get(k))
-    return pa.table({k: pa.array(v, type=schema.field(k).type) for k, v in cols.items()}, schema=schema)
+    return pa.table(
+        {k: pa.array(v, type=schema.field(k).type) for k, v in cols.items()}, schema=schema
+    )
 
 
 def empty_table(name: str) -> pa.Table:
