@@ -237,6 +237,7 @@ class AnalysisConfig(_Strict):
     band_hz: tuple[Positive, Positive] = (0.5, 15.0)
     rate_hz: Positive = 400.0
     bin_width_hz: Positive = 0.1
+    wide_bin_width_hz: Positive = 0.25  # raw-rate (wide-band) Welch PSD bin width
     hunting: HuntingConfig = Field(default_factory=HuntingConfig)
 
     @model_validator(mode="after")

@@ -1,0 +1,291 @@
+"""MCAP runs: ``TOPIC:FIELD`` sources, decoded json, protobuf or cdr (ROS 2) messages.
+
+Reading rules (the contract's):
+
+- a channel's source is ``TOPIC:FIELD`` with FIELD a dotted path into the decoded
+  message (``linear_acceleration.y``);
+- an array FIELD holds samples spread at the message's ``rate_hz`` from its
+  ``t0_ns`` (looked up beside the field first, then at the message's top level);
+- a scalar FIELD is timed by ``header.stamp`` (``sec`` + ``nanosec``/``nsec``)
+  when the message has one, else by the message's log time.
+
+Only the configured topics are read, with CRC validation on. Files with a
+summary are read through the chunk indexes in log-time order; files without
+one (or with a damaged end) are read linearly. A file that ends early (a
+logger that lost power) is salvaged up to its last complete record and the
+truncation is recorded as a run issue and on every channel.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import ChannelConfig, Config
+from .errors import IngestError
+from .ingest import Block, RunSource
+
+SCALAR_FLUSH = 4096  # scalar samples buffered per channel before a block is emitted
+
+
+class JsonDecoderFactory:
+    """Decoder for ``json`` message encoding (mcap ships none)."""
+
+    def decoder_for(
+        self, message_encoding: str, schema: object
+    ) -> Callable[[bytes], object] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+def _decoder_factories() -> list[object]:
+    from mcap_protobuf.decoder import DecoderFactory as ProtobufFactory
+    from mcap_ros2.decoder import DecoderFactory as Ros2Factory
+
+    return [JsonDecoderFactory(), ProtobufFactory(), Ros2Factory()]
+
+
+@dataclass(frozen=True)
+class _Source:
+    """One configured channel resolved against the file."""
+
+    cfg: ChannelConfig
+    topic: str
+    path: tuple[str, ...]
+
+
+def parse_source(ch: ChannelConfig) -> tuple[str, tuple[str, ...]]:
+    """Split ``TOPIC:FIELD`` into the topic and the dotted field path."""
+    topic, sep, fld = ch.source.rpartition(":")
+    if not sep or not topic or not fld:
+        raise IngestError(
+            f"channel {ch.name!r}: source={ch.source!r} must be 'TOPIC:FIELD' for an MCAP run"
+        )
+    return topic, tuple(fld.split("."))
+
+
+_MISSING = object()
+
+
+def _get(obj: object, part: str) -> object:
+    if isinstance(obj, dict):
+        return obj.get(part, _MISSING)
+    return getattr(obj, part, _MISSING)
+
+
+def _resolve(msg: object, path: tuple[str, ...]) -> tuple[object, object]:
+    """(value at ``path``, its parent object); ``_MISSING`` where absent."""
+    parent, obj = msg, msg
+    for part in path:
+        parent, obj = obj, _get(obj, part)
+        if obj is _MISSING:
+            return _MISSING, parent
+    return obj, parent
+
+
+def _is_array(value: object) -> bool:
+    return not isinstance(value, str | bytes | dict | int | float | bool) and hasattr(
+        value, "__len__"
+    )
+
+
+def _stamp_ns(msg: object) -> int | None:
+    stamp, _ = _resolve(msg, ("header", "stamp"))
+    if stamp is _MISSING:
+        return None
+    sec = _get(stamp, "sec")
+    nsec = _get(stamp, "nanosec")
+    if nsec is _MISSING:
+        nsec = _get(stamp, "nsec")
+    if sec is _MISSING or nsec is _MISSING:
+        return None
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def _batch_timing(msg: object, parent: object, src: _Source) -> tuple[int, float]:
+    for holder in (parent, msg):
+        t0, rate = _get(holder, "t0_ns"), _get(holder, "rate_hz")
+        if t0 is not _MISSING and rate is not _MISSING:
+            rate = float(rate)
+            if not rate > 0:
+                raise IngestError(
+                    f"channel {src.cfg.name!r}: message rate_hz={rate} must be positive"
+                )
+            return int(t0), rate
+    raise IngestError(
+        f"channel {src.cfg.name!r}: array field {'.'.join(src.path)!r} on topic {src.topic!r} "
+        "has no t0_ns and rate_hz beside it"
+    )
+
+
+class McapRunSource(RunSource):
+    """A run in one MCAP file."""
+
+    kind = "mcap"
+
+    def __init__(self, path: Path, cfg: Config) -> None:
+        super().__init__(path, cfg)
+        self._sources = [_Source(c, *parse_source(c)) for c in cfg.channels]
+        self._by_topic: dict[str, list[_Source]] = {}
+        for s in self._sources:
+            self._by_topic.setdefault(s.topic, []).append(s)
+
+    # -- reading ---------------------------------------------------------------------------
+
+    def _messages(self, fh) -> Iterator[tuple[object, object, object]]:
+        """(schema, channel, message) of the configured topics; salvage on truncation."""
+        from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+        from mcap.reader import NonSeekingReader, SeekingReader
+        from mcap.stream_reader import CRCValidationError
+
+        topics = list(self._by_topic)
+        try:
+            summary = SeekingReader(fh, validate_crcs=True).get_summary()
+        except InvalidMagic:
+            raise IngestError(f"{self.path}: not an MCAP file (bad magic bytes)") from None
+        except (McapError, EndOfFile, struct.error, ValueError, OSError):
+            summary = None  # no usable summary or footer: read linearly below
+        if summary is not None and summary.chunk_indexes:
+            self._check_topics({c.topic for c in summary.channels.values()})
+            fh.seek(0)
+            reader = SeekingReader(fh, validate_crcs=True)
+            it = reader.iter_messages(topics=topics, log_time_order=True)
+        else:
+            fh.seek(0)
+            it = NonSeekingReader(fh, validate_crcs=True).iter_messages(
+                topics=topics, log_time_order=False
+            )
+        n = 0
+        try:
+            for rec in it:
+                n += 1
+                yield rec
+        except CRCValidationError as exc:
+            raise IngestError(f"{self.path}: corrupt MCAP: {exc}") from None
+        except InvalidMagic:
+            raise IngestError(f"{self.path}: not an MCAP file (bad magic bytes)") from None
+        except (EndOfFile, struct.error, McapError) as exc:
+            what = type(exc).__name__ if not str(exc) else str(exc)
+            issue = f"truncated MCAP: salvaged {n} messages before the end of data ({what})"
+            self.notes.issues.append(issue)
+            for s in self._sources:
+                self.notes.channel(s.cfg.name, "file truncated")
+
+    def _check_topics(self, present: set[str]) -> None:
+        missing = [s for s in self._sources if s.topic not in present]
+        if missing:
+            s = missing[0]
+            raise IngestError(
+                f"{self.path}: channel {s.cfg.name!r}: topic {s.topic!r} not in file "
+                f"(topics: {', '.join(sorted(present)) or 'none'})"
+            )
+
+    def blocks(self) -> Iterator[Block]:
+        decoders: dict[int, Callable[[bytes], object]] = {}
+        factories = _decoder_factories()
+        scal: dict[str, tuple[list[int], list[float]]] = {}
+        seen: set[str] = set()
+        try:
+            fh = open(self.path, "rb")
+        except OSError as exc:
+            raise IngestError(f"{self.path}: cannot open: {exc.strerror}") from None
+        with fh:
+            for schema, channel, message in self._messages(fh):
+                decode = decoders.get(channel.id)
+                if decode is None:
+                    decode = decoders[channel.id] = self._decoder(factories, schema, channel)
+                try:
+                    msg = decode(message.data)
+                except Exception as exc:  # a decoder's own error type varies by encoding
+                    raise IngestError(
+                        f"{self.path}: topic {channel.topic!r}: cannot decode "
+                        f"{channel.message_encoding} message: {exc}"
+                    ) from None
+                for src in self._by_topic[channel.topic]:
+                    seen.add(src.cfg.name)
+                    blk = self._extract(src, msg, message.log_time, scal)
+                    if blk is not None:
+                        yield blk
+        for name, (ts, vs) in scal.items():
+            if ts:
+                yield self._scalar_block(name, ts, vs)
+        self._check_seen(seen)
+
+    def _check_seen(self, seen: set[str]) -> None:
+        for s in self._sources:
+            if s.cfg.name not in seen:
+                raise IngestError(
+                    f"{self.path}: channel {s.cfg.name!r}: no messages on topic {s.topic!r}"
+                )
+
+    def _decoder(self, factories, schema, channel) -> Callable[[bytes], object]:
+        for f in factories:
+            d = f.decoder_for(channel.message_encoding, schema)
+            if d is not None:
+                return d
+        enc = schema.encoding if schema is not None else "none"
+        raise IngestError(
+            f"{self.path}: topic {channel.topic!r}: unsupported message encoding "
+            f"{channel.message_encoding!r} (schema encoding {enc!r}); "
+            "railvib reads json, protobuf and cdr"
+        )
+
+    def _extract(self, src: _Source, msg: object, log_time: int, scal: dict) -> Block | None:
+        value, parent = _resolve(msg, src.path)
+        if value is _MISSING:
+            raise IngestError(
+                f"{self.path}: channel {src.cfg.name!r}: field {'.'.join(src.path)!r} "
+                f"not in messages of topic {src.topic!r}"
+            )
+        k = src.cfg.to_si
+        if _is_array(value):
+            t0, rate = _batch_timing(msg, parent, src)
+            vals = _as_float(value, src) * k
+            t = t0 + np.rint(np.arange(vals.size) * (1e9 / rate)).astype(np.int64)
+            return Block(src.cfg.name, t, vals, rate)
+        ts, vs = scal.setdefault(src.cfg.name, ([], []))
+        stamp = _stamp_ns(msg)
+        ts.append(stamp if stamp is not None else int(log_time))
+        vs.append(_as_scalar(value, src) * k)
+        if len(ts) >= SCALAR_FLUSH:
+            blk = self._scalar_block(src.cfg.name, ts, vs)
+            ts.clear()
+            vs.clear()
+            return blk
+        return None
+
+    @staticmethod
+    def _scalar_block(name: str, ts: list[int], vs: list[float]) -> Block:
+        return Block(name, np.asarray(ts, dtype=np.int64), np.asarray(vs, dtype=np.float64))
+
+
+def _as_float(value: object, src: _Source) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise IngestError(
+            f"channel {src.cfg.name!r}: field {'.'.join(src.path)!r} on topic {src.topic!r} "
+            "is not numeric"
+        ) from None
+    if arr.ndim != 1:
+        raise IngestError(
+            f"channel {src.cfg.name!r}: field {'.'.join(src.path)!r} must be a scalar or a "
+            f"1-D array, got shape {arr.shape}"
+        )
+    return arr
+
+
+def _as_scalar(value: object, src: _Source) -> float:
+    if value is None:
+        return float("nan")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise IngestError(
+            f"channel {src.cfg.name!r}: field {'.'.join(src.path)!r} on topic {src.topic!r} "
+            f"is not numeric ({value!r})"
+        ) from None

@@ -1,0 +1,99 @@
+"""Running many runs: in this process, a local process pool, or a Dask cluster.
+
+``run_jobs`` calls ``func(*job)`` for every job and returns the outcomes in
+job order. ``func`` must not raise for bad input (``process_run`` returns a
+``failed`` outcome instead), so one bad run never stops the campaign. A worker
+process that dies (killed, out of memory) costs only the runs it held: they
+are retried once in a fresh pool and reported as ``crashed`` if they die again.
+With ``scheduler="tcp://HOST:PORT"`` the jobs go to an existing Dask
+distributed cluster, and a run whose worker is lost is retried by Dask.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+
+from .errors import InputError
+
+DASK_RETRIES = 2
+
+
+def run_jobs(
+    func: Callable,
+    jobs: Sequence[tuple],
+    workers: int = 1,
+    scheduler: str | None = None,
+    on_done: Callable | None = None,
+) -> list:
+    """Run ``func(*job)`` for each job; outcomes in job order."""
+    note = on_done or (lambda o: None)
+    if scheduler:
+        return _run_dask(func, jobs, scheduler, note)
+    if workers <= 1 or len(jobs) <= 1:
+        out = []
+        for job in jobs:
+            out.append(func(*job))
+            note(out[-1])
+        return out
+    return _run_pool(func, jobs, workers, note)
+
+
+def _run_pool(func: Callable, jobs: Sequence[tuple], workers: int, note: Callable) -> list:
+    results: dict[int, object] = {}
+    pending = list(range(len(jobs)))
+    for attempt in range(2):
+        lost: list[int] = []
+        with ProcessPoolExecutor(max_workers=min(workers, len(pending))) as pool:
+            futs = {pool.submit(func, *jobs[i]): i for i in pending}
+            for fut in as_completed(futs):
+                i = futs[fut]
+                try:
+                    results[i] = fut.result()
+                    note(results[i])
+                except BrokenProcessPool:
+                    lost.append(i)
+        pending = sorted(lost)
+        if not pending:
+            break
+    for i in pending:
+        results[i] = _crashed(func, jobs[i], "worker process died (killed or out of memory)")
+        note(results[i])
+    return [results[i] for i in range(len(jobs))]
+
+
+def _crashed(func: Callable, job: tuple, why: str):
+    from .process import RunOutcome
+
+    return RunOutcome(
+        path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"
+    )
+
+
+def _run_dask(func: Callable, jobs: Sequence[tuple], scheduler: str, note: Callable) -> list:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise InputError(
+            "--scheduler needs dask.distributed: pip install 'railvib[distributed]'"
+        ) from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+    try:
+        futs = [client.submit(func, *job, retries=DASK_RETRIES, pure=False) for job in jobs]
+        index = {f.key: i for i, f in enumerate(futs)}
+        results: dict[int, object] = {}
+        for fut in dask_completed(futs):
+            i = index[fut.key]
+            try:
+                results[i] = fut.result()
+            except Exception as exc:  # the worker was lost more often than the retries allow
+                results[i] = _crashed(func, jobs[i], f"Dask task failed: {exc}")
+            note(results[i])
+        return [results[i] for i in range(len(jobs))]
+    finally:
+        client.close()

@@ -1,0 +1,280 @@
+"""``railvib process``: every stage for every run, per-run outputs, campaign tables.
+
+Each run is processed on its own by :func:`process_run` (in a worker process
+or a Dask worker) and writes ``DIR/<run>/``: the contract's tables, ``fit.json``,
+``report.html``, ``recording.rrd`` and ``run.json`` (the run's manifest: the
+content hash of its inputs and config, the stages run, the package version).
+The run's folder is built in a hidden staging folder and swapped into place
+only when complete, so a run that crashes or is killed never leaves a
+half-written folder that looks complete. The campaign tables at ``DIR/`` are
+the union of the per-run tables, rebuilt after every call, each atomically.
+
+A run whose inputs and config hash to the value in its ``run.json`` is skipped
+(``--force`` re-processes it), so an interrupted campaign resumes where it
+stopped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import tables
+from .config import Config, load_config
+from .errors import InputError
+from .ingest import open_run, run_name
+from .progress import Progress
+from .wide import read_run
+
+MANIFEST = "run.json"
+HASH_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Per-run processing options (picklable, sent to workers)."""
+
+    report: bool = True
+    rerun: bool = True
+    force: bool = False
+    quiet: bool = True
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What happened to one run."""
+
+    path: str
+    name: str
+    status: str  # "done" | "skipped" | "failed" | "crashed"
+    message: str = ""
+    seconds: float = 0.0
+    stages: tuple[str, ...] = field(default_factory=tuple)
+
+
+def input_hash(path: Path, cfg_text: str) -> str:
+    """SHA-256 over the run's files (names, sizes, contents), the config text and railvib's version."""
+    h = hashlib.sha256()
+    h.update(HASH_VERSION.encode())
+    h.update(_version().encode())
+    h.update(cfg_text.encode())
+    files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
+    for f in files:
+        h.update(f.name.encode())
+        h.update(str(f.stat().st_size).encode())
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("railvib")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _is_current(run_dir: Path, digest: str) -> bool:
+    try:
+        man = json.loads((run_dir / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    return man.get("input_hash") == digest and man.get("status") == "done"
+
+
+def process_run(
+    run_path: str,
+    cfg_path: str,
+    out_dir: str,
+    name: str,
+    opts: RunOptions = RunOptions(),
+) -> RunOutcome:
+    """Process one run into ``out_dir/name``; never raises for bad input.
+
+    Returns
+    -------
+    RunOutcome
+        ``failed`` with a one-line message for bad input, ``crashed`` for an
+        internal error, ``skipped`` when the outputs are current.
+    """
+    t_start = time.perf_counter()
+    path, out = Path(run_path), Path(out_dir)
+    try:
+        cfg_text = Path(cfg_path).read_text(encoding="utf-8")
+        cfg = load_config(cfg_path)
+        if not path.exists():
+            raise InputError(f"{path}: no such file or directory")
+        digest = input_hash(path, cfg_text)
+        if not opts.force and _is_current(out / name, digest):
+            return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
+        stages = _run_stages(path, cfg, out, name, digest, opts)
+    except InputError as exc:
+        return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
+    except Exception as exc:  # an internal error: reported, and the campaign goes on
+        if os.environ.get("RAILVIB_DEBUG"):
+            raise
+        return RunOutcome(run_path, name, "crashed", f"{type(exc).__name__}: {exc}")
+    return RunOutcome(run_path, name, "done", seconds=time.perf_counter() - t_start, stages=stages)
+
+
+def _run_stages(path: Path, cfg: Config, out: Path, name: str, digest: str, opts: RunOptions):
+    """Ingest, analyse and write one run into a staging folder, then swap it into place."""
+    progress = Progress(f"{name}", quiet=opts.quiet)
+    stages: list[str] = []
+    source = open_run(path, cfg)
+    progress.stage("ingest")
+    wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks"))
+    run = _renamed(wide.run, name)
+    stages.append("ingest")
+    staging = out / f".{name}.partial-{os.getpid()}"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    try:
+        results = {"quality": _quality_table(run)}
+        for stage, func in _analysis_stages():
+            progress.stage(stage)
+            results.update(func(run, cfg, wide, staging, opts))
+            stages.append(stage)
+        for tname in tables.TABLE_NAMES:
+            tables.write_table(
+                results.get(tname, tables.empty_table(tname)), staging / f"{tname}.parquet"
+            )
+        manifest = {
+            "run": name,
+            "source": str(path),
+            "input_hash": digest,
+            "status": "done",
+            "stages": stages,
+            "railvib_version": _version(),
+            "python": sys.version.split()[0],
+            "issues": list(run.issues),
+        }
+        tables.write_json_atomic(manifest, staging / MANIFEST)
+        _swap_into_place(staging, out / name)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    progress.done()
+    return tuple(stages)
+
+
+def _renamed(run, name: str):
+    from dataclasses import replace
+
+    return replace(run, name=name)
+
+
+def _analysis_stages() -> list[tuple[str, Callable]]:
+    """The stages after ingest, in order; each returns tables (and writes files) for the run."""
+    return []
+
+
+def _swap_into_place(staging: Path, final: Path) -> None:
+    old = final.with_name(f".{final.name}.old-{os.getpid()}")
+    if final.exists():
+        os.replace(final, old)
+    os.replace(staging, final)
+    if old.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _quality_table(run):
+    rows = [
+        {
+            "run": run.name,
+            "channel": q.channel,
+            "rate_hz": q.rate_hz,
+            "n_samples": q.n_samples,
+            "t_start_s": q.t_start_s,
+            "t_end_s": q.t_end_s,
+            "gap_count": q.gap_count,
+            "gap_total_s": q.gap_total_s,
+            "nan_count": q.nan_count,
+            "clipped_fraction": q.clipped_fraction,
+            "issues": "; ".join(q.issues),
+        }
+        for q in run.quality
+    ]
+    return tables.make_table("quality", rows)
+
+
+# --- campaign ------------------------------------------------------------------------------
+
+
+def run_names(paths: Sequence[str], cfg: Config) -> list[str]:
+    """Names of the runs: ``[run] name`` for a single run, else file stems; unique."""
+    names = [cfg.run_name] if (len(paths) == 1 and cfg.run_name) else [run_name(p) for p in paths]
+    seen: dict[str, str] = {}
+    for p, n in zip(paths, names, strict=True):
+        if n in seen:
+            raise InputError(f"{p}: run name {n!r} is also the name of {seen[n]}")
+        seen[n] = p
+    return names
+
+
+def rebuild_campaign_tables(out: Path, names: Sequence[str] | None = None) -> None:
+    """Campaign tables at ``out`` as the union of the per-run tables of every complete run."""
+    run_dirs = sorted(
+        p.parent for p in out.glob(f"*/{MANIFEST}") if not p.parent.name.startswith(".")
+    )
+    if names is not None:
+        run_dirs = [d for d in run_dirs if d.name in set(names)] + [
+            d for d in run_dirs if d.name not in set(names)
+        ]
+    for tname in tables.TABLE_NAMES:
+        parts = [
+            tables.read_table(d / f"{tname}.parquet", tname)
+            for d in run_dirs
+            if (d / f"{tname}.parquet").exists()
+        ]
+        tables.write_table(tables.concat_tables(tname, parts), out / f"{tname}.parquet")
+
+
+def _execute(
+    jobs: list[tuple], workers: int, scheduler: str | None, report: Callable
+) -> list[RunOutcome]:
+    from .orchestrate import run_jobs
+
+    return run_jobs(process_run, jobs, workers=workers, scheduler=scheduler, on_done=report)
+
+
+def cmd_process(args) -> int:
+    """Handler of ``railvib process``."""
+    cfg = load_config(args.config)
+    if not cfg.channels:
+        raise InputError(f"{args.config}: process needs [[channels]] in the config")
+    out = Path(args.out)
+    names = run_names(args.runs, cfg)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise InputError(f"--workers={workers} must be at least 1")
+    quiet = args.quiet or not sys.stderr.isatty()
+    opts = RunOptions(
+        report=not args.no_report, rerun=not args.no_rerun, force=args.force, quiet=quiet
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (str(p), str(args.config), str(out), n, opts) for p, n in zip(args.runs, names, strict=True)
+    ]
+    campaign = Progress("campaign", quiet=quiet, total=len(jobs))
+    outcomes = _execute(jobs, workers, args.scheduler, lambda o: campaign.run_done(o))
+    rebuild_campaign_tables(out, names)
+    bad = [o for o in outcomes if o.status in ("failed", "crashed")]
+    for o in bad:
+        kind = "error" if o.status == "failed" else "internal error"
+        print(f"railvib: {kind}: {o.message}", file=sys.stderr)
+    campaign.summary(outcomes, out)
+    if any(o.status == "crashed" for o in bad) and not any(o.status == "failed" for o in bad):
+        return 1
+    return 2 if bad else 0

@@ -1,0 +1,95 @@
+"""Per-channel data quality, accumulated in the wide lane block by block.
+
+A :class:`QualityAccumulator` sees a channel's grid samples (after
+:class:`~pipeline.grid.Regridder`) and, with the regridder's timestamp
+statistics, makes the channel's row of ``quality.parquet``: the rate measured
+from the timestamps, gaps (missing batches and timestamp jumps) with their
+count and total duration, NaN cells, the fraction of samples at or beyond the
+sensor's full scale, and issues in words.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .grid import ON_GRID_TOL, Regridder
+from .types import QualityRow
+
+CLIP_MARGIN = 1e-6  # |x| >= range * (1 - margin) counts as clipped
+IRREGULAR_FRACTION = 0.05  # more off-grid samples than this: the channel is irregular
+
+
+class QualityAccumulator:
+    """Counts NaN and clipped samples of one channel's grid samples.
+
+    Parameters
+    ----------
+    range_si : float or None
+        Sensor full scale in SI units; None disables the clipping check.
+    """
+
+    def __init__(self, range_si: float | None) -> None:
+        self.range_si = range_si
+        self.n_grid = 0
+        self.n_nan = 0
+        self.n_clipped = 0
+        self.n_finite = 0
+
+    def update(self, block: np.ndarray) -> None:
+        if block.size == 0:
+            return
+        finite = np.isfinite(block)
+        nf = int(np.count_nonzero(finite))
+        self.n_grid += block.size
+        self.n_nan += block.size - nf
+        self.n_finite += nf
+        if self.range_si is not None:
+            lim = self.range_si * (1 - CLIP_MARGIN)
+            self.n_clipped += int(np.count_nonzero(np.abs(block[finite]) >= lim))
+
+    def row(
+        self, name: str, grid: Regridder, run_t0_ns: int, extra_issues: list[str] | None = None
+    ) -> QualityRow:
+        """The channel's quality row; times relative to the run's first sample."""
+        st = grid.stats
+        rate = grid.measured_rate_hz()
+        nominal = grid.rate_hz or rate
+        t0 = ((grid.t0_ns or run_t0_ns) - run_t0_ns) / 1e9
+        t1 = t0 + max(grid.n_emitted - 1, 0) / nominal
+        gap_s = st.gap_samples / nominal
+        nan_cells = max(self.n_nan - st.gap_samples, 0)
+        clipped = self.n_clipped / self.n_finite if self.n_finite else 0.0
+        issues = list(extra_issues or [])
+        issues += self._issues(st, gap_s, nan_cells, clipped, nominal)
+        return QualityRow(
+            channel=name,
+            rate_hz=float(rate),
+            n_samples=int(st.n_received - st.n_duplicate - st.n_backwards),
+            t_start_s=float(t0),
+            t_end_s=float(t1),
+            gap_count=int(st.gap_count),
+            gap_total_s=float(gap_s),
+            nan_count=int(nan_cells),
+            clipped_fraction=float(clipped),
+            issues=tuple(issues),
+        )
+
+    def _issues(self, st, gap_s: float, nan_cells: int, clipped: float, rate: float) -> list[str]:
+        out = []
+        if st.gap_count:
+            out.append(f"{st.gap_count} gap(s), {gap_s:.3g} s in all")
+        if nan_cells:
+            out.append(f"{nan_cells} NaN sample(s)")
+        if clipped > 0:
+            out.append(f"clipped at full scale {self.range_si:g}: {100 * clipped:.3g} % of samples")
+        if st.n_duplicate:
+            out.append(f"{st.n_duplicate} duplicated timestamp(s) dropped")
+        if st.n_backwards:
+            out.append(f"{st.n_backwards} non-monotonic timestamp(s) dropped")
+        if st.n_received and st.n_off_grid / st.n_received > IRREGULAR_FRACTION:
+            pct = 100 * st.n_off_grid / st.n_received
+            out.append(
+                f"irregular sampling ({pct:.3g} % of samples off the grid by > "
+                f"{ON_GRID_TOL:g} interval): resampled linearly to {rate:.6g} Hz"
+            )
+        return out

@@ -1,0 +1,270 @@
+"""The streaming wide lane: raw blocks to quality, wide-band spectra, envelopes and the analysis lane.
+
+:func:`read_run` pulls a :class:`~pipeline.ingest.RunSource`'s blocks and, per
+channel, places them on the channel's grid (:class:`~pipeline.grid.Regridder`),
+counts quality (:class:`~pipeline.quality.QualityAccumulator`), accumulates a
+Welch PSD at the raw rate (lines such as 49 Hz electromagnetic excitation or
+the 5 kHz axle boxes), keeps min/max envelopes for viewing, and feeds a
+stateful anti-alias decimator down to the analysis rate. Raw-rate samples are
+held only one block at a time; the analysis lane is the only whole-run array.
+
+Channels at or below the analysis rate (speed and position, a 100 Hz phone
+accelerometer) stay at their own rate. A channel whose rate is not an integer
+multiple of the analysis rate is decimated by the largest integer factor that
+stays above it and then resampled in memory to the analysis rate with a
+polyphase filter (``scipy.signal.resample_poly``); that step is recorded in
+the channel's provenance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from .config import ChannelConfig, Config
+from .errors import IngestError
+from .grid import MAX_BACKWARDS_FRACTION, Regridder
+from .ingest import RunSource
+from .quality import QualityAccumulator
+from .types import Channel, Run
+
+ENVELOPE_S = 0.05  # min/max envelope bin, s
+COALESCE_SAMPLES = 32768  # raw samples gathered per channel before the wide-lane stages run
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Min/max of a channel's raw samples per :data:`ENVELOPE_S` bin (times in s of the run)."""
+
+    t_s: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class WideSpectrum:
+    """Welch PSD of a channel at its raw rate, (SI unit)^2/Hz, one-sided."""
+
+    freqs_hz: np.ndarray
+    psd: np.ndarray
+    n_segments: int
+    rate_hz: float
+
+
+@dataclass(frozen=True)
+class WideResult:
+    """What the wide lane leaves: the analysis-lane run and the raw-rate summaries."""
+
+    run: Run
+    spectra: dict[str, WideSpectrum] = field(default_factory=dict)
+    envelopes: dict[str, Envelope] = field(default_factory=dict)
+    raw_rates_hz: dict[str, float] = field(default_factory=dict)
+
+
+class _EnvelopeAcc:
+    def __init__(self) -> None:
+        self.bin = 0
+        self._carry = np.empty(0)
+        self.lo: list[np.ndarray] = []
+        self.hi: list[np.ndarray] = []
+
+    def update(self, block: np.ndarray, rate_hz: float) -> None:
+        self.bin = max(1, int(round(ENVELOPE_S * rate_hz)))
+        x = np.concatenate([self._carry, block]) if self._carry.size else block
+        n = (x.size // self.bin) * self.bin
+        if n:
+            m = x[:n].reshape(-1, self.bin)
+            self.lo.append(np.fmin.reduce(m, axis=1))
+            self.hi.append(np.fmax.reduce(m, axis=1))
+        self._carry = x[n:].copy()
+
+    def result(self, t0_s: float, rate_hz: float) -> Envelope:
+        if self._carry.size:
+            self.lo.append(np.fmin.reduce(self._carry, keepdims=True))
+            self.hi.append(np.fmax.reduce(self._carry, keepdims=True))
+            self._carry = np.empty(0)
+        lo = np.concatenate(self.lo) if self.lo else np.empty(0)
+        hi = np.concatenate(self.hi) if self.hi else np.empty(0)
+        return Envelope(t0_s + np.arange(lo.size) * self.bin / rate_hz, lo, hi)
+
+
+class _ChannelLane:
+    """Everything the wide lane keeps for one channel."""
+
+    def __init__(self, cfg: ChannelConfig, analysis_rate_hz: float, wide_bin_hz: float) -> None:
+        self.cfg = cfg
+        self.analysis_rate_hz = analysis_rate_hz
+        self.wide_bin_hz = wide_bin_hz
+        self.grid = Regridder(cfg.name)
+        self.quality = QualityAccumulator(cfg.range * cfg.to_si if cfg.range else None)
+        self.envelope = _EnvelopeAcc()
+        self.decimator = None
+        self.welch = None
+        self.out: list[np.ndarray] = []
+        self.out_rate_hz: float | None = None
+        self.steps: list[str] = []
+        self._buf: list[tuple[np.ndarray, np.ndarray]] = []
+        self._nbuf = 0
+        self._rate_hint: float | None = None
+
+    def _start(self, rate_hz: float) -> None:
+        from .conditioning import StreamDecimator, WelchAccumulator
+
+        self.welch = WelchAccumulator(rate_hz, min(self.wide_bin_hz, rate_hz / 8))
+        ratio = rate_hz / self.analysis_rate_hz
+        if self.cfg.role in ("speed", "position") or ratio < 1.5:
+            self.out_rate_hz = rate_hz
+            return
+        q = int(round(ratio)) if abs(ratio - round(ratio)) < 1e-6 else int(np.floor(ratio))
+        self.decimator = StreamDecimator(rate_hz, rate_hz / q)
+        self.out_rate_hz = rate_hz / q
+        self.steps.append(
+            f"anti-alias decimation {rate_hz:g} Hz -> {rate_hz / q:g} Hz (causal elliptic stages, "
+            f"time base corrected for their {1e3 * self.decimator.delay_s:.2f} ms delay)"
+        )
+
+    def feed(self, t_ns: np.ndarray, values: np.ndarray, rate_hz: float | None) -> None:
+        # small blocks (one MCAP batch is ~0.1 s) are coalesced: the per-block cost of the
+        # grid, filter and Welch calls would otherwise dominate
+        self._buf.append((t_ns, values))
+        self._nbuf += t_ns.size
+        self._rate_hint = rate_hz or self._rate_hint
+        if self._nbuf >= COALESCE_SAMPLES:
+            self._flush_buffer()
+
+    def _flush_buffer(self) -> None:
+        if not self._buf:
+            return
+        if len(self._buf) == 1:
+            t, v = self._buf[0]
+        else:
+            t = np.concatenate([b[0] for b in self._buf])
+            v = np.concatenate([b[1] for b in self._buf])
+        self._buf.clear()
+        self._nbuf = 0
+        self._consume(self.grid.push(t, v, self._rate_hint))
+
+    def _consume(self, grid: np.ndarray) -> None:
+        if grid.size == 0:
+            return
+        if self.out_rate_hz is None:
+            self._start(self.grid.rate_hz)
+        self.quality.update(grid)
+        self.envelope.update(grid, self.grid.rate_hz)
+        if self.cfg.role not in ("speed", "position"):
+            self.welch.update(grid)
+        self.out.append(self.decimator.process(grid) if self.decimator else grid)
+
+    def finish(self) -> None:
+        self._flush_buffer()
+        self._consume(self.grid.finish())
+        st = self.grid.stats
+        if st.n_received and st.n_backwards > MAX_BACKWARDS_FRACTION * st.n_received:
+            raise IngestError(
+                f"channel {self.cfg.name!r}: timestamps decrease at {st.n_backwards} of "
+                f"{st.n_received} samples; the data is not in time order"
+            )
+
+
+def read_run(
+    source: RunSource,
+    cfg: Config,
+    progress: Callable[[int], None] | None = None,
+) -> WideResult:
+    """Stream a run's blocks through the wide lane.
+
+    Parameters
+    ----------
+    source : RunSource
+        From :func:`pipeline.ingest.open_run`.
+    cfg : Config
+        The config (analysis rate, wide-band bin width, channels).
+    progress : callable, optional
+        Called with the number of blocks read so far, every 64 blocks.
+
+    Returns
+    -------
+    WideResult
+        The run at the analysis rate (SI units, NaN gaps, times from the run's
+        first sample) with its quality rows, raw-rate spectra and envelopes.
+    """
+    rate_an = cfg.analysis.rate_hz
+    lanes = {c.name: _ChannelLane(c, rate_an, cfg.analysis.wide_bin_width_hz) for c in cfg.channels}
+    for i, blk in enumerate(source.blocks(), start=1):
+        lanes[blk.channel].feed(blk.t_ns, blk.values, blk.rate_hz)
+        if progress is not None and i % 64 == 0:
+            progress(i)
+    for lane in lanes.values():
+        try:
+            lane.finish()
+        except IngestError as exc:
+            raise IngestError(f"{source.path}: {exc}") from None
+    empty = [n for n, ln in lanes.items() if ln.grid.t0_ns is None]
+    if empty:
+        raise IngestError(f"{source.path}: channel {empty[0]!r}: no samples")
+    t0_run = min(ln.grid.t0_ns for ln in lanes.values())
+    return _assemble(source, lanes, t0_run, rate_an)
+
+
+def _assemble(
+    source: RunSource, lanes: dict[str, _ChannelLane], t0_run: int, rate_an: float
+) -> WideResult:
+    channels, quality, spectra, envelopes, raw = {}, [], {}, {}, {}
+    for name, ln in lanes.items():
+        rate = ln.grid.rate_hz
+        t0_s = (ln.grid.t0_ns - t0_run) / 1e9
+        raw[name] = float(rate)
+        quality.append(ln.quality.row(name, ln.grid, t0_run, source.notes.channel_issues.get(name)))
+        channels[name] = _analysis_channel(ln, t0_s, rate_an)
+        envelopes[name] = ln.envelope.result(t0_s, rate)
+        if ln.welch is not None and ln.cfg.role not in ("speed", "position"):
+            f, p, n = ln.welch.result()
+            spectra[name] = WideSpectrum(f, p, n, float(rate))
+    run = Run(
+        name=source.name,
+        source=str(source.path),
+        channels=channels,
+        quality=tuple(quality),
+        issues=tuple(source.notes.issues),
+    )
+    return WideResult(run, spectra, envelopes, raw)
+
+
+def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
+    c = ln.cfg
+    x = np.concatenate(ln.out) if ln.out else np.empty(0)
+    steps = [f"read {c.source!r} in {c.unit}, converted to SI ({c.to_si:g} x)"]
+    steps.append(f"placed on a {ln.grid.rate_hz:.6g} Hz grid (gaps as NaN)")
+    steps += ln.steps
+    rate = ln.out_rate_hz or ln.grid.rate_hz
+    if ln.decimator is not None:
+        t0_s -= ln.decimator.delay_s  # output sample m shows the input at t_m - delay
+    if ln.decimator is not None and abs(rate - rate_an) > 1e-9 * rate_an:
+        x, rate = _resample(x, rate, rate_an)
+        steps.append(f"polyphase resampling -> {rate:g} Hz")
+    return Channel(
+        name=c.name,
+        role=c.role,
+        samples=x,
+        rate_hz=float(rate),
+        t0_s=float(t0_s),
+        direction=c.direction,
+        bogie=c.bogie,
+        equipment=c.equipment,
+        at_equipment=c.at_equipment,
+        position_m=c.position_m,
+        range_si=c.range * c.to_si if c.range else None,
+        source=c.source,
+        provenance=tuple(steps),
+    )
+
+
+def _resample(x: np.ndarray, rate_in: float, rate_out: float) -> tuple[np.ndarray, float]:
+    from scipy.signal import resample_poly
+
+    frac = Fraction(rate_out / rate_in).limit_denominator(1000)
+    y = resample_poly(x, frac.numerator, frac.denominator)
+    return y, rate_in * frac.numerator / frac.denominator
