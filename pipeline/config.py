@@ -235,7 +235,7 @@ class HuntingConfig(_Strict):
 
 class AnalysisConfig(_Strict):
     band_hz: tuple[Positive, Positive] = (0.5, 15.0)
-    rate_hz: Positive = 400.0
+    rate_hz: Positive = 500.0  # divides 1/2/2.5/5/10 kHz; see pipeline.conditioning
     bin_width_hz: Positive = 0.1
     wide_bin_width_hz: Positive = 0.25  # raw-rate (wide-band) Welch PSD bin width
     hunting: HuntingConfig = Field(default_factory=HuntingConfig)
