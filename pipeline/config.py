@@ -13,6 +13,7 @@ command-line flag > config file > default.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -293,7 +294,7 @@ class Config(_Strict):
     def _cross_checks(self) -> Config:
         names = [e.name for e in self.equipment]
         for i, e in enumerate(self.equipment):
-            if names.count(e.name) > 1:
+            if e.name in names[:i]:
                 raise _KeyError(f"equipment[{i}].name", e.name, "a unique equipment name")
             if self.vehicle is not None:
                 half = e.length_m / 2
@@ -312,7 +313,7 @@ class Config(_Strict):
                     )
         cnames = [c.name for c in self.channels]
         for i, c in enumerate(self.channels):
-            if cnames.count(c.name) > 1:
+            if c.name in cnames[:i]:
                 raise _KeyError(f"channels[{i}].name", c.name, "a unique channel name")
             for key in ("at_equipment", "equipment"):
                 ref = getattr(c, key)
@@ -371,19 +372,37 @@ def _lookup(data: object, loc: tuple[object, ...]) -> object:
     return data
 
 
-def _format_validation_error(path: str, err: ValidationError, data: dict) -> str:
-    e = err.errors(include_url=False)[0]
+def _clean_loc(loc: tuple[object, ...]) -> tuple[object, ...]:
     # pydantic reports the member of a Literal/union as part of the location; drop it
-    loc = tuple(
-        p for p in e["loc"] if not (isinstance(p, str) and p.startswith(("literal[", "function-")))
+    return tuple(
+        p for p in loc if not (isinstance(p, str) and p.startswith(("literal[", "function-")))
     )
+
+
+def _suggest(key_loc: tuple[object, ...], errors: list[dict]) -> str:
+    """' (did you mean 'x'?)' from the keys missing beside an unknown key."""
+    parent, name = key_loc[:-1], str(key_loc[-1])
+    missing = [
+        str(_clean_loc(e["loc"])[-1])
+        for e in errors
+        if e["type"] == "missing" and _clean_loc(e["loc"])[:-1] == parent
+    ]
+    close = difflib.get_close_matches(name, missing, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _format_validation_error(path: str, err: ValidationError, data: dict) -> str:
+    errors = err.errors(include_url=False)
+    # a typo shows as an unknown key and a missing one: name the unknown key first
+    e = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
+    loc = _clean_loc(e["loc"])
     key = _loc(loc)
     ctx_err = (e.get("ctx") or {}).get("error")
     if isinstance(ctx_err, _KeyError):
         return f"{path}: {ctx_err}"
     msg = e["msg"].removeprefix("Value error, ")
     if e["type"] == "extra_forbidden":
-        return f"{path}: unknown key {key!r}"
+        return f"{path}: unknown key {key!r}{_suggest(loc, errors)}"
     if e["type"] == "missing":
         return f"{path}: missing required key {key!r}"
     value = _lookup(data, loc)

@@ -43,7 +43,7 @@ def run_jobs(
 def _run_pool(func: Callable, jobs: Sequence[tuple], workers: int, note: Callable) -> list:
     results: dict[int, object] = {}
     pending = list(range(len(jobs)))
-    for attempt in range(2):
+    for _attempt in range(2):
         lost: list[int] = []
         with ProcessPoolExecutor(max_workers=min(workers, len(pending))) as pool:
             futs = {pool.submit(func, *jobs[i]): i for i in pending}

@@ -1,0 +1,11 @@
+"""Shared fixtures: seeded, offline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20261213)

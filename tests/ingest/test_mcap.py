@@ -1,0 +1,284 @@
+"""MCAP ingest: every writer layout, three encodings, salvage and corrupt files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mcap.writer import CompressionType, IndexType
+from railvib_testkit import G0, channel_toml, write_config
+
+from pipeline.config import load_config
+from pipeline.errors import IngestError
+from pipeline.ingest import open_run
+from pipeline.wide import read_run
+from pipeline.writers import ArraySeries, ScalarSeries, write_mcap_run
+
+T0_NS = 1_765_000_000_123_000_000  # an epoch-ns logger clock
+DUR_S = 4.0
+
+CHANNELS = (
+    channel_toml(
+        "bf1_lat",
+        "/bogie1/frame/accel:y",
+        "bogie_frame",
+        "g",
+        direction="lateral",
+        bogie=1,
+        range=2.0,
+    )
+    + channel_toml(
+        "ab1_lat", "/bogie1/axlebox/accel:y", "axle_box", "m/s^2", direction="lateral", bogie=1
+    )
+    + channel_toml("speed", "/vehicle/speed:speed_kmh", "speed", "km/h")
+)
+
+
+def _signals(rng):
+    t2 = np.arange(int(DUR_S * 2000)) / 2000
+    t5 = np.arange(int(DUR_S * 5000)) / 5000
+    bf = 0.5 * np.sin(2 * np.pi * 7.6 * t2) + 0.01 * rng.standard_normal(t2.size)  # g
+    ab = 3.0 * np.sin(2 * np.pi * 40.0 * t5)  # m/s^2
+    ts = T0_NS + np.arange(int(DUR_S * 10)) * 100_000_000
+    return bf, ab, ts
+
+
+def _write(path, rng, encoding="json", **opts):
+    bf, ab, ts = _signals(rng)
+    arrays = [
+        ArraySeries("/bogie1/frame/accel", {"y": bf}, 2000.0, T0_NS),
+        ArraySeries("/bogie1/axlebox/accel", {"y": ab}, 5000.0, T0_NS),
+    ]
+    scalars = [ScalarSeries("/vehicle/speed", "speed_kmh", ts, np.full(ts.size, 250.0))]
+    write_mcap_run(path, arrays, scalars, encoding=encoding, **opts)
+    return bf, ab
+
+
+@pytest.fixture
+def cfg(tmp_path):
+    return load_config(write_config(tmp_path / "c.toml", CHANNELS))
+
+
+LAYOUTS = {
+    "chunked-zstd": {},
+    "chunked-lz4": {"compression": CompressionType.LZ4},
+    "chunked-uncompressed": {"compression": CompressionType.NONE},
+    "small-chunks": {"chunk_size": 4096},
+    "unchunked": {"use_chunking": False},
+    "no-index": {"index_types": IndexType.NONE},
+    "no-summary": {
+        "index_types": IndexType.NONE,
+        "repeat_channels": False,
+        "repeat_schemas": False,
+        "use_statistics": False,
+        "use_summary_offsets": False,
+    },
+    "no-statistics": {"use_statistics": False},
+    "no-summary-offsets": {"use_summary_offsets": False},
+}
+
+
+@pytest.mark.parametrize("layout", list(LAYOUTS))
+def test_every_writer_layout_reads_identically(tmp_path, cfg, rng, layout):
+    path = tmp_path / "run.mcap"
+    bf, ab = _write(path, rng, **LAYOUTS[layout])
+    w = read_run(open_run(path, cfg), cfg)
+    q = {r.channel: r for r in w.run.quality}
+    assert q["bf1_lat"].n_samples == bf.size and q["ab1_lat"].n_samples == ab.size
+    assert q["bf1_lat"].rate_hz == pytest.approx(2000.0, rel=1e-9)
+    assert q["ab1_lat"].rate_hz == pytest.approx(5000.0, rel=1e-9)
+    assert q["speed"].rate_hz == pytest.approx(10.0, rel=1e-9)
+    assert all(r.gap_count == 0 and not r.issues for r in q.values()), q
+    # mixed rates stay each at its own rate until the analysis lane
+    assert w.raw_rates_hz == pytest.approx({"bf1_lat": 2000.0, "ab1_lat": 5000.0, "speed": 10.0})
+    assert w.run["speed"].samples == pytest.approx(np.full(40, 250 / 3.6))
+    assert w.run["bf1_lat"].rate_hz == cfg.analysis.rate_hz
+
+
+def test_samples_are_si_and_exact_before_decimation(tmp_path, cfg, rng):
+    """The grid holds exactly the logged samples, in SI (g -> m/s^2)."""
+    from pipeline.grid import Regridder
+
+    path = tmp_path / "run.mcap"
+    bf, _ = _write(path, rng)
+    src = open_run(path, cfg)
+    grid = Regridder("bf1_lat")
+    got = [grid.push(b.t_ns, b.values, b.rate_hz) for b in src.blocks() if b.channel == "bf1_lat"]
+    np.testing.assert_allclose(np.concatenate(got), bf * G0, rtol=0, atol=1e-12)
+    assert grid.t0_ns == T0_NS
+
+
+def test_protobuf_batches_match_json(tmp_path, cfg, rng):
+    _write(tmp_path / "j.mcap", np.random.default_rng(1))
+    _write(tmp_path / "p.mcap", np.random.default_rng(1), encoding="protobuf")
+    wj = read_run(open_run(tmp_path / "j.mcap", cfg), cfg)
+    wp = read_run(open_run(tmp_path / "p.mcap", cfg), cfg)
+    for name in ("bf1_lat", "ab1_lat", "speed"):
+        np.testing.assert_array_equal(wj.run[name].samples, wp.run[name].samples)
+
+
+def test_ros2_imu_scalar_field_timed_by_header_stamp(tmp_path):
+    from mcap_ros2.writer import Writer
+
+    msgdef = (
+        "std_msgs/Header header\ngeometry_msgs/Vector3 linear_acceleration\n"
+        "================================================================================\n"
+        "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+        "================================================================================\n"
+        "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+        "================================================================================\n"
+        "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n"
+    )
+    path = tmp_path / "bag.mcap"
+    rate = 200.0
+    n = 400
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        schema = w.register_msgdef("sensor_msgs/msg/Imu", msgdef)
+        for i in range(n):
+            t = 1_700_000_000 * 10**9 + int(i * 1e9 / rate)
+            msg = {
+                "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "imu"},
+                "linear_acceleration": {"x": 0.0, "y": 0.1 * i, "z": 9.81},
+            }
+            # log time deliberately late: the header stamp must win
+            w.write_message("/imu", schema, msg, log_time=t + 5_000_000, publish_time=t)
+        w.finish()
+    cfg = load_config(
+        write_config(
+            tmp_path / "c.toml",
+            channel_toml(
+                "cb_lat", "/imu:linear_acceleration.y", "car_body", "m/s^2", direction="lateral"
+            ),
+        )
+    )
+    src = open_run(path, cfg)
+    blocks = list(src.blocks())
+    t = np.concatenate([b.t_ns for b in blocks])
+    v = np.concatenate([b.values for b in blocks])
+    assert t[0] == 1_700_000_000 * 10**9
+    np.testing.assert_allclose(v, 0.1 * np.arange(n))
+    w = read_run(open_run(path, cfg), cfg)
+    assert w.run.quality[0].rate_hz == pytest.approx(rate, rel=1e-6)
+
+
+def test_truncated_file_is_salvaged_with_recorded_issue(tmp_path, cfg, rng):
+    path = tmp_path / "run.mcap"
+    bf, _ = _write(path, rng, chunk_size=8192)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    w = read_run(open_run(cut, cfg), cfg)
+    assert any("truncated" in i for i in w.run.issues)
+    q = {r.channel: r for r in w.run.quality}
+    assert 0 < q["bf1_lat"].n_samples < bf.size
+    assert "file truncated" in q["bf1_lat"].issues
+
+
+def test_flipped_bytes_inside_a_chunk_fail_crc(tmp_path, cfg, rng):
+    path = tmp_path / "run.mcap"
+    _write(path, rng, compression=CompressionType.NONE)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 3] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(IngestError, match=r"run\.mcap: corrupt MCAP: crc"):
+        read_run(open_run(path, cfg), cfg)
+
+
+def test_missing_topic_names_channel_and_topic(tmp_path, rng):
+    path = tmp_path / "run.mcap"
+    _write(path, rng)
+    cfg = load_config(
+        write_config(
+            tmp_path / "c.toml",
+            CHANNELS
+            + channel_toml("cb_lat", "/carbody/accel:y", "car_body", "g", direction="lateral"),
+        )
+    )
+    with pytest.raises(IngestError, match=r"channel 'cb_lat': topic '/carbody/accel' not in file"):
+        read_run(open_run(path, cfg), cfg)
+
+
+def test_missing_field_names_channel(tmp_path, rng):
+    path = tmp_path / "run.mcap"
+    _write(path, rng)
+    cfg = load_config(
+        write_config(
+            tmp_path / "c.toml",
+            channel_toml(
+                "bf1_lat", "/bogie1/frame/accel:q", "bogie_frame", "g", direction="lateral", bogie=1
+            ),
+        )
+    )
+    with pytest.raises(IngestError, match=r"channel 'bf1_lat': field 'q' not in messages"):
+        read_run(open_run(path, cfg), cfg)
+
+
+def test_unknown_message_encoding(tmp_path, cfg):
+    from mcap.writer import Writer
+
+    path = tmp_path / "run.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("x", "flatbuffer", b"\0")
+        for topic in ("/bogie1/frame/accel", "/bogie1/axlebox/accel", "/vehicle/speed"):
+            cid = w.register_channel(topic, "flatbuffer", sid)
+            w.add_message(cid, log_time=1, data=b"\x01\x02", publish_time=1)
+        w.finish()
+    with pytest.raises(IngestError, match=r"unsupported message encoding 'flatbuffer'"):
+        read_run(open_run(path, cfg), cfg)
+
+
+def test_not_an_mcap_file(tmp_path, cfg):
+    path = tmp_path / "run.mcap"
+    path.write_bytes(b"hello world, this is not mcap" * 10)
+    with pytest.raises(IngestError, match=r"run\.mcap: not an MCAP file"):
+        read_run(open_run(path, cfg), cfg)
+
+
+def test_missing_batches_are_gaps(tmp_path, cfg, rng):
+    bf, ab, ts = _signals(rng)
+    keep = np.ones(bf.size, bool)
+    keep[2000:2400] = False  # 0.2 s of the 2 kHz channel lost: two 0.1 s batches
+    path = tmp_path / "run.mcap"
+    # write the two halves as separate series on one topic: the batches in between are missing
+    arrays = [
+        ArraySeries("/bogie1/frame/accel", {"y": bf[:2000]}, 2000.0, T0_NS),
+        ArraySeries("/bogie1/frame/accel", {"y": bf[2400:]}, 2000.0, T0_NS + 1_200_000_000),
+        ArraySeries("/bogie1/axlebox/accel", {"y": ab}, 5000.0, T0_NS),
+    ]
+    write_mcap_run(
+        path, arrays, [ScalarSeries("/vehicle/speed", "speed_kmh", ts, np.full(ts.size, 250.0))]
+    )
+    w = read_run(open_run(path, cfg), cfg)
+    q = {r.channel: r for r in w.run.quality}["bf1_lat"]
+    assert q.gap_count == 1
+    assert q.gap_total_s == pytest.approx(0.2, abs=1 / 2000)
+    assert q.n_samples == keep.sum()
+    x = w.run["bf1_lat"]
+    gap = (x.times_s > 1.0 + 0.01) & (x.times_s < 1.2 - 0.01)
+    assert np.isnan(x.samples[gap]).all()
+    far = (x.times_s > 0.3) & (x.times_s < 0.9)
+    assert np.isfinite(x.samples[far]).all()
+
+
+def test_clipping_flagged_against_range(tmp_path, cfg):
+    t2 = np.arange(8000) / 2000
+    bf = np.clip(3.0 * np.sin(2 * np.pi * 2 * t2), -2.0, 2.0)  # g, full scale 2 g
+    ab = np.zeros(20000)
+    ts = T0_NS + np.arange(40) * 100_000_000
+    path = tmp_path / "run.mcap"
+    write_mcap_run(
+        path,
+        [
+            ArraySeries("/bogie1/frame/accel", {"y": bf}, 2000.0, T0_NS),
+            ArraySeries("/bogie1/axlebox/accel", {"y": ab}, 5000.0, T0_NS),
+        ],
+        [ScalarSeries("/vehicle/speed", "speed_kmh", ts, np.full(40, 250.0))],
+    )
+    w = read_run(open_run(path, cfg), cfg)
+    q = {r.channel: r for r in w.run.quality}["bf1_lat"]
+    expected = np.mean(np.abs(bf) >= 2.0)
+    assert q.clipped_fraction == pytest.approx(expected, abs=1e-9)
+    assert 0.3 < expected < 0.7
+    assert any("clipped" in i for i in q.issues)

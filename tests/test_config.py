@@ -1,0 +1,124 @@
+"""Config: parsed once, every error names the key and the value."""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+
+import pytest
+from railvib_testkit import VEHICLE, channel_toml
+
+from pipeline.config import G0, TO_SI, ConfigError, load_config, parse_config
+
+BASE = tomllib.loads(
+    VEHICLE
+    + channel_toml(
+        "cb_lat",
+        "/cb:y",
+        "car_body",
+        "g",
+        direction="lateral",
+        at_equipment="converter",
+        position_m=12.0,
+    )
+)
+
+
+def _err(mutate) -> str:
+    d = copy.deepcopy(BASE)
+    mutate(d)
+    with pytest.raises(ConfigError) as exc:
+        parse_config(d, "c.toml")
+    msg = str(exc.value)
+    assert msg.startswith("c.toml: ") and "\n" not in msg
+    return msg
+
+
+def test_valid_config_defaults_and_derived_values():
+    c = parse_config(copy.deepcopy(BASE))
+    e = c.equipment[0]
+    # the seed's field-test converter: 14 mounts x 412 N/mm under 3155 kg -> 6.8 Hz
+    assert e.nominal_frequency_hz == pytest.approx(math.sqrt(14 * 412e3 / 3155) / (2 * math.pi))
+    assert round(e.nominal_frequency_hz, 1) == 6.8
+    assert e.excitation_hz == 50.0
+    assert e.pitch_inertia == pytest.approx(3155 * 9 / 12)
+    assert c.vehicle.pitch_inertia_kg_m2 == pytest.approx(30000 * 25.5**2 / 12)
+    assert c.vehicle.stability_bogie_mass_t == pytest.approx(2.6)
+    assert (
+        c.analysis.hunting.peak_threshold_ms2 == 8.0 and c.analysis.hunting.consecutive_peaks == 6
+    )
+    assert TO_SI["g"] == G0 == 9.80665 and TO_SI["km/h"] == pytest.approx(1 / 3.6)
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (lambda d: d["vehicle"].update(carbody_mas_kg=1.0), "unknown key 'vehicle.carbody_mas_kg'"),
+        (lambda d: d["vehicle"].update(carbody_mass_kg="heavy"), "vehicle.carbody_mass_kg='heavy'"),
+        (
+            lambda d: d["vehicle"].pop("wheelset_mass_kg"),
+            "missing required key 'vehicle.wheelset_mass_kg'",
+        ),
+        (
+            lambda d: d["equipment"][0].update(mass_kg=-3155.0),
+            "equipment[0].mass_kg=-3155.0: Input should be greater than 0",
+        ),
+        (
+            lambda d: d["equipment"][0].update(position_m=25.0),
+            "equipment[0].position_m=25.0: expected a position",
+        ),
+        (
+            lambda d: d["channels"][0].update(at_equipment="convertor"),
+            "channels[0].at_equipment='convertor'",
+        ),
+        (
+            lambda d: d["channels"].append(dict(d["channels"][0])),
+            "channels[1].name='cb_lat': expected a unique",
+        ),
+        (lambda d: d["channels"][0].update(role="carbody"), "channels[0].role='carbody'"),
+        (
+            lambda d: d["channels"][0].update(unit="km/h"),
+            "unit='km/h' is not a unit of role 'car_body'",
+        ),
+        (lambda d: d["channels"][0].pop("direction"), "direction is required"),
+        (lambda d: d["channels"][0].update(position_m=30.0), "channels[0].position_m=30.0"),
+        (
+            lambda d: d["vehicle"].update(bogie_centre_distance_m=30.0),
+            "must be less than carbody_length_m",
+        ),
+        (
+            lambda d: d["vehicle"]["modes"][0].update(damping_ratio=1.5),
+            "vehicle.modes[0].damping_ratio=1.5",
+        ),
+        (
+            lambda d: d["equipment"][0].update(design_mode="bending"),
+            "equipment[0].design_mode='bending'",
+        ),
+        (
+            lambda d: d.update(analysis={"band_hz": [15.0, 0.5]}),
+            "band_hz=[15.0, 0.5] must be [low, high]",
+        ),
+        (
+            lambda d: d.update(analysis={"hunting": {"criterion": "uic"}}),
+            "analysis.hunting.criterion='uic'",
+        ),
+    ],
+    ids=lambda x: x if isinstance(x, str) else "",
+)
+def test_errors_name_key_and_value(mutate, expected):
+    assert expected in _err(mutate)
+
+
+def test_typo_suggests_the_key():
+    msg = _err(lambda d: d["vehicle"].update(wheelbase=d["vehicle"].pop("wheelbase_m")))
+    assert "unknown key 'vehicle.wheelbase' (did you mean 'wheelbase_m'?)" in msg
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_config(tmp_path / "none.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle\ncarbody_mass_kg = 1")
+    with pytest.raises(ConfigError, match=r"bad\.toml: not valid TOML"):
+        load_config(bad)
