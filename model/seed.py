@@ -1,0 +1,120 @@
+"""The seed paper's numerical examples as data (Figures 6 and 7, the DVA and field examples).
+
+The seed gives only some of the parameters of its examples; the rest are the
+contract's example vehicle (25.5 m car body, 19 m bogie centres, 2.7 m wheelbase),
+stated in each function. Plotting lives in the command layer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .dva import optimum_suspension
+from .frf import frf
+from .lateral import lateral_model
+from .params import EquipmentParams, ModeParams, VehicleParams
+from .vertical import vertical_model
+
+#: Bogie-frame lateral acceleration amplitude of Figure 6's hunting, m/s^2 (the seed does
+#: not give it; 1 m/s^2 puts the 11 Hz case near the seed's 0.23 m/s^2).
+FIG6_HUNTING_ACCEL_MS2 = 1.0
+
+
+def seed_vehicle(
+    carbody_mass_kg: float = 28800.0, modes: tuple[ModeParams, ...] = ()
+) -> VehicleParams:
+    """The example vehicle with the seed's 28.8 t car body (other values: the contract's example)."""
+    return VehicleParams(
+        carbody_mass_kg=carbody_mass_kg,
+        carbody_length_m=25.5,
+        bogie_centre_distance_m=19.0,
+        wheelbase_m=2.7,
+        bogie_mass_kg=2600.0,
+        bogie_pitch_inertia_kg_m2=1800.0,
+        wheelset_mass_kg=1900.0,
+        primary_vertical_stiffness_n_per_m=2.4e6,
+        primary_vertical_damping_ns_per_m=3.0e4,
+        secondary_vertical_stiffness_n_per_m=0.7e6,
+        secondary_vertical_damping_ns_per_m=4.0e4,
+        secondary_lateral_stiffness_n_per_m=0.36e6,
+        secondary_lateral_damping_ns_per_m=4.0e4,
+        modes=modes,
+    )
+
+
+def field_converter_frequency_hz(
+    mounts: int = 14, stiffness_n_per_mm: float = 412.0, mass_kg: float = 3155.0
+) -> float:
+    """The field-test converter's suspension frequency ``sqrt(n k / m) / (2 pi)`` (6.8 Hz)."""
+    return math.sqrt(mounts * stiffness_n_per_mm * 1e3 / mass_kg) / (2 * math.pi)
+
+
+def damped_dva_example() -> tuple[float, float, float]:
+    """``(frequency_hz, damping_ratio, mu_eff)``: 12 Hz mode, 4 t at the centre of 28.8 t (~9.95 Hz)."""
+    return optimum_suspension(12.0, 4000.0, 28800.0, 25.5 / 2, 25.5, order=1)
+
+
+def figure6_vehicle(secondary_damping_ratio: float = 0.2) -> VehicleParams:
+    """Figure 6's vehicle: 28.8 t, lateral diamond mode 8.5 Hz (2 %), 20 % secondary damping.
+
+    The secondary lateral damping per bogie gives ``secondary_damping_ratio`` on
+    the car body's lateral bounce with the 2.6 t equipment: ``c = zeta sqrt(2 k M)``.
+    """
+    v = seed_vehicle(modes=(ModeParams("diamond", "lateral", 1, 8.5, 0.02),))
+    total = v.carbody_mass_kg + 2600.0
+    c = secondary_damping_ratio * math.sqrt(2 * v.secondary_lateral_stiffness_n_per_m * total)
+    return replace(v, secondary_lateral_damping_ns_per_m=c)
+
+
+def figure6_equipment(frequency_hz: float) -> EquipmentParams:
+    """Figure 6's equipment: 2.6 t at the car-body centre, 1 % damping, tuned to ``frequency_hz``."""
+    eq = EquipmentParams("equipment", 2600.0, 25.5 / 2, 2.0, 1.0, 1.0, damping_ratio=0.01)
+    return eq.with_frequency(frequency_hz)
+
+
+def figure6_response(
+    freqs_hz: np.ndarray, tuning_hz: float, hunting_accel_ms2: float = FIG6_HUNTING_ACCEL_MS2
+) -> np.ndarray:
+    """Car-body centre lateral acceleration amplitude (m/s^2) under in-phase bogie hunting.
+
+    Both bogie frames move laterally in phase with acceleration amplitude
+    ``hunting_accel_ms2`` at each frequency of ``freqs_hz``; the result is the
+    steady-state amplitude at the car-body centre for the equipment tuned to
+    ``tuning_hz``. At 7 Hz this is Figure 6's comparison.
+    """
+    f = np.asarray(freqs_hz, dtype=float)
+    model = lateral_model(figure6_vehicle(), [figure6_equipment(tuning_hz)])
+    h = frf(
+        model, f, {"bogie1.y": 1.0, "bogie2.y": 1.0}, ["carbody_centre"], quantity="acceleration"
+    )[:, 0]
+    return np.abs(h) * hunting_accel_ms2 / np.abs(2 * np.pi * f) ** 2
+
+
+def figure7_vehicle() -> VehicleParams:
+    """Figure 7's vehicle: 28.8 t with a 10 Hz first vertical bending mode, 2 % damping.
+
+    With the 4 t equipment rigidly at the centre the mode drops to
+    ``10 / sqrt(1 + mu Y^2) ~ 9.1 Hz``, the seed's "around 9 Hz".
+    """
+    return seed_vehicle(modes=(ModeParams("bending", "vertical", 1, 10.0, 0.02),))
+
+
+def figure7_equipment(frequency_hz: float | None, damping_ratio: float = 0.1) -> EquipmentParams:
+    """Figure 7's 4 t equipment at the centre: rigid (``None``) or elastic at ``frequency_hz``."""
+    eq = EquipmentParams("equipment", 4000.0, 25.5 / 2, 2.0, 1.0, 1.0, damping_ratio=damping_ratio)
+    if frequency_hz is None:
+        return replace(eq, rigid=True)
+    return eq.with_frequency(frequency_hz)
+
+
+def figure7_response(
+    freqs_hz: np.ndarray, frequency_hz: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(|car body centre|, |equipment|)`` displacement magnification, in-phase wheelsets (m/m)."""
+    model = vertical_model(figure7_vehicle(), [figure7_equipment(frequency_hz)])
+    exc = {f"track{j}.z": 1.0 for j in range(1, 5)}
+    h = frf(model, freqs_hz, exc, ["carbody_centre", "equipment_equipment"])
+    return np.abs(h[:, 0]), np.abs(h[:, 1])
