@@ -226,6 +226,8 @@ class HuntingConfig(_Strict):
     merge_gap_s: NonNegative = 2.0
     en14363_window_m: Positive = 100.0
     en14363_window_s: Positive = 2.0
+    en14363_f0_hz: Positive | None = None  # instability frequency; default: the PSD peak in band_hz
+    en14363_limit_ms2: Positive | None = None  # default (12 - m_bogie/5)/2, m in t
 
     @model_validator(mode="after")
     def _band(self) -> HuntingConfig:
@@ -239,6 +241,12 @@ class AnalysisConfig(_Strict):
     rate_hz: Positive = 500.0  # divides 1/2/2.5/5/10 kHz; see pipeline.conditioning
     bin_width_hz: Positive = 0.1
     wide_bin_width_hz: Positive = 0.25  # raw-rate (wide-band) Welch PSD bin width
+    peak_count: Annotated[int, Field(ge=1, le=50)] = 5  # peaks per channel in peaks.parquet
+    peak_prominence_db: Positive = 6.0  # minimum PSD peak prominence
+    label_tolerance_hz: Positive = 0.3  # a peak within this of a known frequency gets its label
+    min_event_segments: Annotated[int, Field(ge=1)] = 3  # Welch segments per event spectrum
+    comfort_block_s: Positive = 300.0  # EN 12299 evaluation block
+    sperling_window_s: Positive = 5.0  # GB/T 5599-2019; 18 for the classic evaluation
     hunting: HuntingConfig = Field(default_factory=HuntingConfig)
 
     @model_validator(mode="after")
