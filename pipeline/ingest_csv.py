@@ -160,8 +160,9 @@ class CsvRunSource(RunSource):
                     scale = time_scale_ns(tcol, _numeric_time(tcol_arr, f, tcol))
                 t_ns = _to_ns(tcol_arr, scale, f, tcol)
                 for col, ch in cols.items():
-                    vals = batch.column(col).to_numpy(zero_copy_only=False).astype(np.float64)
-                    yield Block(ch, t_ns, vals * factors[ch])
+                    vals = batch.column(col).to_numpy(zero_copy_only=False)
+                    k = factors[ch]
+                    yield Block(ch, t_ns, vals * k if k != 1.0 else vals)
         except pa.ArrowInvalid as exc:
             raise IngestError(f"{f}: {_arrow_msg(exc)}") from None
 

@@ -30,7 +30,7 @@ from .config import ChannelConfig, Config
 from .errors import IngestError
 from .ingest import Block, RunSource
 
-SCALAR_FLUSH = 4096  # scalar samples buffered per channel before a block is emitted
+BLOCK_SAMPLES = 32768  # samples gathered per channel before a block is emitted
 
 
 class JsonDecoderFactory:
@@ -187,7 +187,7 @@ class McapRunSource(RunSource):
     def blocks(self) -> Iterator[Block]:
         decoders: dict[int, Callable[[bytes], object]] = {}
         factories = _decoder_factories()
-        scal: dict[str, tuple[list[int], list[float]]] = {}
+        pending: dict[str, _Pending] = {}
         seen: set[str] = set()
         try:
             fh = open(self.path, "rb")
@@ -207,13 +207,16 @@ class McapRunSource(RunSource):
                     ) from None
                 for src in self._by_topic[channel.topic]:
                     seen.add(src.cfg.name)
-                    blk = self._extract(src, msg, message.log_time, scal)
+                    blk = self._extract(src, msg, message.log_time, pending)
                     if blk is not None:
                         yield blk
-        for name, (ts, vs) in scal.items():
-            if ts:
-                yield self._scalar_block(name, ts, vs)
+        for name, p in pending.items():
+            if p.n:
+                yield p.block(name, self._source(name))
         self._check_seen(seen)
+
+    def _source(self, name: str) -> _Source:
+        return next(s for s in self._sources if s.cfg.name == name)
 
     def _check_seen(self, seen: set[str]) -> None:
         for s in self._sources:
@@ -234,33 +237,97 @@ class McapRunSource(RunSource):
             "railvib reads json, protobuf and cdr"
         )
 
-    def _extract(self, src: _Source, msg: object, log_time: int, scal: dict) -> Block | None:
+    def _extract(
+        self, src: _Source, msg: object, log_time: int, pending: dict[str, _Pending]
+    ) -> Block | None:
+        """Add one message's samples of ``src``; a block when enough have gathered."""
         value, parent = _resolve(msg, src.path)
         if value is _MISSING:
             raise IngestError(
                 f"{self.path}: channel {src.cfg.name!r}: field {'.'.join(src.path)!r} "
                 f"not in messages of topic {src.topic!r}"
             )
-        k = src.cfg.to_si
+        name = src.cfg.name
+        p = pending.get(name)
         if _is_array(value):
             t0, rate = _batch_timing(msg, parent, src)
-            vals = _as_float(value, src) * k
-            t = t0 + np.rint(np.arange(vals.size) * (1e9 / rate)).astype(np.int64)
-            return Block(src.cfg.name, t, vals, rate)
-        ts, vs = scal.setdefault(src.cfg.name, ([], []))
-        stamp = _stamp_ns(msg)
-        ts.append(stamp if stamp is not None else int(log_time))
-        vs.append(_as_scalar(value, src) * k)
-        if len(ts) >= SCALAR_FLUSH:
-            blk = self._scalar_block(src.cfg.name, ts, vs)
-            ts.clear()
-            vs.clear()
-            return blk
-        return None
+            out = None
+            if p is not None and p.n and not p.follows(t0, rate):
+                out = p.block(name, src)  # a gap or a new rate: close the contiguous run
+                p = None
+            if p is None or p.n == 0:
+                p = pending[name] = _Pending(t0, rate)
+            p.add_batch(value)
+        else:
+            out = None
+            if p is None:
+                p = pending[name] = _Pending()
+            stamp = _stamp_ns(msg)
+            p.add_scalar(stamp if stamp is not None else int(log_time), _as_scalar(value, src))
+        if out is None and p.n >= BLOCK_SAMPLES:
+            out = p.block(name, src)
+        return out
 
-    @staticmethod
-    def _scalar_block(name: str, ts: list[int], vs: list[float]) -> Block:
-        return Block(name, np.asarray(ts, dtype=np.int64), np.asarray(vs, dtype=np.float64))
+
+class _Pending:
+    """Samples of one channel gathered from successive messages into one block.
+
+    Contiguous array batches (each starting where the previous one ended) are
+    joined into one block, so the per-block work downstream is paid once per
+    :data:`BLOCK_SAMPLES` samples rather than once per message.
+    """
+
+    __slots__ = ("t0", "rate", "vals", "arrays", "n", "times")
+
+    def __init__(self, t0: int | None = None, rate: float | None = None) -> None:
+        self.t0 = t0
+        self.rate = rate
+        self.vals: list[float] = []  # JSON arrays arrive as lists: extending is cheapest
+        self.arrays: list[np.ndarray] = []  # protobuf/CDR sequences: one asarray each
+        self.n = 0
+        self.times: list[int] = []
+
+    def follows(self, t0: int, rate: float) -> bool:
+        expected = self.t0 + self.n * 1e9 / self.rate
+        return rate == self.rate and abs(t0 - expected) <= 0.25e9 / rate
+
+    def add_batch(self, values: object) -> None:
+        if isinstance(values, list) and not self.arrays:
+            self.vals.extend(values)
+            self.n += len(values)
+        else:
+            if self.vals:  # keep arrival order if a channel ever mixes the two kinds
+                self.arrays.append(np.asarray(self.vals, dtype=np.float64))
+                self.vals = []
+            arr = np.asarray(values, dtype=np.float64)
+            self.arrays.append(arr)
+            self.n += arr.size
+
+    def add_scalar(self, t_ns: int, value: float) -> None:
+        self.times.append(t_ns)
+        self.vals.append(value)
+        self.n += 1
+
+    def block(self, name: str, src: _Source) -> Block:
+        """The gathered samples as a block in SI units; empties the buffer."""
+        if self.arrays:
+            if self.vals:
+                self.arrays.append(_as_float(self.vals, src))
+            vals = np.concatenate(self.arrays) if len(self.arrays) > 1 else self.arrays[0]
+            if vals.ndim != 1:
+                vals = _as_float(vals, src)  # raises with the channel's name
+        else:
+            vals = _as_float(self.vals, src)
+        if src.cfg.to_si != 1.0:
+            vals = vals * src.cfg.to_si
+        if self.rate is not None:
+            t = self.t0 + np.rint(np.arange(vals.size) * (1e9 / self.rate)).astype(np.int64)
+            blk = Block(name, t, vals, self.rate)
+            self.t0 = self.t0 + int(round(vals.size * 1e9 / self.rate))
+        else:
+            blk = Block(name, np.asarray(self.times, dtype=np.int64), vals)
+        self.vals, self.arrays, self.times, self.n = [], [], [], 0
+        return blk
 
 
 def _as_float(value: object, src: _Source) -> np.ndarray:

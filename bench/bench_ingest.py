@@ -1,0 +1,191 @@
+"""Ingest throughput against its floor, measured in the same run.
+
+A 6-minute, 7-channel run (bogie frames and car body at 2 kHz, an axle box at
+5 kHz, speed at 10 Hz) is written as JSON-batch MCAP, protobuf-batch MCAP and
+a CSV directory. For each we time
+
+- the floor: the mcap reader plus decode into numpy alone (for CSV,
+  ``pyarrow.csv.read_csv`` of every file alone);
+- railvib's ingest: every block of every channel in SI units
+  (``open_run(...).blocks()``), the figure the target (<= 1.2x) is for;
+- railvib's whole wide lane (``read_run``: grid, quality, raw-rate Welch,
+  envelopes and decimation to the analysis lane), for information.
+
+Run: ``python bench/bench_ingest.py [--minutes 6] [--repeat 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.config import parse_config
+from pipeline.ingest import open_run
+from pipeline.wide import read_run
+from pipeline.writers import ArraySeries, CsvFile, ScalarSeries, write_csv_run, write_mcap_run
+
+CHANNELS = [
+    # name, topic, field, rate, role, extra
+    (
+        "bf1_lat",
+        "/bogie1/frame/accel",
+        "y",
+        2000.0,
+        "bogie_frame",
+        {"direction": "lateral", "bogie": 1},
+    ),
+    (
+        "bf2_lat",
+        "/bogie2/frame/accel",
+        "y",
+        2000.0,
+        "bogie_frame",
+        {"direction": "lateral", "bogie": 2},
+    ),
+    (
+        "ab1_lat",
+        "/bogie1/axlebox/accel",
+        "y",
+        5000.0,
+        "axle_box",
+        {"direction": "lateral", "bogie": 1},
+    ),
+    ("cb_lat", "/carbody/floor/accel", "y", 2000.0, "car_body", {"direction": "lateral"}),
+    ("cb_vert", "/carbody/floor/accel", "z", 2000.0, "car_body", {"direction": "vertical"}),
+    ("eq_lat", "/converter/accel", "y", 2000.0, "car_body", {"direction": "lateral"}),
+]
+
+
+def _config(kind: str) -> dict:
+    chans = []
+    for name, topic, fld, _, role, extra in CHANNELS:
+        src = f"{topic}:{fld}" if kind == "mcap" else name
+        chans.append({"name": name, "source": src, "role": role, "unit": "m/s^2", **extra})
+    src = "/vehicle/speed:speed_kmh" if kind == "mcap" else "speed"
+    chans.append({"name": "speed", "source": src, "role": "speed", "unit": "km/h"})
+    return {"channels": chans}
+
+
+def _signals(seconds: float, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    out = {}
+    for name, _, _, rate, _, _ in CHANNELS:
+        t = np.arange(int(seconds * rate)) / rate
+        out[name] = np.round(np.sin(2 * np.pi * 7.6 * t) + 0.1 * rng.standard_normal(t.size), 4)
+    return out
+
+
+def write_runs(root: Path, seconds: float) -> dict[str, Path]:
+    rng = np.random.default_rng(7)
+    sig = _signals(seconds, rng)
+    by_topic: dict[str, ArraySeries] = {}
+    for name, topic, fld, rate, _, _ in CHANNELS:
+        if topic in by_topic:
+            by_topic[topic].fields[fld] = sig[name]
+        else:
+            by_topic[topic] = ArraySeries(topic, {fld: sig[name]}, rate, 0)
+    ts = np.arange(int(seconds * 10)) * 100_000_000
+    speed = [ScalarSeries("/vehicle/speed", "speed_kmh", ts, np.full(ts.size, 250.0))]
+    paths = {
+        "json-mcap": write_mcap_run(root / "run_json.mcap", list(by_topic.values()), speed, "json"),
+        "protobuf-mcap": write_mcap_run(
+            root / "run_pb.mcap", list(by_topic.values()), speed, "protobuf"
+        ),
+    }
+    files = {}
+    for name, _, _, rate, _, _ in CHANNELS:
+        f = files.setdefault(rate, CsvFile(f"r{int(rate)}", np.arange(sig[name].size) / rate, {}))
+        f.columns[name] = sig[name]
+    files["speed"] = CsvFile("speed", ts / 1e9, {"speed": np.full(ts.size, 250.0)})
+    paths["csv"] = write_csv_run(root / "run_csv", list(files.values()))
+    return paths
+
+
+def floor_mcap(path: Path) -> int:
+    """The mcap reader and decode into numpy alone; returns the samples decoded."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from pipeline.ingest_mcap import JsonDecoderFactory
+
+    n = 0
+    with open(path, "rb") as fh:
+        reader = make_reader(
+            fh, validate_crcs=True, decoder_factories=[JsonDecoderFactory(), DecoderFactory()]
+        )
+        topics = sorted({c[1] for c in CHANNELS} | {"/vehicle/speed"})
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=topics):
+            if channel.topic == "/vehicle/speed":
+                n += 1
+                continue
+            for fld in ("y", "z"):
+                v = msg.get(fld) if isinstance(msg, dict) else getattr(msg, fld, None)
+                if v:
+                    n += np.asarray(v, dtype=np.float64).size
+    return n
+
+
+def floor_csv(path: Path) -> int:
+    import pyarrow.csv as pacsv
+
+    return sum(pacsv.read_csv(f).num_rows for f in sorted(path.glob("*.csv")))
+
+
+def ingest_only(path: Path, cfg) -> int:
+    return sum(b.values.size for b in open_run(path, cfg).blocks())
+
+
+def wide_lane(path: Path, cfg) -> int:
+    return sum(c.n_samples for c in read_run(open_run(path, cfg), cfg).run)
+
+
+def _best(func, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=6.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = write_runs(Path(tmp), args.minutes * 60)
+        n_samples = sum(int(args.minutes * 60 * c[3]) for c in CHANNELS)
+        for kind, path in paths.items():
+            cfg = parse_config(_config("csv" if kind == "csv" else "mcap"))
+            floor = floor_csv if kind == "csv" else floor_mcap
+            t_floor = _best(lambda: floor(path), args.repeat)  # noqa: B023
+            t_ing = _best(lambda: ingest_only(path, cfg), args.repeat)  # noqa: B023
+            t_wide = _best(lambda: wide_lane(path, cfg), args.repeat)  # noqa: B023
+            results[kind] = {
+                "floor_s": t_floor,
+                "ingest_s": t_ing,
+                "wide_lane_s": t_wide,
+                "ingest_ratio": t_ing / t_floor,
+                "wide_lane_ratio": t_wide / t_floor,
+                "ingest_msamples_per_s": n_samples / t_ing / 1e6,
+            }
+            print(
+                f"{kind:14s} floor {t_floor:6.2f} s | ingest {t_ing:6.2f} s = {t_ing / t_floor:4.2f}x "
+                f"(target <= 1.2x, {n_samples / t_ing / 1e6:5.2f} M samples/s) | "
+                f"wide lane {t_wide:6.2f} s = {t_wide / t_floor:4.2f}x"
+            )
+    out = Path(__file__).parent / "out" / "ingest.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
