@@ -23,11 +23,12 @@ import shutil
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from . import tables
 from .config import Config, load_config
+from .context import RunContext
 from .errors import InputError
 from .ingest import open_run, run_name
 from .progress import Progress
@@ -117,7 +118,7 @@ def process_run(
         digest = input_hash(path, cfg_text)
         if not opts.force and _is_current(out / name, digest):
             return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
-        stages = _run_stages(path, cfg, out, name, digest, opts)
+        stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
     except InputError as exc:
         return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
     except Exception as exc:  # an internal error: reported, and the campaign goes on
@@ -127,56 +128,52 @@ def process_run(
     return RunOutcome(run_path, name, "done", seconds=time.perf_counter() - t_start, stages=stages)
 
 
-def _run_stages(path: Path, cfg: Config, out: Path, name: str, digest: str, opts: RunOptions):
+def _run_stages(
+    path: Path, cfg: Config, cfg_path: str, out: Path, name: str, digest: str, opts: RunOptions
+) -> tuple[str, ...]:
     """Ingest, analyse and write one run into a staging folder, then swap it into place."""
-    progress = Progress(f"{name}", quiet=opts.quiet)
-    stages: list[str] = []
+    progress = Progress(name, quiet=opts.quiet)
     source = open_run(path, cfg)
     progress.stage("ingest")
-    wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks"))
-    run = _renamed(wide.run, name)
-    stages.append("ingest")
+    wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
+    wide = replace(wide, run=replace(wide.run, name=name))
     staging = out / f".{name}.partial-{os.getpid()}"
     if staging.exists():
         shutil.rmtree(staging)
     staging.mkdir(parents=True)
     try:
-        results = {"quality": _quality_table(run)}
-        for stage, func in _analysis_stages():
+        ctx = RunContext(name=name, cfg=cfg, config_path=cfg_path, wide=wide, out_dir=staging)
+        ctx = ctx.with_stage("ingest", tables={"quality": _quality_table(wide.run)})
+        for stage, func in _later_stages(opts):
             progress.stage(stage)
-            results.update(func(run, cfg, wide, staging, opts))
-            stages.append(stage)
+            ctx = func(ctx)
         for tname in tables.TABLE_NAMES:
-            tables.write_table(
-                results.get(tname, tables.empty_table(tname)), staging / f"{tname}.parquet"
-            )
-        manifest = {
-            "run": name,
-            "source": str(path),
-            "input_hash": digest,
-            "status": "done",
-            "stages": stages,
-            "railvib_version": _version(),
-            "python": sys.version.split()[0],
-            "issues": list(run.issues),
-        }
-        tables.write_json_atomic(manifest, staging / MANIFEST)
+            table = ctx.tables.get(tname, tables.empty_table(tname))
+            tables.write_table(table, staging / f"{tname}.parquet")
+        tables.write_json_atomic(_manifest(ctx, path, digest), staging / MANIFEST)
         _swap_into_place(staging, out / name)
     finally:
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
     progress.done()
-    return tuple(stages)
+    return ctx.stages
 
 
-def _renamed(run, name: str):
-    from dataclasses import replace
+def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
+    return {
+        "run": ctx.name,
+        "source": str(path),
+        "input_hash": digest,
+        "status": "done",
+        "stages": list(ctx.stages),
+        "railvib_version": _version(),
+        "python": sys.version.split()[0],
+        "issues": list(ctx.run.issues),
+    }
 
-    return replace(run, name=name)
 
-
-def _analysis_stages() -> list[tuple[str, Callable]]:
-    """The stages after ingest, in order; each returns tables (and writes files) for the run."""
+def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
+    """The stages after ingest, in order; each returns a new context."""
     return []
 
 
