@@ -619,17 +619,33 @@ def check_band(
     return lo, hi
 
 
-def bandpass_sos(band_hz: Sequence[float], rate_hz: float, order: int = 4) -> np.ndarray:
-    """Butterworth band-pass SOS of ``order`` (per edge) for ``band_hz`` at ``rate_hz``."""
+def bandpass_sos(
+    band_hz: Sequence[float], rate_hz: float, order: int = 4, zero_phase: bool = True
+) -> np.ndarray:
+    """Butterworth band-pass SOS of ``order`` (per edge) for ``band_hz`` at ``rate_hz``.
+
+    With ``zero_phase`` (for :func:`sosfiltfilt`, which squares the magnitude)
+    the band is widened about its geometric centre so that the forward-backward
+    response is -3 dB at the nominal edges, like the single-pass Butterworth a
+    recording instrument would apply, instead of -6 dB.
+    """
     lo, hi = check_band(band_hz, rate_hz)
+    if zero_phase:
+        k = (math.sqrt(2.0) - 1.0) ** (-1.0 / (2 * order))  # prototype cut-off scale
+        fc2, bw = lo * hi, k * (hi - lo)
+        hi = (bw + math.sqrt(bw * bw + 4 * fc2)) / 2
+        lo = fc2 / hi
+        if hi >= rate_hz / 2:
+            hi = min(hi, 0.499 * rate_hz)
     return signal.butter(order, [lo, hi], btype="bandpass", fs=rate_hz, output="sos")
 
 
 def bandpass(x: np.ndarray, rate_hz: float, band_hz: Sequence[float], order: int = 4) -> np.ndarray:
     """Zero-phase Butterworth band-pass of ``x``, each finite stretch on its own.
 
-    Forward-backward ``sosfiltfilt`` (so the magnitude is the Butterworth
-    magnitude squared: -6 dB at the edges, zero phase). A finite stretch too
+    Forward-backward ``sosfiltfilt``: zero phase, and -3 dB at the band edges
+    (the design widens the band to compensate the squared magnitude, see
+    :func:`bandpass_sos`). A finite stretch too
     short for the filter (``3 * (2 * len(sos) + 1)`` samples) is returned as
     NaN rather than filtered badly; gaps stay NaN. Each stretch is padded by odd
     extension over ``3 / low`` seconds (capped at its length) so the edges'

@@ -177,3 +177,11 @@ def test_band_above_nyquist_is_an_error() -> None:
         check_band((0.5, 120.0), 200.0)
     with pytest.raises(InputError, match="low < high"):
         check_band((5.0, 1.0), 200.0)
+
+
+def test_zero_phase_bandpass_is_minus_3_db_at_its_edges() -> None:
+    from pipeline.conditioning import bandpass_sos
+
+    for band in ((0.5, 10.0), (5.6, 9.6), (0.5, 15.0)):
+        _, h = signal.sosfreqz(bandpass_sos(band, 500.0), worN=list(band), fs=500.0)
+        np.testing.assert_allclose(20 * np.log10(np.abs(h) ** 2), -3.01, atol=0.02)

@@ -1,0 +1,428 @@
+"""Bogie hunting detection on bogie-frame lateral accelerations (UIC 515 and EN 14363).
+
+``uic515`` (on-board peak count)
+    The frame lateral acceleration is band-passed (zero-phase Butterworth,
+    ``[analysis.hunting] band_hz``, default 0.5-10 Hz) and cut into half-cycles
+    at its zero crossings, with a hysteresis of :data:`HYSTERESIS_FRACTION` of
+    the threshold so noise near zero cannot split a half-cycle. Each
+    half-cycle's extreme is a peak. Hunting is ``consecutive_peaks`` (N,
+    default 6) successive *cycles* whose positive and negative peaks all reach
+    ``peak_threshold_ms2`` (8 m/s^2): 2N successive half-cycle peaks. The event
+    spans the first to the last qualifying peak of the run of peaks. A single
+    impact (a turnout, a rail joint) rings for a cycle or two and cannot make
+    N cycles; a sustained oscillation below the threshold has no qualifying peak.
+``en14363`` (rolling rms)
+    The frame acceleration band-passed ``f0 +- 2 Hz`` (``f0`` the instability
+    frequency: ``en14363_f0_hz`` or else the PSD peak of the channel in
+    ``band_hz``) and its centred rolling rms over ``en14363_window_m`` (100 m)
+    of track, a window of ``100 m / v(t)`` from the speed channel (at most
+    :data:`MAX_WINDOW_FACTOR` x ``en14363_window_s``), or of
+    ``en14363_window_s`` seconds when the run has no speed channel. Hunting is
+    where that rms exceeds ``(12 - m_bogie / 5) / 2`` m/s^2 (``m_bogie`` in t,
+    or ``en14363_limit_ms2``). An rms window with more than 10 % gap is NaN.
+
+Merging: two events of the same channel and criterion are merged into one when
+the quiet time between them (the next start minus the previous end) is at most
+``merge_gap_s`` (default 2 s); a gap in the data (NaN) ends a run of peaks.
+
+Per event: the dominant frequency (the maximum of the Hann-windowed DTFT of
+the band-passed event, refined to 1e-4 Hz; within 0.05 Hz on a sine of a few
+cycles in noise, see the tests), the peak and rms of the criterion's
+band-passed signal over the event, ``n_cycles`` (``uic515``: qualifying
+peaks // 2; ``en14363``: duration x frequency, rounded), the mean speed over
+the event in km/h and the position at its start in km (null without those
+channels).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import optimize
+
+from .conditioning import bandpass, check_band, finite_runs
+from .config import HuntingConfig
+from .errors import InputError
+from .types import Channel, Run
+
+HYSTERESIS_FRACTION = 0.1
+MAX_WINDOW_FACTOR = 10.0
+EN14363_HALF_BAND_HZ = 2.0
+MIN_GAP_COVERAGE = 0.9
+
+
+@dataclass(frozen=True)
+class HuntingEvent:
+    """One hunting event of one bogie-frame channel by one criterion.
+
+    Times are s since the start of the run; accelerations m/s^2 of the
+    criterion's band-passed frame acceleration; ``event`` is 1-based in the run
+    (0 until :func:`detect_hunting` numbers the run's events).
+    """
+
+    channel: str
+    bogie: int | None
+    criterion: str
+    t_start_s: float
+    t_end_s: float
+    frequency_hz: float
+    peak_ms2: float
+    rms_ms2: float
+    n_cycles: int
+    limit_ms2: float
+    speed_kmh: float | None = None
+    position_km: float | None = None
+    event: int = 0
+
+    @property
+    def duration_s(self) -> float:
+        return self.t_end_s - self.t_start_s
+
+
+@dataclass(frozen=True)
+class _Span:
+    i0: int  # first sample index (inclusive)
+    i1: int  # last sample index (inclusive)
+    n_peaks: int = 0
+
+
+# --------------------------------------------------------------------------- frequency
+
+
+def dominant_frequency(x: np.ndarray, fs: float, band_hz: tuple[float, float]) -> float:
+    """Frequency of the largest spectral peak of ``x`` in ``band_hz``, Hz.
+
+    The Hann-windowed, mean-removed segment's DTFT is searched on a 16x
+    zero-padded FFT grid and refined by bounded scalar maximisation
+    (``xatol`` 1e-4 Hz). Gaps count as zeros. NaN when ``x`` has fewer than 8
+    finite samples.
+    """
+    arr = np.asarray(x, dtype=np.float64)
+    ok = np.isfinite(arr)
+    if ok.sum() < 8:
+        return math.nan
+    seg = np.where(ok, arr - arr[ok].mean(), 0.0) * np.hanning(arr.size)
+    n = arr.size
+    nfft = 1 << int(math.ceil(math.log2(16 * n)))
+    f = np.fft.rfftfreq(nfft, 1.0 / fs)
+    mag = np.abs(np.fft.rfft(seg, nfft))
+    band = (f >= band_hz[0]) & (f <= band_hz[1])
+    if not band.any():
+        return math.nan
+    k = int(np.flatnonzero(band)[np.argmax(mag[band])])
+    t = np.arange(n) / fs
+
+    def neg_mag(freq: float) -> float:
+        return -abs(np.dot(seg, np.exp(-2j * np.pi * freq * t)))
+
+    df = fs / nfft
+    res = optimize.minimize_scalar(
+        neg_mag, bounds=(max(0.0, f[k] - df), f[k] + df), method="bounded", options={"xatol": 1e-4}
+    )
+    return float(res.x)
+
+
+# --------------------------------------------------------------------------- uic515
+
+
+def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index and signed value of each complete half-cycle's extreme.
+
+    Half-cycles are the stretches between sign changes of ``x`` with a
+    hysteresis of ``+-hysteresis``; the partial first and last half-cycle of
+    each finite stretch are dropped. Returns ``(indices, values)``; a gap
+    (NaN) between two peaks shows as a gap in ``indices`` (no peak bridges it).
+    """
+    idx_all, val_all = [], []
+    for a, b in finite_runs(x):
+        seg = x[a:b]
+        state = np.where(seg > hysteresis, 1, np.where(seg < -hysteresis, -1, 0))
+        nz = np.flatnonzero(state)
+        if nz.size == 0:
+            continue
+        # forward fill the last definite side; before the first, the first side
+        fill = np.maximum.accumulate(np.where(state != 0, np.arange(seg.size), 0))
+        side = state[fill]
+        side[: nz[0]] = state[nz[0]]
+        edges = np.flatnonzero(np.diff(side)) + 1
+        if edges.size < 2:
+            continue
+        starts, stops = edges[:-1], edges[1:]
+        mag = np.abs(seg) * (np.sign(seg) == side)
+        peak_at = np.array(
+            [s + int(np.argmax(mag[s:e])) for s, e in zip(starts, stops, strict=True)]
+        )
+        idx_all.append(a + peak_at)
+        val_all.append(seg[peak_at])
+    if not idx_all:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    return np.concatenate(idx_all), np.concatenate(val_all)
+
+
+def _true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of the True stretches of a boolean array."""
+    if mask.size == 0:
+        return []
+    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def uic515_spans(x_bp: np.ndarray, threshold: float, n_cycles: int) -> list[_Span]:
+    """Runs of at least ``2 * n_cycles`` successive half-cycle peaks with ``|peak| >= threshold``."""
+    idx, val = half_cycle_peaks(x_bp, HYSTERESIS_FRACTION * threshold)
+    if idx.size == 0:
+        return []
+    # successive peaks must belong to one finite stretch: break the runs at gaps
+    gap = np.zeros(idx.size, dtype=bool)
+    if idx.size > 1:
+        between = np.add.reduceat(np.isnan(x_bp).astype(np.int64), idx[:-1])
+        gap[1:] = between[: idx.size - 1] > 0
+    spans = []
+    for s, e in _true_runs(np.abs(val) >= threshold):
+        cut = [s] + [k for k in range(s + 1, e) if gap[k]] + [e]
+        for a, b in zip(cut[:-1], cut[1:], strict=True):
+            if b - a >= 2 * n_cycles:
+                spans.append(_Span(int(idx[a]), int(idx[b - 1]), b - a))
+    return spans
+
+
+# --------------------------------------------------------------------------- en14363
+
+
+def en14363_limit_ms2(bogie_mass_t: float) -> float:
+    """EN 14363 rms limit ``(12 - m / 5) / 2`` m/s^2 for a bogie of ``bogie_mass_t`` tonnes."""
+    if not (math.isfinite(bogie_mass_t) and bogie_mass_t > 0):
+        raise InputError(f"bogie_mass_t={bogie_mass_t!r} must be a positive mass in t")
+    return (12.0 - bogie_mass_t / 5.0) / 2.0
+
+
+def rolling_rms(x: np.ndarray, half_width: np.ndarray) -> np.ndarray:
+    """Centred rolling rms with per-sample half-width in samples; NaN when >10 % is gap."""
+    ok = np.isfinite(x)
+    c2 = np.concatenate(([0.0], np.cumsum(np.where(ok, x * x, 0.0))))
+    cn = np.concatenate(([0], np.cumsum(ok)))
+    i = np.arange(x.size)
+    lo = np.clip(i - half_width, 0, x.size)
+    hi = np.clip(i + half_width + 1, 0, x.size)
+    count = cn[hi] - cn[lo]
+    full = hi - lo
+    out = np.full(x.size, np.nan)
+    good = (count >= MIN_GAP_COVERAGE * full) & (count > 0)
+    out[good] = np.sqrt((c2[hi] - c2[lo])[good] / count[good])
+    return out
+
+
+def window_half_widths(
+    times_s: np.ndarray, speed: Channel | None, hcfg: HuntingConfig, fs: float
+) -> np.ndarray:
+    """Half-width in samples of the en14363 window at each sample (distance or time based)."""
+    fixed = hcfg.en14363_window_s
+    if speed is None:
+        return np.full(times_s.size, int(round(fixed * fs / 2)))
+    v = np.abs(interp_channel(speed, times_s))
+    cap = MAX_WINDOW_FACTOR * fixed
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dur = np.where(v > 0, hcfg.en14363_window_m / v, cap)
+    dur = np.where(np.isfinite(dur), np.minimum(dur, cap), fixed)
+    return np.round(dur * fs / 2).astype(np.int64)
+
+
+def en14363_spans(x_bp: np.ndarray, half_width: np.ndarray, limit: float) -> list[_Span]:
+    """Stretches where the rolling rms of ``x_bp`` exceeds ``limit``."""
+    rms = rolling_rms(x_bp, half_width)
+    over = np.nan_to_num(rms, nan=0.0) > limit
+    return [_Span(a, b - 1) for a, b in _true_runs(over)]
+
+
+# --------------------------------------------------------------------------- events
+
+
+def interp_channel(ch: Channel, times_s: np.ndarray) -> np.ndarray:
+    """Samples of ``ch`` linearly interpolated at ``times_s`` (NaN outside its finite span)."""
+    t, v = ch.times_s, ch.samples
+    ok = np.isfinite(v)
+    if not ok.any():
+        return np.full(np.shape(times_s), np.nan)
+    return np.interp(times_s, t[ok], v[ok], left=np.nan, right=np.nan)
+
+
+def merge_spans(spans: list[_Span], max_gap_samples: int) -> list[_Span]:
+    """Merge spans whose quiet time between them is at most ``max_gap_samples``."""
+    out: list[_Span] = []
+    for sp in sorted(spans, key=lambda s: s.i0):
+        if out and sp.i0 - out[-1].i1 <= max_gap_samples:
+            last = out[-1]
+            out[-1] = _Span(last.i0, max(last.i1, sp.i1), last.n_peaks + sp.n_peaks)
+        else:
+            out.append(sp)
+    return out
+
+
+def _event_from_span(
+    ch: Channel,
+    x_bp: np.ndarray,
+    sp: _Span,
+    criterion: str,
+    limit: float,
+    band: tuple[float, float],
+) -> HuntingEvent:
+    fs = ch.rate_hz
+    seg = x_bp[sp.i0 : sp.i1 + 1]
+    freq = dominant_frequency(_padded(x_bp, sp, fs, band), fs, band)
+    t0, t1 = ch.t0_s + sp.i0 / fs, ch.t0_s + sp.i1 / fs
+    fin = seg[np.isfinite(seg)]
+    if criterion == "uic515":
+        cycles = sp.n_peaks // 2
+    else:
+        cycles = int(round((t1 - t0) * freq)) if math.isfinite(freq) else 0
+    return HuntingEvent(
+        channel=ch.name,
+        bogie=ch.bogie,
+        criterion=criterion,
+        t_start_s=t0,
+        t_end_s=t1,
+        frequency_hz=freq,
+        peak_ms2=float(np.max(np.abs(fin))) if fin.size else math.nan,
+        rms_ms2=float(np.sqrt(np.mean(fin**2))) if fin.size else math.nan,
+        n_cycles=cycles,
+        limit_ms2=limit,
+    )
+
+
+def _padded(x_bp: np.ndarray, sp: _Span, fs: float, band: tuple[float, float]) -> np.ndarray:
+    """The event's samples plus half a period of the band's low edge on each side."""
+    pad = int(round(0.5 * fs / max(band[0], 1.0)))
+    return x_bp[max(0, sp.i0 - pad) : sp.i1 + pad + 1]
+
+
+def _with_track(ev: HuntingEvent, speed: Channel | None, position: Channel | None) -> HuntingEvent:
+    spd = pos = None
+    if speed is not None:
+        t = np.linspace(ev.t_start_s, ev.t_end_s, 32)
+        v = interp_channel(speed, t)
+        if np.isfinite(v).any():
+            spd = float(np.nanmean(v)) * 3.6
+    if position is not None:
+        p = float(interp_channel(position, np.array([ev.t_start_s]))[0])
+        pos = p / 1000.0 if math.isfinite(p) else None
+    return replace(ev, speed_kmh=spd, position_km=pos)
+
+
+def psd_peak_frequency(x: np.ndarray, fs: float, band_hz: tuple[float, float]) -> float:
+    """Frequency of the Welch PSD maximum of ``x`` in ``band_hz`` (0.1 Hz bins), Hz; NaN if none."""
+    from .conditioning import density_scale, segment_spectra
+
+    nseg = min(int(round(fs / 0.1)), x.size)
+    if nseg < 16:
+        return math.nan
+    win = np.hanning(nseg + 1)[:-1]
+    sxx, _, _, used, _ = segment_spectra(x, None, win, nseg - nseg // 2, nseg)
+    if used == 0:
+        return math.nan
+    f = np.fft.rfftfreq(nseg, 1.0 / fs)
+    p = sxx * density_scale(win, fs, nseg)
+    band = (f >= band_hz[0]) & (f <= band_hz[1])
+    return float(f[band][np.argmax(p[band])]) if band.any() else math.nan
+
+
+def detect_uic515(ch: Channel, hcfg: HuntingConfig) -> list[HuntingEvent]:
+    """``uic515`` events of one bogie-frame lateral channel (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        ``band_hz`` reaches the channel's Nyquist frequency.
+    """
+    band = check_band(hcfg.band_hz, ch.rate_hz, "analysis.hunting.band_hz")
+    x_bp = bandpass(ch.samples, ch.rate_hz, band)
+    spans = uic515_spans(x_bp, hcfg.peak_threshold_ms2, hcfg.consecutive_peaks)
+    spans = merge_spans(spans, int(round(hcfg.merge_gap_s * ch.rate_hz)))
+    return [_event_from_span(ch, x_bp, sp, "uic515", hcfg.peak_threshold_ms2, band) for sp in spans]
+
+
+def detect_en14363(
+    ch: Channel, hcfg: HuntingConfig, limit_ms2: float, speed: Channel | None
+) -> tuple[list[HuntingEvent], float]:
+    """``en14363`` events of one bogie-frame lateral channel, and the ``f0`` used (Hz).
+
+    Raises
+    ------
+    InputError
+        The ``f0 +- 2 Hz`` band reaches the channel's Nyquist frequency.
+    """
+    fs = ch.rate_hz
+    f0 = hcfg.en14363_f0_hz or psd_peak_frequency(ch.samples, fs, hcfg.band_hz)
+    if not math.isfinite(f0):
+        return [], math.nan
+    lo = max(f0 - EN14363_HALF_BAND_HZ, 0.25 * f0)
+    band = check_band((lo, f0 + EN14363_HALF_BAND_HZ), fs, "en14363 band f0 +- 2 Hz")
+    x_bp = bandpass(ch.samples, fs, band)
+    half = window_half_widths(ch.times_s, speed, hcfg, fs)
+    spans = merge_spans(en14363_spans(x_bp, half, limit_ms2), int(round(hcfg.merge_gap_s * fs)))
+    return [_event_from_span(ch, x_bp, sp, "en14363", limit_ms2, band) for sp in spans], f0
+
+
+def _track_channels(run: Run) -> tuple[Channel | None, Channel | None]:
+    speed = run.select(role="speed")
+    position = run.select(role="position")
+    return (speed[0] if speed else None), (position[0] if position else None)
+
+
+def detect_hunting(
+    run: Run, hcfg: HuntingConfig, bogie_mass_t: float | None = None
+) -> tuple[list[HuntingEvent], list[str]]:
+    """Hunting events of every bogie-frame lateral channel of ``run``, numbered 1.. by start.
+
+    Parameters
+    ----------
+    run : Run
+        Channels at the analysis rate (SI units, NaN gaps).
+    hcfg : HuntingConfig
+        ``[analysis.hunting]``; ``criterion`` ``both`` reports each criterion's events.
+    bogie_mass_t : float, optional
+        Bogie mass in t for the en14363 limit (unless ``en14363_limit_ms2`` is set).
+
+    Returns
+    -------
+    events : list of HuntingEvent
+        Sorted by start time, then channel and criterion; ``event`` is 1-based.
+    problems : list of str
+        What could not be evaluated and why (a band above Nyquist, no bogie mass).
+    """
+    speed, position = _track_channels(run)
+    criteria = ("uic515", "en14363") if hcfg.criterion == "both" else (hcfg.criterion,)
+    events: list[HuntingEvent] = []
+    problems: list[str] = []
+    limit = hcfg.en14363_limit_ms2 or (
+        en14363_limit_ms2(bogie_mass_t) if bogie_mass_t is not None else None
+    )
+    for ch in run.select(role="bogie_frame", direction="lateral"):
+        for crit in criteria:
+            try:
+                if crit == "uic515":
+                    events += detect_uic515(ch, hcfg)
+                elif limit is None:
+                    problems.append(
+                        f"channel {ch.name!r}: en14363 needs the bogie mass ([vehicle] "
+                        "bogie_mass_kg) or analysis.hunting.en14363_limit_ms2; not evaluated"
+                    )
+                else:
+                    events += detect_en14363(ch, hcfg, limit, speed)[0]
+            except InputError as exc:
+                problems.append(f"channel {ch.name!r}: {crit} not evaluated: {exc}")
+    events.sort(key=lambda e: (e.t_start_s, e.channel, e.criterion))
+    events = [
+        replace(_with_track(e, speed, position), event=i) for i, e in enumerate(events, start=1)
+    ]
+    return events, problems
+
+
+def run_hunting_frequency(events: list[HuntingEvent]) -> float | None:
+    """The run's hunting frequency: duration-weighted mean of its events' frequencies, Hz."""
+    good = [e for e in events if math.isfinite(e.frequency_hz)]
+    if not good:
+        return None
+    w = np.array([max(e.duration_s, 1e-3) for e in good])
+    return float(np.average([e.frequency_hz for e in good], weights=w))
