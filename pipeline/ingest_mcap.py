@@ -10,8 +10,9 @@ Reading rules (the contract's):
   when the message has one, else by the message's log time.
 
 Only the configured topics are read, with CRC validation on. Files with a
-summary are read through the chunk indexes in log-time order; files without
-one (or with a damaged end) are read linearly. A file that ends early (a
+summary are read through the chunk indexes, in log-time order (in file order
+when the chunks already are, which saves the reader's merge); files without
+one (or with a damaged end) are read linearly in file order. A file that ends early (a
 logger that lost power) is salvaged up to its last complete record and the
 truncation is recorded as a run issue and on every channel.
 """
@@ -22,6 +23,7 @@ import json
 import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -122,6 +124,21 @@ def _batch_timing(msg: object, parent: object, src: _Source) -> tuple[int, float
     )
 
 
+def _chunks_in_time_order(chunk_indexes: list) -> bool:
+    """True when the chunks, in file order, cover successive, non-overlapping time spans.
+
+    Then reading in file order is reading in log-time order, and the reader's
+    cross-chunk merge (a heap over every message) can be skipped; files whose
+    chunks overlap in time are merged in log-time order.
+    """
+    last_end = None
+    for ci in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if last_end is not None and ci.message_start_time < last_end:
+            return False
+        last_end = ci.message_end_time
+    return True
+
+
 class McapRunSource(RunSource):
     """A run in one MCAP file."""
 
@@ -153,7 +170,8 @@ class McapRunSource(RunSource):
             self._check_topics({c.topic for c in summary.channels.values()})
             fh.seek(0)
             reader = SeekingReader(fh, validate_crcs=True)
-            it = reader.iter_messages(topics=topics, log_time_order=True)
+            ordered = _chunks_in_time_order(summary.chunk_indexes)
+            it = reader.iter_messages(topics=topics, log_time_order=not ordered)
         else:
             fh.seek(0)
             it = NonSeekingReader(fh, validate_crcs=True).iter_messages(
@@ -205,8 +223,8 @@ class McapRunSource(RunSource):
                         f"{self.path}: topic {channel.topic!r}: cannot decode "
                         f"{channel.message_encoding} message: {exc}"
                     ) from None
+                seen.add(channel.topic)
                 for src in self._by_topic[channel.topic]:
-                    seen.add(src.cfg.name)
                     blk = self._extract(src, msg, message.log_time, pending)
                     if blk is not None:
                         yield blk
@@ -220,7 +238,7 @@ class McapRunSource(RunSource):
 
     def _check_seen(self, seen: set[str]) -> None:
         for s in self._sources:
-            if s.cfg.name not in seen:
+            if s.topic not in seen:
                 raise IngestError(
                     f"{self.path}: channel {s.cfg.name!r}: no messages on topic {s.topic!r}"
                 )
@@ -241,7 +259,11 @@ class McapRunSource(RunSource):
         self, src: _Source, msg: object, log_time: int, pending: dict[str, _Pending]
     ) -> Block | None:
         """Add one message's samples of ``src``; a block when enough have gathered."""
-        value, parent = _resolve(msg, src.path)
+        if len(src.path) == 1:  # the common case, without the generic walk
+            get = msg.get if type(msg) is dict else partial(getattr, msg)
+            value, parent = get(src.path[0], _MISSING), msg
+        else:
+            value, parent = _resolve(msg, src.path)
         if value is _MISSING:
             raise IngestError(
                 f"{self.path}: channel {src.cfg.name!r}: field {'.'.join(src.path)!r} "
