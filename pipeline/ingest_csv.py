@@ -2,7 +2,9 @@
 
 Each file has its own time column: ``[input] time_column`` when set, else the
 first of ``time_s``, ``time``, ``t``, ``timestamp`` (case-insensitive). A
-channel's source is a column name, unique across the directory. Files are
+channel's column is its ``source`` or, when no column has that name, the
+channel's ``name`` (so one config serves MCAP and CSV runs); a column name is
+unique across the directory. Files are
 read in blocks with pyarrow's streaming CSV reader; comma or semicolon
 separators are detected from the header line; empty or NaN cells are kept
 as NaN (gaps).
@@ -115,11 +117,13 @@ class CsvRunSource(RunSource):
 
     def _plan_files(self, files: list[Path]) -> list[tuple[Path, str, str, dict[str, str]]]:
         """(file, delimiter, time column, {column: channel}) per file that holds channels."""
-        wanted = {c.source: c.name for c in self.cfg.channels}
+        headers = [(f, *_sniff(f)) for f in files]
+        present = {n for _, _, names in headers for n in names}
+        # a channel's column is its source, else its name (one config for MCAP and CSV runs)
+        wanted = {(c.source if c.source in present else c.name): c.name for c in self.cfg.channels}
         owner: dict[str, Path] = {}
         plan = []
-        for f in files:
-            delim, names = _sniff(f)
+        for f, delim, names in headers:
             cols = {n: wanted[n] for n in names if n in wanted}
             for n in cols:
                 if n in owner:
@@ -131,7 +135,7 @@ class CsvRunSource(RunSource):
             if cols:
                 plan.append((f, delim, _time_column(f, names, self.cfg.input.time_column), cols))
         for c in self.cfg.channels:
-            if c.source not in owner:
+            if c.source not in owner and c.name not in owner:
                 raise IngestError(f"{self.path}: channel {c.name!r}: column {c.source!r} not found")
         return plan
 

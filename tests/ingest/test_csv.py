@@ -167,3 +167,13 @@ def test_csv_is_streamed_in_blocks(tmp_path, monkeypatch):
     blocks = [b for b in open_run(tmp_path / "r", cfg).blocks() if b.channel == "bf1_lat"]
     assert len(blocks) > 5
     assert sum(b.t_ns.size for b in blocks) == 20000
+
+
+def test_column_found_by_channel_name_when_source_is_an_mcap_path(tmp_path):
+    ch = channel_toml(
+        "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
+    )
+    t = np.arange(1000) / 1000
+    write_csv_run(tmp_path / "r", [CsvFile("a", t, {"bf1_lat": np.full(t.size, 0.5)})])
+    w = _read(tmp_path / "r", _cfg(tmp_path, ch))
+    assert np.nanmax(w.run["bf1_lat"].samples) == pytest.approx(0.5 * G0)
