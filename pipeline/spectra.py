@@ -12,8 +12,10 @@ Peak amplitude: the amplitude of the sine with the same power as the peak,
 ``sqrt(2 * integral of the PSD over the Hann main lobe +-2 resolution)``; a
 sine of amplitude A gives A. Peaks are local maxima of ``10 log10(PSD)``
 inside ``[analysis] band_hz`` with a prominence of at least
-``peak_prominence_db`` (6 dB), at most ``peak_count`` per spectrum, ranked by
-amplitude; the frequency is refined by a parabola through the log-PSD of the
+``peak_prominence_db`` (6 dB) and an amplitude of at least
+:data:`MIN_RELATIVE_AMPLITUDE` (10 %) of the largest one (a short event's
+3-segment PSD scatters by several dB, so prominence alone would list noise),
+at most ``peak_count`` per spectrum, ranked by amplitude; the frequency is refined by a parabola through the log-PSD of the
 three bins around the maximum.
 
 Labels: a peak within ``max(label_tolerance_hz, 2 * resolution)`` of a known
@@ -40,6 +42,7 @@ from .types import Channel
 
 ACCEL_ROLES = ("bogie_frame", "axle_box", "car_body", "equipment")
 MAIN_LOBE_RESOLUTIONS = 2.0  # Hann main lobe half-width in resolution units
+MIN_RELATIVE_AMPLITUDE = 0.1  # a dominant peak has at least this fraction of the largest one
 
 
 @dataclass(frozen=True)
@@ -148,7 +151,8 @@ def pick_peaks(
     ks = band[idx]
     freqs = [_refine(f, logp, int(k)) for k in ks]
     amps = [band_amplitude(f, p, float(f[k]), spec.resolution_hz) for k in ks]
-    order = np.argsort(amps)[::-1][:count]
+    order = [i for i in np.argsort(amps)[::-1] if amps[i] >= MIN_RELATIVE_AMPLITUDE * max(amps)]
+    order = order[:count]
     tol = max(tolerance_hz, 2 * spec.resolution_hz)
     return [
         Peak(r, freqs[i], amps[i], label_frequency(freqs[i], candidates, tol))

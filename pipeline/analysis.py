@@ -1,0 +1,339 @@
+"""The analysis lane for one run: hunting, spectra and peaks, coupling, comfort.
+
+:func:`analyse_run` takes a :class:`~pipeline.types.Run` whose acceleration
+channels are at the analysis rate (SI units, NaN gaps; speed and position may
+be at a low rate) and returns an :class:`AnalysisResult` with the contract
+tables ``events``, ``peaks``, ``coupling`` and ``comfort`` (same columns when
+empty) and the spectra the report needs. What cannot be computed (a band edge
+above a channel's Nyquist frequency, a missing car-body partner, no bogie
+mass for EN 14363) is recorded in :attr:`AnalysisResult.problems`, never
+silently substituted.
+
+Windows: ``event`` 0 is the whole run; event ``n`` is the span of hunting
+event ``n`` (any bogie, any criterion), applied to every channel.
+
+Comfort rows: one per car-body channel and evaluation block of
+``[analysis] comfort_block_s`` (300 s, EN 12299; a trailing block shorter than
+60 s is merged into the one before; a shorter run is one block).
+``sperling_wz`` (vertical and lateral channels; null for longitudinal) is the
+mean over ``sperling_window_s`` windows; ``nmv`` is filled on the rows of a
+floor location (car-body channels with the same ``at_equipment`` and
+``position_m``) that has a longitudinal, a lateral and a vertical channel at
+one rate, else null.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import pyarrow as pa
+
+from . import comfort, coupling, spectra
+from .config import Config
+from .errors import InputError
+from .hunting import HuntingEvent, detect_hunting, run_hunting_frequency
+from .tables import make_table
+from .types import Channel, Run
+
+MIN_BLOCK_S = 60.0
+
+
+@dataclass(frozen=True)
+class Window:
+    """An analysis window: ``event`` 0 the whole run, else a hunting event's span (s)."""
+
+    event: int
+    t_start_s: float
+    t_end_s: float
+    hunting_hz: float | None
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """Everything the analysis lane found in one run.
+
+    Attributes
+    ----------
+    run : str
+        Run name.
+    events : tuple of HuntingEvent
+        Numbered 1.. in start order.
+    hunting_frequency_hz : float or None
+        Duration-weighted mean event frequency, Hz; None without events.
+    windows : tuple of Window
+        Event 0 (whole run) and one per event.
+    spectra : Mapping[(channel, event), Spectrum]
+        PSD of every acceleration channel per window.
+    peaks : Mapping[(channel, event), tuple of Peak]
+        Dominant labelled peaks of each spectrum.
+    couplings : tuple of Coupling
+        Rows of the coupling table.
+    tables : Mapping[str, pyarrow.Table]
+        ``events``, ``peaks``, ``coupling``, ``comfort`` (contract schemas).
+    problems : tuple of str
+        What could not be computed, and why.
+    """
+
+    run: str
+    events: tuple[HuntingEvent, ...]
+    hunting_frequency_hz: float | None
+    windows: tuple[Window, ...]
+    spectra: Mapping[tuple[str, int], spectra.Spectrum]
+    peaks: Mapping[tuple[str, int], tuple[spectra.Peak, ...]]
+    couplings: tuple[coupling.Coupling, ...]
+    tables: Mapping[str, pa.Table] = field(default_factory=dict)
+    problems: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("spectra", "peaks", "tables"):
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+
+
+def _windows(run: Run, events: list[HuntingEvent], hunting_hz: float | None) -> list[Window]:
+    t0 = min((c.t0_s for c in run), default=0.0)
+    out = [Window(0, t0, run.t_end_s, hunting_hz)]
+    out += [Window(e.event, e.t_start_s, e.t_end_s, e.frequency_hz) for e in events]
+    return out
+
+
+def _accel_channels(run: Run) -> list[Channel]:
+    return [c for c in sorted(run, key=lambda c: c.name) if c.role in spectra.ACCEL_ROLES]
+
+
+def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: list[str]):
+    an = cfg.analysis
+    specs: dict[tuple[str, int], spectra.Spectrum] = {}
+    peaks: dict[tuple[str, int], tuple[spectra.Peak, ...]] = {}
+    for ch in _accel_channels(run):
+        if an.band_hz[1] >= ch.rate_hz / 2:
+            problems.append(
+                f"channel {ch.name!r}: analysis.band_hz upper edge {an.band_hz[1]:g} Hz is at "
+                f"or above its Nyquist frequency {ch.rate_hz / 2:g} Hz; no spectra"
+            )
+            continue
+        for w in windows:
+            part = ch if w.event == 0 else ch.slice_time(w.t_start_s, w.t_end_s)
+            nmin = 1 if w.event == 0 else an.min_event_segments
+            sp = spectra.channel_spectrum(part, w.event, an.bin_width_hz, nmin)
+            specs[(ch.name, w.event)] = sp
+            cands = spectra.label_candidates(ch, cfg, w.hunting_hz)
+            peaks[(ch.name, w.event)] = tuple(
+                spectra.pick_peaks(
+                    sp,
+                    an.band_hz,
+                    an.peak_count,
+                    an.peak_prominence_db,
+                    cands,
+                    an.label_tolerance_hz,
+                )
+            )
+    return specs, peaks
+
+
+def _couplings(
+    run: Run,
+    cfg: Config,
+    windows: list[Window],
+    peaks: Mapping[tuple[str, int], tuple[spectra.Peak, ...]],
+    problems: list[str],
+) -> list[coupling.Coupling]:
+    an = cfg.analysis
+    pairs, issues = coupling.equipment_pairs(run)
+    problems += issues
+    rows: list[coupling.Coupling] = []
+    for cb, eq in pairs:
+        for w in windows:
+            x, y = coupling.aligned(cb, eq, w.t_start_s, w.t_end_s)
+            nmin = 1 if w.event == 0 else an.min_event_segments
+            cs = coupling.cross_spectrum(x, y, cb.rate_hz, an.bin_width_hz, nmin)
+            if cs.n_segments == 0:
+                continue
+            found = [*peaks.get((cb.name, w.event), ()), *peaks.get((eq.name, w.event), ())]
+            found.sort(key=lambda p: -p.amplitude_ms2)
+            plist = [(p.label or "peak", p.frequency_hz) for p in found]
+            for label, f in coupling.frequency_list(w.hunting_hz, plist, 2 * cs.resolution_hz):
+                rows.append(
+                    coupling.coupling_at(
+                        cs, f, eq.equipment or eq.name, eq.direction or "", w.event, label
+                    )
+                )
+    return rows
+
+
+def comfort_blocks(t0: float, t1: float, block_s: float) -> list[tuple[float, float]]:
+    """Evaluation blocks ``[start, end)`` covering ``[t0, t1]``; a short tail joins the last."""
+    edges = [t0]
+    while edges[-1] + block_s < t1:
+        edges.append(edges[-1] + block_s)
+    edges.append(t1)
+    if len(edges) > 2 and edges[-1] - edges[-2] < MIN_BLOCK_S:
+        del edges[-2]
+    return list(zip(edges[:-1], edges[1:], strict=True))
+
+
+def _floor_groups(cbs: list[Channel]) -> list[dict[str, Channel]]:
+    groups: dict[tuple[object, object], dict[str, Channel]] = {}
+    for c in cbs:
+        groups.setdefault((c.at_equipment, c.position_m), {})[c.direction or ""] = c
+    out = []
+    for g in groups.values():
+        if {"longitudinal", "lateral", "vertical"} <= set(g):
+            if len({g[d].rate_hz for d in ("longitudinal", "lateral", "vertical")}) == 1:
+                out.append(g)
+    return out
+
+
+def _sperling(ch: Channel, window_s: float, problems: list[str]) -> float | None:
+    if ch.direction not in ("vertical", "lateral"):
+        return None
+    try:
+        v = comfort.sperling(ch.samples, ch.rate_hz, ch.direction, window_s)
+    except InputError as exc:
+        problems.append(f"channel {ch.name!r}: no Sperling Wz: {exc}")
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _nmv(group: dict[str, Channel], b0: float, b1: float, problems: list[str]) -> float | None:
+    parts = [group[d].slice_time(b0, b1) for d in ("longitudinal", "lateral", "vertical")]
+    n = min(p.n_samples for p in parts)
+    try:
+        v = comfort.nmv(*(p.samples[:n] for p in parts), parts[0].rate_hz)
+    except InputError as exc:
+        problems.append(f"floor location of {parts[0].name!r}: no N_MV: {exc}")
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _comfort_rows(run: Run, cfg: Config, problems: list[str]) -> list[dict[str, object]]:
+    an = cfg.analysis
+    cbs = run.select(role="car_body")
+    if not cbs:
+        return []
+    groups = _floor_groups(cbs)
+    rows = []
+    t0 = min(c.t0_s for c in run)
+    for b0, b1 in comfort_blocks(t0, run.t_end_s, an.comfort_block_s):
+        nmv_of: dict[str, float | None] = {}
+        for g in groups:
+            v = _nmv(g, b0, b1, problems)
+            nmv_of.update({c.name: v for c in g.values()})
+        for ch in cbs:
+            part = ch.slice_time(b0, b1 - 0.5 / ch.rate_hz)
+            if part.n_samples == 0:
+                continue
+            rows.append(
+                {
+                    "run": run.name,
+                    "channel": ch.name,
+                    "t_start_s": part.t0_s,
+                    "t_end_s": part.t_end_s,
+                    "sperling_wz": _sperling(part, an.sperling_window_s, problems),
+                    "nmv": nmv_of.get(ch.name),
+                }
+            )
+    return rows
+
+
+def _nan_to_none(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else v
+
+
+def _event_rows(run: Run, events: list[HuntingEvent]) -> list[dict[str, object]]:
+    return [
+        {
+            "run": run.name,
+            "event": e.event,
+            "bogie": e.bogie,
+            "channel": e.channel,
+            "t_start_s": e.t_start_s,
+            "t_end_s": e.t_end_s,
+            "duration_s": e.duration_s,
+            "frequency_hz": _nan_to_none(e.frequency_hz),
+            "peak_ms2": _nan_to_none(e.peak_ms2),
+            "rms_ms2": _nan_to_none(e.rms_ms2),
+            "n_cycles": e.n_cycles,
+            "criterion": e.criterion,
+            "speed_kmh": e.speed_kmh,
+            "position_km": e.position_km,
+        }
+        for e in events
+    ]
+
+
+def _peak_rows(run: Run, peaks: Mapping[tuple[str, int], tuple[spectra.Peak, ...]]):
+    return [
+        {
+            "run": run.name,
+            "event": ev,
+            "channel": ch,
+            "rank": p.rank,
+            "frequency_hz": p.frequency_hz,
+            "amplitude_ms2": p.amplitude_ms2,
+            "label": p.label,
+        }
+        for (ch, ev), ps in sorted(peaks.items(), key=lambda kv: (kv[0][1], kv[0][0]))
+        for p in ps
+    ]
+
+
+def _coupling_rows(run: Run, rows: list[coupling.Coupling]) -> list[dict[str, object]]:
+    keys = ("equipment", "direction", "event", "label", "frequency_hz", "cb_amplitude_ms2")
+    keys += ("equipment_amplitude_ms2", "ratio", "phase_deg", "coherence")
+    out = []
+    for r in rows:
+        d: dict[str, object] = {"run": run.name}
+        for k in keys:
+            v = getattr(r, k)
+            d[k] = _nan_to_none(v) if isinstance(v, float) else v
+        out.append(d)
+    return out
+
+
+def analyse_run(run: Run, cfg: Config) -> AnalysisResult:
+    """Hunting events, spectra and peaks, coupling and comfort of one run.
+
+    Parameters
+    ----------
+    run : Run
+        Acceleration channels at the analysis rate in m/s^2 (NaN gaps); speed
+        (m/s) and position (m) channels at any rate.
+    cfg : Config
+        The parsed config (``[analysis]``, ``[vehicle]``, ``[[equipment]]``).
+
+    Returns
+    -------
+    AnalysisResult
+        Frozen; its ``tables`` follow :data:`pipeline.tables.SCHEMAS`, column
+        ``run`` = ``run.name``.
+    """
+    problems: list[str] = []
+    mass_t = cfg.vehicle.stability_bogie_mass_t if cfg.vehicle is not None else None
+    events, hp = detect_hunting(run, cfg.analysis.hunting, mass_t)
+    problems += hp
+    if not run.select(role="bogie_frame", direction="lateral"):
+        problems.append("no bogie_frame lateral channel: hunting not evaluated")
+    hunting_hz = run_hunting_frequency(events)
+    windows = _windows(run, events, hunting_hz)
+    specs, peaks = _spectra_and_peaks(run, cfg, windows, problems)
+    rows = _couplings(run, cfg, windows, peaks, problems)
+    tables = {
+        "events": make_table("events", _event_rows(run, events)),
+        "peaks": make_table("peaks", _peak_rows(run, peaks)),
+        "coupling": make_table("coupling", _coupling_rows(run, rows)),
+        "comfort": make_table("comfort", _comfort_rows(run, cfg, problems)),
+    }
+    return AnalysisResult(
+        run=run.name,
+        events=tuple(events),
+        hunting_frequency_hz=hunting_hz,
+        windows=tuple(windows),
+        spectra=specs,
+        peaks=peaks,
+        couplings=tuple(rows),
+        tables=tables,
+        problems=tuple(dict.fromkeys(problems)),
+    )
