@@ -20,30 +20,59 @@ from .errors import InputError
 DASK_RETRIES = 2
 
 
+POOL_ATTEMPTS = 3
+
+
+def _raise_crash(job: tuple, why: str) -> object:
+    raise RuntimeError(f"job {job!r}: {why}")
+
+
 def run_jobs(
     func: Callable,
     jobs: Sequence[tuple],
     workers: int = 1,
     scheduler: str | None = None,
     on_done: Callable | None = None,
+    crashed: Callable[[tuple, str], object] = _raise_crash,
 ) -> list:
-    """Run ``func(*job)`` for each job; outcomes in job order."""
+    """Run ``func(*job)`` for each job; outcomes in job order.
+
+    Parameters
+    ----------
+    func : callable
+        A module-level function (it is pickled to the workers).
+    jobs : sequence of tuple
+        Positional arguments of each call.
+    workers : int
+        Local worker processes; 1 runs in this process.
+    scheduler : str or None
+        ``tcp://HOST:PORT`` of a Dask distributed scheduler.
+    on_done : callable, optional
+        Called with each outcome as it arrives.
+    crashed : callable
+        ``crashed(job, why)`` gives the outcome of a job whose worker died on
+        every attempt (the default raises).
+    """
     note = on_done or (lambda o: None)
     if scheduler:
-        return _run_dask(func, jobs, scheduler, note)
+        return _run_dask(func, jobs, scheduler, note, crashed)
     if workers <= 1 or len(jobs) <= 1:
         out = []
         for job in jobs:
             out.append(func(*job))
             note(out[-1])
         return out
-    return _run_pool(func, jobs, workers, note)
+    return _run_pool(func, jobs, workers, note, crashed)
 
 
-def _run_pool(func: Callable, jobs: Sequence[tuple], workers: int, note: Callable) -> list:
+def _run_pool(
+    func: Callable, jobs: Sequence[tuple], workers: int, note: Callable, crashed: Callable
+) -> list:
+    # a dying worker breaks the whole pool: every job still pending is lost with it
+    # and re-submitted to a fresh pool, up to POOL_ATTEMPTS pools
     results: dict[int, object] = {}
     pending = list(range(len(jobs)))
-    for _attempt in range(2):
+    for _attempt in range(POOL_ATTEMPTS):
         lost: list[int] = []
         with ProcessPoolExecutor(max_workers=min(workers, len(pending))) as pool:
             futs = {pool.submit(func, *jobs[i]): i for i in pending}
@@ -71,7 +100,9 @@ def _crashed(func: Callable, job: tuple, why: str):
     )
 
 
-def _run_dask(func: Callable, jobs: Sequence[tuple], scheduler: str, note: Callable) -> list:
+def _run_dask(
+    func: Callable, jobs: Sequence[tuple], scheduler: str, note: Callable, crashed: Callable
+) -> list:
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -92,7 +123,7 @@ def _run_dask(func: Callable, jobs: Sequence[tuple], scheduler: str, note: Calla
             try:
                 results[i] = fut.result()
             except Exception as exc:  # the worker was lost more often than the retries allow
-                results[i] = _crashed(func, jobs[i], f"Dask task failed: {exc}")
+                results[i] = crashed(jobs[i], f"Dask task failed: {exc}")
             note(results[i])
         return [results[i] for i in range(len(jobs))]
     finally:

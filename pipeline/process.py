@@ -177,6 +177,17 @@ def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], Ru
     return []
 
 
+def remove_stale_staging(out: Path) -> None:
+    """Remove staging folders a crashed or killed earlier call left behind in ``out``.
+
+    One ``process`` call at a time may write to an output folder; its own staging
+    folders are made after this runs.
+    """
+    for d in list(out.glob(".*.partial-*")) + list(out.glob(".*.old-*")):
+        if d.is_dir():
+            shutil.rmtree(d, ignore_errors=True)
+
+
 def _swap_into_place(staging: Path, final: Path) -> None:
     old = final.with_name(f".{final.name}.old-{os.getpid()}")
     if final.exists():
@@ -243,7 +254,16 @@ def _execute(
 ) -> list[RunOutcome]:
     from .orchestrate import run_jobs
 
-    return run_jobs(process_run, jobs, workers=workers, scheduler=scheduler, on_done=report)
+    return run_jobs(
+        process_run, jobs, workers=workers, scheduler=scheduler, on_done=report, crashed=_crashed
+    )
+
+
+def _crashed(job: tuple, why: str) -> RunOutcome:
+    """The outcome of a run whose worker died on every attempt."""
+    return RunOutcome(
+        path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"
+    )
 
 
 def cmd_process(args) -> int:
@@ -261,6 +281,7 @@ def cmd_process(args) -> int:
         report=not args.no_report, rerun=not args.no_rerun, force=args.force, quiet=quiet
     )
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(out)
     jobs = [
         (str(p), str(args.config), str(out), n, opts) for p, n in zip(args.runs, names, strict=True)
     ]
