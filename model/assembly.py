@@ -280,6 +280,26 @@ class LinearModel:
         return np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam)
 
 
+def dominant_modes(model: LinearModel, dofs: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """For each DOF, ``(frequency_hz, damping_ratio)`` of the mode it dominates most.
+
+    The mode chosen for a DOF is the underdamped eigenmode in which that DOF has
+    the largest share of the kinetic energy (``M_ii |phi_i|^2`` over the total),
+    e.g. the coupled suspension mode of an equipment (its translation DOF) or a
+    car-body flexible mode (its modal coordinate).
+    """
+    lam, vec = np.linalg.eig(state_matrix(model))
+    keep = lam.imag > 1e-9 * np.abs(lam)
+    lam, phi = lam[keep], vec[: model.n_dofs, keep]
+    energy = np.abs(phi) ** 2 * np.diag(model.M)[:, None]
+    share = energy / energy.sum(axis=0, keepdims=True)
+    out = {}
+    for d in dofs:
+        k = int(np.argmax(share[model.dofs.index(d)]))
+        out[d] = (float(np.abs(lam[k]) / (2 * np.pi)), float(-lam[k].real / np.abs(lam[k])))
+    return out
+
+
 def state_matrix(model: LinearModel) -> np.ndarray:
     """The ``(2n, 2n)`` first-order matrix ``A`` of ``x = [q, q']``, 1/s."""
     n = model.n_dofs
