@@ -172,9 +172,18 @@ def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
     }
 
 
+def analysis_stage(ctx: RunContext) -> RunContext:
+    """Hunting, spectra, coupling and comfort on the analysis lane (:mod:`pipeline.analysis`)."""
+    from .analysis import analyse_run
+
+    result = analyse_run(ctx.run, ctx.cfg)
+    return ctx.with_stage("analysis", analysis=result, tables={**ctx.tables, **result.tables})
+
+
 def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
     """The stages after ingest, in order; each returns a new context."""
-    return []
+    stages: list[tuple[str, Callable[[RunContext], RunContext]]] = [("analysis", analysis_stage)]
+    return stages
 
 
 def remove_stale_staging(out: Path) -> None:
