@@ -31,6 +31,7 @@ Otherwise the label is null.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,7 +136,7 @@ def pick_peaks(
     band_hz: tuple[float, float],
     count: int,
     prominence_db: float,
-    candidates: list[tuple[str, float]] = (),  # type: ignore[assignment]
+    candidates: Sequence[tuple[str, float]] = (),
     tolerance_hz: float = 0.3,
 ) -> list[Peak]:
     """The ``count`` largest prominent peaks of ``spec`` in ``band_hz``, labelled."""
@@ -160,7 +161,9 @@ def pick_peaks(
     ]
 
 
-def label_frequency(f_hz: float, candidates: list[tuple[str, float]], tol_hz: float) -> str | None:
+def label_frequency(
+    f_hz: float, candidates: Sequence[tuple[str, float]], tol_hz: float
+) -> str | None:
     """Label of the candidate nearest to ``f_hz`` within ``tol_hz``; None if there is none."""
     best, dist = None, tol_hz
     for label, fc in candidates:
