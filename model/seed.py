@@ -118,3 +118,48 @@ def figure7_response(
     exc = {f"track{j}.z": 1.0 for j in range(1, 5)}
     h = frf(model, freqs_hz, exc, ["carbody_centre", "equipment_equipment"])
     return np.abs(h[:, 0]), np.abs(h[:, 1])
+
+
+def figure6_spectrum(
+    tuning_hz: float,
+    hunting_hz: float = 7.0,
+    hunting_accel_ms2: float = FIG6_HUNTING_ACCEL_MS2,
+    duration_s: float = 40.0,
+    fs_hz: float = 200.0,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Figure 6 as the seed shows it: the amplitude spectrum of the car-body acceleration.
+
+    Both bogie frames hunt in phase at ``hunting_hz`` (lateral acceleration
+    amplitude ``hunting_accel_ms2``) on top of weak broadband frame motion
+    (0.02 m/s^2 rms, 0.5-20 Hz); the lateral model is simulated for
+    ``duration_s`` and the car-body centre's acceleration analysed with a Hann
+    window (amplitude-corrected, so a sine of amplitude A reads A).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Frequencies (Hz) and amplitudes (m/s^2).
+    """
+    from .excitation import HuntingSpec, broadband_motion, hunting_motion
+    from .timeresp import Inputs, linear_response
+
+    model = lateral_model(figure6_vehicle(), [figure6_equipment(tuning_hz)])
+    t = np.arange(round(duration_s * fs_hz)) / fs_hz
+    hunt = hunting_motion(
+        t, HuntingSpec(0.0, duration_s + 10.0, hunting_hz, hunting_accel_ms2, ramp_s=0.0), 0.0
+    )
+    noise = broadband_motion(t.size, fs_hz, 0.02, (0.5, 20.0), np.random.default_rng(seed))
+    m = hunt + noise
+    u = np.stack([m.d, m.d], axis=1)
+    inputs = Inputs(
+        u,
+        np.stack([m.v, m.v], axis=1),
+        np.stack([m.a, m.a], axis=1),
+        np.zeros((t.size, len(model.forces))),
+    )
+    _, acc = linear_response(model, 1 / fs_hz, inputs, ["carbody_centre"])
+    x = acc[t.size // 4 :, 0]  # skip the start transient
+    win = np.hanning(x.size)
+    spec = 2 * np.abs(np.fft.rfft(x * win)) / win.sum()
+    return np.fft.rfftfreq(x.size, 1 / fs_hz), spec

@@ -285,6 +285,23 @@ class SimulateConfig(_Strict):
     start_km: float = 0.0
     hunting: list[HuntingEpisode] = Field(default_factory=list)
     noise_ms2: NonNegative = 0.05
+    frame_rms_ms2: NonNegative = 0.5  # broadband bogie-frame lateral acceleration, rms
+    frame_band_hz: tuple[Positive, Positive] = (0.5, 20.0)
+    electromagnetic_hz: Positive = 49.0  # and its 2nd harmonic, on "electromagnetic" equipment
+    electromagnetic_ms2: NonNegative = 0.5  # equipment acceleration amplitude it causes
+    rotating_ms2: NonNegative = 0.3  # "rotating"/"impact" equipment, at excitation_hz
+    axle_box_noise_ms2: NonNegative = 1.0  # extra broadband on lateral axle boxes, rms
+    longitudinal_rms_ms2: NonNegative = 0.1
+    track_wavelengths_m: tuple[Positive, Positive] = (1.0, 120.0)
+    wheel_radius_m: Positive = 0.43  # Hertz constant G of Eq. 9
+
+    @model_validator(mode="after")
+    def _bands(self) -> SimulateConfig:
+        for key in ("frame_band_hz", "track_wavelengths_m"):
+            lo, hi = getattr(self, key)
+            if lo >= hi:
+                raise ValueError(f"{key}={[lo, hi]} must be [low, high] with low < high")
+        return self
 
 
 class Config(_Strict):
