@@ -80,7 +80,12 @@ def _signals(seconds: float, rng: np.random.Generator) -> dict[str, np.ndarray]:
     return out
 
 
-def write_runs(root: Path, seconds: float) -> dict[str, Path]:
+KINDS = ("json-mcap", "protobuf-mcap", "csv")
+
+
+def write_runs(root: Path, seconds: float, kinds: tuple[str, ...] = KINDS) -> dict[str, Path]:
+    """Write the benchmark run in each of ``kinds`` under ``root``."""
+    root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(7)
     sig = _signals(seconds, rng)
     by_topic: dict[str, ArraySeries] = {}
@@ -91,18 +96,24 @@ def write_runs(root: Path, seconds: float) -> dict[str, Path]:
             by_topic[topic] = ArraySeries(topic, {fld: sig[name]}, rate, 0)
     ts = np.arange(int(seconds * 10)) * 100_000_000
     speed = [ScalarSeries("/vehicle/speed", "speed_kmh", ts, np.full(ts.size, 250.0))]
-    paths = {
-        "json-mcap": write_mcap_run(root / "run_json.mcap", list(by_topic.values()), speed, "json"),
-        "protobuf-mcap": write_mcap_run(
+    paths = {}
+    if "json-mcap" in kinds:
+        paths["json-mcap"] = write_mcap_run(
+            root / "run_json.mcap", list(by_topic.values()), speed, "json"
+        )
+    if "protobuf-mcap" in kinds:
+        paths["protobuf-mcap"] = write_mcap_run(
             root / "run_pb.mcap", list(by_topic.values()), speed, "protobuf"
-        ),
-    }
-    files = {}
-    for name, _, _, rate, _, _ in CHANNELS:
-        f = files.setdefault(rate, CsvFile(f"r{int(rate)}", np.arange(sig[name].size) / rate, {}))
-        f.columns[name] = sig[name]
-    files["speed"] = CsvFile("speed", ts / 1e9, {"speed": np.full(ts.size, 250.0)})
-    paths["csv"] = write_csv_run(root / "run_csv", list(files.values()))
+        )
+    if "csv" in kinds:
+        files = {}
+        for name, _, _, rate, _, _ in CHANNELS:
+            f = files.setdefault(
+                rate, CsvFile(f"r{int(rate)}", np.arange(sig[name].size) / rate, {})
+            )
+            f.columns[name] = sig[name]
+        files["speed"] = CsvFile("speed", ts / 1e9, {"speed": np.full(ts.size, 250.0)})
+        paths["csv"] = write_csv_run(root / "run_csv", list(files.values()))
     return paths
 
 
