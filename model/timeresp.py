@@ -128,13 +128,29 @@ def propagate_loop(ad: np.ndarray, h: np.ndarray) -> np.ndarray:
     return x
 
 
-def _outputs(model, x, u, udot, uddot, f, rq, ru) -> tuple[np.ndarray, np.ndarray]:
-    """Displacement and acceleration of output rows from states and inputs."""
-    n = model.n_dofs
-    q, qd = x[:, :n], x[:, n:]
-    gen = u @ model.Ku.T + udot @ model.Cu.T + f @ model.F.T - q @ model.K.T - qd @ model.C.T
-    qdd = np.linalg.solve(model.M, gen.T).T
-    return q @ rq.T + u @ ru.T, qdd @ rq.T + uddot @ ru.T
+def _output_rows(model: LinearModel, rq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State rows of the output displacements ``[Rq, 0]`` and accelerations ``Rq M^-1 [-K, -C]``."""
+    minv = np.linalg.solve(model.M, np.eye(model.n_dofs))
+    disp = np.hstack([rq, np.zeros_like(rq)])
+    acc = rq @ minv @ np.hstack([-model.K, -model.C])
+    return disp, acc, rq @ minv
+
+
+def _outputs(
+    model, prop, ad, h, inputs: Inputs, f: np.ndarray, rq, ru
+) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement and acceleration of output rows, propagating only those rows."""
+    disp_rows, acc_rows, rq_minv = _output_rows(model, rq)
+    rows = np.vstack([disp_rows, acc_rows])
+    if prop is not None and prop.ok:
+        y = prop.outputs(np.eye(ad.shape[0]), h, rows)
+    else:
+        y = propagate_loop(ad, h) @ rows.T
+    k = rq.shape[0]
+    gen = inputs.u @ model.Ku.T + inputs.udot @ model.Cu.T + f @ model.F.T
+    disp = y[:, :k] + inputs.u @ ru.T
+    acc = y[:, k:] + gen @ rq_minv.T + inputs.uddot @ ru.T
+    return disp, acc
 
 
 @dataclass(frozen=True)
@@ -162,6 +178,7 @@ def linear_response(
     disc: Discrete | None = None,
     zoh: np.ndarray | None = None,
     zoh_forces: Sequence[str] = (),
+    prop: Propagator | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Response from rest: ``(displacement, acceleration)`` of ``outputs``, each ``(N, n_out)``.
 
@@ -181,6 +198,8 @@ def linear_response(
     zoh, zoh_forces : optional
         ``(N, mz)`` forces held over each step, and the names of the forces they
         act as (in addition to ``inputs.f``).
+    prop : Propagator, optional
+        A :class:`Propagator` of ``disc.Ad`` to reuse.
     """
     disc = disc or discretize(model, dt, zoh_forces)
     w = np.hstack([inputs.u, inputs.udot, inputs.f])
@@ -191,9 +210,8 @@ def linear_response(
         h += zoh @ disc.Bz.T
         f = f.copy()
         f[:, [model.forces.index(nm) for nm in zoh_forces]] += zoh
-    x = propagate(disc.Ad, h)
     rq, ru = model.rows(outputs)
-    return _outputs(model, x, inputs.u, inputs.udot, inputs.uddot, f, rq, ru)
+    return _outputs(model, prop or Propagator(disc.Ad), disc.Ad, h, inputs, f, rq, ru)
 
 
 @dataclass(frozen=True)
@@ -309,14 +327,15 @@ def hertz_response(
     h[:-1] = w[:-1] @ disc.B0.T + w[1:] @ disc.B1.T
     con = _Contacts.of(model)
     gap_u = inputs.u @ con.ru.T
-    r = None
+    r, prop = None, Propagator(disc.Ad)
     if method != "step":
-        prop = Propagator(disc.Ad)
         if prop.ok:
             r = _residual_picard(disc, prop, h, gap_u, con, max_iter, tol_n)
         if r is None and method == "picard":
             raise RuntimeError("fixed-point iteration of the Hertz contacts did not converge")
     if r is None:
         r = _residual_loop(disc, h, gap_u, con)
-    disp, acc = linear_response(model, dt, inputs, outputs, disc=disc, zoh=r, zoh_forces=names)
+    disp, acc = linear_response(
+        model, dt, inputs, outputs, disc=disc, zoh=r, zoh_forces=names, prop=prop
+    )
     return disp, acc, r
