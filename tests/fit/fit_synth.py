@@ -1,0 +1,101 @@
+"""Synthetic records with known truth for the identification tests (seeded, small).
+
+Responses are synthesised in the frequency domain (the FFT of the whole record
+times the known complex response, back-transformed): exact for the periodic
+record at every DFT frequency, so the tests measure the estimator and not a
+discretisation error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from model.identify import base_transmissibility, frame_input_model, frame_responses
+from model.params import EquipmentParams, ModeParams, VehicleParams
+
+FS = 100.0
+
+
+def broadband(n: int, rng: np.random.Generator, fs: float = FS, band=(0.3, 30.0)) -> np.ndarray:
+    """Band-limited Gaussian noise (2nd-order Butterworth band-pass of white noise), unit-ish rms."""
+    sos = signal.butter(2, band, btype="bandpass", fs=fs, output="sos")
+    x = signal.sosfilt(sos, rng.normal(size=n))
+    return x / np.std(x)
+
+
+def apply_response(x: np.ndarray, h_of_f, fs: float = FS) -> np.ndarray:
+    """``x`` filtered by the complex response ``h_of_f(freqs_hz)`` (circular, exact)."""
+    f = np.fft.rfftfreq(x.size, 1.0 / fs)
+    return np.fft.irfft(np.fft.rfft(x) * h_of_f(f), n=x.size)
+
+
+def equipment_record(
+    seed: int,
+    fn_hz: float,
+    zeta: float,
+    duration_s: float,
+    noise: float = 0.3,
+    input_noise: float = 0.01,
+    fs: float = FS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(car body, equipment)`` accelerations: base-excited 1-DOF on broadband base motion.
+
+    Output noise is ``noise`` x the base rms, white; the car-body sensor has
+    ``input_noise`` x its rms.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s * fs))
+    base = broadband(n, rng, fs)
+    eq = apply_response(base, lambda f: base_transmissibility(f, fn_hz, zeta), fs)
+    return base + input_noise * rng.normal(size=n), eq + noise * rng.normal(size=n)
+
+
+def test_vehicle(mode_hz: float = 8.5, mode_zeta: float = 0.03) -> VehicleParams:
+    """The contract's example vehicle with a lateral diamond mode."""
+    return VehicleParams(
+        carbody_mass_kg=30000.0,
+        carbody_length_m=25.5,
+        bogie_centre_distance_m=19.0,
+        wheelbase_m=2.7,
+        bogie_mass_kg=2600.0,
+        bogie_pitch_inertia_kg_m2=1800.0,
+        wheelset_mass_kg=1900.0,
+        primary_vertical_stiffness_n_per_m=2.4e6,
+        primary_vertical_damping_ns_per_m=3.0e4,
+        secondary_vertical_stiffness_n_per_m=0.7e6,
+        secondary_vertical_damping_ns_per_m=4.0e4,
+        secondary_lateral_stiffness_n_per_m=0.36e6,
+        secondary_lateral_damping_ns_per_m=4.0e4,
+        modes=(ModeParams("diamond", "lateral", 1, mode_hz, mode_zeta),),
+    )
+
+
+def converter(f_hz: float = 6.8, zeta: float = 0.1) -> EquipmentParams:
+    """The seed's converter: 3155 kg at 12 m on 14 mounts, tuned to ``f_hz``."""
+    k = 14 * 412e3
+    return EquipmentParams("converter", 3155.0, 12.0, 3.0, k, k, zeta).with_frequency(f_hz)
+
+
+def mode_record(
+    seed: int,
+    vehicle: VehicleParams,
+    equipment: list[EquipmentParams],
+    duration_s: float,
+    outputs: list[str],
+    noise: float = 0.2,
+    fs: float = FS,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``([bogie1, bogie2], outputs)``: two independent broadband frame inputs through the model."""
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s * fs))
+    frames = [broadband(n, rng, fs), broadband(n, rng, fs)]
+    model = frame_input_model(vehicle, equipment, "lateral")
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    h = frame_responses(model, f, ["bogie1.y", "bogie2.y"], outputs)
+    spec = [np.fft.rfft(x) for x in frames]
+    outs = []
+    for j in range(len(outputs)):
+        y = np.fft.irfft(h[:, j, 0] * spec[0] + h[:, j, 1] * spec[1], n=n)
+        outs.append(y + noise * np.std(y) * rng.normal(size=n))
+    return frames, outs
