@@ -140,3 +140,20 @@ def test_static_gain_is_unity(vehicle):
 def test_unknown_excitation_name(vehicle):
     with pytest.raises(KeyError, match="unknown excitation"):
         frf(lateral_model(vehicle), [1.0], {"bogie3.y": 1.0}, ["carbody_centre"])
+
+
+def test_response_helpers_match_frf(vehicle):
+    from model.carbody import carbody_point
+    from model.response import lateral_frf, vertical_frf
+
+    eq = [make_equipment()]
+    fr = np.linspace(0.5, 15, 50)
+    lat = lateral_frf(vehicle, eq, fr, bogies={1: 1.0, 2: 1.0})
+    assert list(lat) == ["carbody_centre", "carbody_at_converter", "equipment_converter"]
+    ref = frf(
+        lateral_model(vehicle, eq), fr, {"bogie1.y": 1.0, "bogie2.y": 1.0}, ["equipment_converter"]
+    )
+    np.testing.assert_allclose(lat["equipment_converter"], ref[:, 0])
+    pt = vertical_frf(vehicle, eq, fr, outputs=[carbody_point(vehicle, 12.0, "vertical")])
+    full = vertical_frf(vehicle, eq, fr)
+    np.testing.assert_allclose(pt["point0"], full["carbody_at_converter"])
