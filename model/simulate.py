@@ -398,6 +398,21 @@ def model_truth(vehicle: VehicleParams, equipment: Sequence[EquipmentParams]) ->
     return {"equipment": eqs, "carbody_modes": modes}
 
 
+def _run_header(s: SimulationSettings) -> dict:
+    """The scenario part of the truth."""
+    return dict(
+        seed=s.seed,
+        duration_s=s.duration_s,
+        speed_kmh=s.speed_kmh,
+        start_km=s.start_km,
+        noise_ms2=s.noise_ms2,
+        frame_rms_ms2=s.frame_rms_ms2,
+        frame_band_hz=list(s.frame_band_hz),
+        hunting=[],
+        excitations=[],
+    )
+
+
 def simulate_run(
     vehicle: VehicleParams,
     equipment: Sequence[EquipmentParams],
@@ -416,20 +431,7 @@ def simulate_run(
     accel = [x for x in sensors if x.role not in ("speed", "position")]
     lat = [x for x in accel if x.direction == "lateral"]
     ver = [x for x in accel if x.direction == "vertical"]
-    si, truth = (
-        {},
-        dict(
-            seed=settings.seed,
-            duration_s=settings.duration_s,
-            speed_kmh=settings.speed_kmh,
-            start_km=settings.start_km,
-            noise_ms2=settings.noise_ms2,
-            frame_rms_ms2=settings.frame_rms_ms2,
-            frame_band_hz=list(settings.frame_band_hz),
-            hunting=[],
-            excitations=[],
-        ),
-    )
+    si, truth = {}, _run_header(settings)
     if lat or settings.hunting:
         out, extra = _lateral(ctx, lat)
         si.update(out)
