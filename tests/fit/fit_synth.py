@@ -51,7 +51,7 @@ def equipment_record(
     return base + input_noise * rng.normal(size=n), eq + noise * rng.normal(size=n)
 
 
-def test_vehicle(mode_hz: float = 8.5, mode_zeta: float = 0.03) -> VehicleParams:
+def vehicle_with_mode(mode_hz: float = 8.5, mode_zeta: float = 0.03) -> VehicleParams:
     """The contract's example vehicle with a lateral diamond mode."""
     return VehicleParams(
         carbody_mass_kg=30000.0,
