@@ -24,6 +24,8 @@ from .tables import write_bytes_atomic, write_json_atomic
 #: Start of every simulated run, ns since the Unix epoch (2024-01-01T00:00:00Z).
 SIM_T0_NS = 1_704_067_200 * 1_000_000_000
 MAX_FREQUENCIES = 1_000_000
+#: Longest simulated run, s: the simulator holds whole records (~13 MB per simulated second).
+MAX_SIM_DURATION_S = 600.0
 
 
 # --- config -> model parameters -----------------------------------------------------------
@@ -404,8 +406,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``railvib simulate``: a synthetic run with known truth from the config's model."""
     from model.simulate import simulate_run
 
-    if not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
-        raise InputError(f"--duration={args.duration!r}: expected seconds in (0, 3600]")
+    if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_SIM_DURATION_S):
+        raise InputError(
+            f"--duration={args.duration!r}: expected seconds in (0, {MAX_SIM_DURATION_S:g}]"
+        )
     out = Path(args.out)
     if out.suffix.lower() == ".csv" or (out.suffix and out.suffix.lower() != ".mcap"):
         raise InputError(
