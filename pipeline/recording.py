@@ -1,0 +1,470 @@
+"""The run's Rerun recording, ``DIR/RUN/recording.rrd`` (rerun-sdk 0.41).
+
+Every entity shares the ``time`` timeline (a duration: s since the start of
+the run), so scrubbing moves through bogie, car body and equipment together.
+Samples are sent with ``send_columns`` (one call per entity, never a
+per-sample ``log``), and the viewer is never handed millions of points:
+
+``/track/speed_kmh``, ``/track/position_km``
+    speed and position.
+``/bogie/<channel>``, ``/carbody/<channel>``, ``/equipment/<equipment>/<channel>``
+    the analysis lane, min/max-downsampled to at most :data:`MAX_POINTS` points
+    per entity (each bin keeps its minimum and maximum, so peaks survive).
+``/raw/<channel>/envelope``
+    the raw-rate min/max envelope (two series per 50 ms bin, ``lo`` and ``hi``).
+``/raw/<channel>/event_<k>``
+    raw-rate samples in a short window around each of the first
+    :data:`RAW_EVENTS` events (from :data:`RAW_BEFORE_S` before the start to
+    :data:`RAW_AFTER_S` after it, and never past the end plus 1 s), re-read
+    from the run's source file; skipped with a note when it cannot be read.
+``/analysis/<channel>/event_<k>``
+    the analysis lane at full rate over the same windows.
+``/events/log``
+    one ``TextLog`` per hunting event at its start.
+``/events/hunting/<channel>``
+    a 0/1 step series, 1 during hunting (the highlighted ranges).
+``/spectra/<channel>``
+    ``BarChart`` of the amplitude spectrum (sine-equivalent, m/s^2) at each
+    event's start (event 0, the whole run's raw-rate spectrum, at t = 0), so the
+    view shows the spectrum of the event under the cursor.
+``/transmissibility/<equipment>_<direction>/{magnitude,phase_deg,coherence}/{measured,model}``
+    on the ``frequency_mhz`` sequence timeline (frequency in mHz): measured H1
+    and the fitted model (see :mod:`pipeline.report_figures`).
+
+A default blueprint (tabs: run, raw around events, spectra, transmissibility)
+is saved with the recording.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+import uuid
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import report_figures as rf
+from .context import RunContext
+from .types import Channel
+
+MAX_POINTS = 100_000  # points per entity over the whole run
+RAW_EVENTS = 12  # events with raw-rate and full-rate windows
+RAW_BEFORE_S = 1.0
+RAW_AFTER_S = 4.0
+SPECTRUM_MAX_HZ = rf.SPECTRUM_MAX_HZ
+TIMELINE = "time"
+FREQ_TIMELINE = "frequency_mhz"
+ROLE_COLORS = {
+    "bogie_frame": (31, 119, 180),
+    "axle_box": (23, 190, 207),
+    "car_body": (230, 230, 230),
+    "equipment": (214, 39, 40),
+    "speed": (44, 160, 44),
+    "position": (148, 103, 189),
+}
+
+
+def _safe(name: str) -> str:
+    """An entity-path part: letters, digits, ``_``, ``-`` and ``.`` only."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "_"
+
+
+def entity_of(ch: Channel) -> str:
+    """The entity path of a channel's analysis lane."""
+    if ch.role in ("bogie_frame", "axle_box"):
+        return f"/bogie/{_safe(ch.name)}"
+    if ch.role == "car_body":
+        return f"/carbody/{_safe(ch.name)}"
+    if ch.role == "equipment":
+        return f"/equipment/{_safe(ch.equipment or 'equipment')}/{_safe(ch.name)}"
+    return "/track/speed_kmh" if ch.role == "speed" else "/track/position_km"
+
+
+def _durations(t_s: np.ndarray) -> np.ndarray:
+    return np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype("timedelta64[ns]")
+
+
+@dataclass
+class RecordingSummary:
+    """What was written: entity paths with their row counts, and timings."""
+
+    path: Path
+    rows: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+class _Writer:
+    """Thin layer over a :class:`rerun.RecordingStream` that counts rows per entity."""
+
+    def __init__(self, rec, summary: RecordingSummary) -> None:
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rec
+        self.summary = summary
+
+    def style(self, entity: str, color, name: str | Sequence[str], width: float = 1.0) -> None:
+        names = [name] if isinstance(name, str) else list(name)
+        colors = [color] * len(names) if isinstance(color[0], int) else list(color)
+        self.rec.log(
+            entity,
+            self.rr.SeriesLines(colors=colors, names=names, widths=[width] * len(names)),
+            static=True,
+        )
+
+    def scalars(self, entity: str, t_s: np.ndarray, values: np.ndarray) -> None:
+        if len(t_s) == 0:
+            return
+        rr = self.rr
+        self.rec.send_columns(
+            entity,
+            indexes=[rr.TimeColumn(TIMELINE, duration=_durations(t_s))],
+            columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
+        )
+        self._count(entity, len(t_s))
+
+    def freq_scalars(self, entity: str, f_hz: np.ndarray, values: np.ndarray) -> None:
+        ok = np.isfinite(values)
+        if not ok.any():
+            return
+        rr = self.rr
+        seq = np.round(np.asarray(f_hz)[ok] * 1e3).astype(np.int64)
+        self.rec.send_columns(
+            entity,
+            indexes=[rr.TimeColumn(FREQ_TIMELINE, sequence=seq)],
+            columns=rr.Scalars.columns(scalars=np.asarray(values)[ok].astype(np.float64)),
+        )
+        self._count(entity, int(ok.sum()))
+
+    def text_logs(
+        self, entity: str, t_s: Sequence[float], texts: Sequence[str], level: str
+    ) -> None:
+        if not texts:
+            return
+        rr = self.rr
+        self.rec.send_columns(
+            entity,
+            indexes=[rr.TimeColumn(TIMELINE, duration=_durations(np.asarray(t_s)))],
+            columns=rr.TextLog.columns(text=list(texts), level=[level] * len(texts)),
+        )
+        self._count(entity, len(texts))
+
+    def bar_chart(self, entity: str, t_s: float, freqs: np.ndarray, values: np.ndarray) -> None:
+        self.rec.set_time(TIMELINE, duration=np.timedelta64(int(round(t_s * 1e9)), "ns"))
+        self.rec.log(entity, self.rr.BarChart(values, abscissa=freqs))
+        self._count(entity, 1)
+
+    def _count(self, entity: str, n: int) -> None:
+        self.summary.rows[entity] = self.summary.rows.get(entity, 0) + n
+
+
+def _view_values(ch: Channel) -> np.ndarray:
+    if ch.role == "speed":
+        return ch.samples * 3.6
+    if ch.role == "position":
+        return ch.samples * 1e-3
+    return ch.samples
+
+
+def _log_channels(w: _Writer, ctx: RunContext) -> None:
+    for ch in ctx.run:
+        entity = entity_of(ch)
+        w.style(entity, ROLE_COLORS[ch.role], ch.name)
+        t, x = rf.minmax_downsample(ch.times_s, _view_values(ch), MAX_POINTS)
+        w.scalars(entity, t, x)
+        env = ctx.wide.envelopes.get(ch.name)
+        if env is not None and env.t_s.size and ch.role not in ("speed", "position"):
+            ent = f"/raw/{_safe(ch.name)}/envelope"
+            w.style(ent, [(150, 150, 150), (150, 150, 150)], ["lo", "hi"], 0.5)
+            t_env, lo, hi = _thin_envelope(env.t_s, env.lo, env.hi, MAX_POINTS // 2)
+            w.scalars(ent, t_env, np.column_stack([lo, hi]))
+
+
+def _thin_envelope(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_rows: int):
+    """Merge envelope bins so at most ``max_rows`` remain (min of lows, max of highs)."""
+    if t.size <= max_rows:
+        return t, lo, hi
+    per = int(np.ceil(t.size / max_rows))
+    m = (t.size // per) * per
+    return (
+        t[:m:per],
+        np.fmin.reduce(lo[:m].reshape(-1, per), axis=1),
+        np.fmax.reduce(hi[:m].reshape(-1, per), axis=1),
+    )
+
+
+def _event_texts(events: Sequence[dict]) -> list[str]:
+    return [rf._event_title(ev) for ev in events]
+
+
+def _log_events(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
+    w.text_logs("/events/log", [e["t_start_s"] for e in events], _event_texts(events), "WARN")
+    t_end = ctx.run.t_end_s
+    for chname in sorted({e["channel"] for e in events}):
+        evs = sorted((e for e in events if e["channel"] == chname), key=lambda e: e["t_start_s"])
+        t, y = [0.0], [0.0]
+        for e in evs:
+            t += [e["t_start_s"], e["t_start_s"], e["t_end_s"], e["t_end_s"]]
+            y += [0.0, 1.0, 1.0, 0.0]
+        t.append(max(t_end, t[-1]))
+        y.append(0.0)
+        ent = f"/events/hunting/{_safe(chname)}"
+        w.style(ent, (255, 191, 0), f"hunting {chname}", 2.0)
+        order = np.argsort(np.asarray(t), kind="stable")
+        w.scalars(ent, np.asarray(t)[order], np.asarray(y)[order])
+
+
+def event_windows(events: Sequence[dict], n: int = RAW_EVENTS) -> list[tuple[int, float, float]]:
+    """``(event, t0, t1)`` raw/full-rate windows of the first ``n`` events, s."""
+    out = []
+    for e in sorted(events, key=lambda e: e["event"])[:n]:
+        t0 = max(0.0, e["t_start_s"] - RAW_BEFORE_S)
+        t1 = min(e["t_start_s"] + RAW_AFTER_S, e["t_end_s"] + 1.0)
+        out.append((int(e["event"]), t0, t1))
+    return out
+
+
+def _log_full_rate(
+    w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, float]]
+) -> None:
+    for ch in ctx.run:
+        if ch.role in ("speed", "position"):
+            continue
+        for k, t0, t1 in windows:
+            part = ch.slice_time(t0, t1)
+            ent = f"/analysis/{_safe(ch.name)}/event_{k}"
+            w.style(ent, ROLE_COLORS[ch.role], f"{ch.name} ({ch.rate_hz:g} Hz)")
+            w.scalars(ent, part.times_s, part.samples)
+
+
+def raw_windows(
+    ctx: RunContext, windows: Sequence[tuple[int, float, float]]
+) -> dict[tuple[str, int], tuple[np.ndarray, np.ndarray]]:
+    """Raw samples of every acceleration channel inside ``windows``, re-read from the source.
+
+    Returns
+    -------
+    dict
+        ``(channel, event) -> (t_s, values)`` with times in s of the run and SI
+        values, as the file has them (not regridded). Empty when there is no
+        window; raises :class:`~pipeline.errors.InputError` if the source cannot
+        be read.
+    """
+    from .ingest import open_run
+
+    if not windows:
+        return {}
+    accel = {c.name for c in ctx.run if c.role not in ("speed", "position")}
+    src = open_run(Path(ctx.run.source), ctx.cfg)
+    parts: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray]]] = {}
+    t_last_window = max(w[2] for w in windows)
+    offsets: dict[str, float] = {}
+    past: set[str] = set()
+    for blk in src.blocks():
+        if blk.channel not in accel or blk.t_ns.size == 0:
+            continue
+        if blk.channel not in offsets:
+            env = ctx.wide.envelopes.get(blk.channel)
+            env_t0 = float(env.t_s[0]) if env is not None and env.t_s.size else 0.0
+            offsets[blk.channel] = int(blk.t_ns[0]) / 1e9 - env_t0
+        t = blk.t_ns / 1e9 - offsets[blk.channel]
+        for k, t0, t1 in windows:
+            sel = (t >= t0) & (t <= t1)
+            if sel.any():
+                parts.setdefault((blk.channel, k), []).append((t[sel], blk.values[sel]))
+        if t[0] > t_last_window:
+            past.add(blk.channel)
+            if past == accel:  # every channel is past the last window: stop reading
+                break
+    return {
+        key: (np.concatenate([p[0] for p in v]), np.concatenate([p[1] for p in v]))
+        for key, v in parts.items()
+    }
+
+
+def _log_raw(w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, float]]) -> None:
+    from .errors import InputError
+
+    try:
+        raw = raw_windows(ctx, windows)
+    except (InputError, OSError) as exc:
+        w.summary.notes.append(f"raw-rate windows not recorded: {exc}")
+        return
+    for (chname, k), (t, x) in sorted(raw.items()):
+        ch = ctx.run[chname]
+        ent = f"/raw/{_safe(chname)}/event_{k}"
+        rate = ctx.wide.raw_rates_hz.get(chname, ch.rate_hz)
+        w.style(ent, ROLE_COLORS[ch.role], f"{chname} raw ({rate:g} Hz)", 0.7)
+        order = np.argsort(t, kind="stable")
+        w.scalars(ent, t[order], x[order])
+
+
+def _log_spectra(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
+    for ch in ctx.run:
+        if ch.role in ("speed", "position"):
+            continue
+        ent = f"/spectra/{_safe(ch.name)}"
+        ws = ctx.wide.spectra.get(ch.name)
+        if ws is not None:
+            sp = rf.spectrum_from_psd(ch.name, ws.freqs_hz, ws.psd, ws.rate_hz / max(1, _nper(ws)))
+            _bar(w, ent, 0.0, sp)
+        for ev in events:
+            sp = rf.event_spectrum(
+                ctx.analysis,
+                ch,
+                int(ev["event"]),
+                ev["t_start_s"],
+                ev["t_end_s"],
+                ctx.cfg.analysis.bin_width_hz,
+            )
+            if sp is not None:
+                _bar(w, ent, ev["t_start_s"], sp)
+
+
+def _nper(ws) -> int:
+    """Segment length of a wide-lane spectrum (from its bin spacing)."""
+    df = float(np.median(np.diff(ws.freqs_hz))) if ws.freqs_hz.size > 1 else ws.rate_hz
+    return int(round(ws.rate_hz / df))
+
+
+def _bar(w: _Writer, ent: str, t_s: float, sp: rf.AmplitudeSpectrum) -> None:
+    sel = sp.freqs_hz <= SPECTRUM_MAX_HZ
+    if sel.sum() < 2:
+        return
+    w.bar_chart(ent, t_s, sp.freqs_hz[sel].astype(np.float64), sp.amplitude[sel].astype(np.float64))
+
+
+def _log_transmissibility(w: _Writer, ctx: RunContext) -> list[str]:
+    from .report import transmissibilities
+
+    bases = []
+    for tr in transmissibilities(ctx):
+        base = f"/transmissibility/{_safe(tr.equipment)}_{_safe(tr.direction)}"
+        bases.append(base)
+        for q, meas, model in (
+            ("magnitude", tr.magnitude, tr.model_magnitude),
+            ("phase_deg", tr.phase_deg, tr.model_phase_deg),
+            ("coherence", tr.coherence, None),
+        ):
+            if meas is not None:
+                w.style(f"{base}/{q}/measured", (214, 39, 40), f"{q} measured")
+                w.freq_scalars(f"{base}/{q}/measured", tr.freqs_hz, meas)
+            if model is not None and tr.model_freqs_hz is not None:
+                w.style(f"{base}/{q}/model", (31, 119, 180), f"{q} {tr.model_label}")
+                w.freq_scalars(f"{base}/{q}/model", tr.model_freqs_hz, model)
+    return bases
+
+
+def blueprint(ctx: RunContext, transmissibility_bases: Iterable[str] = ()):
+    """The default layout: bogie, car body and equipment views over the run, and detail tabs."""
+    import rerun.blueprint as rrb
+
+    run_views = [rrb.TimeSeriesView(origin="/track", name="Speed and position")]
+    run_views.append(
+        rrb.TimeSeriesView(
+            origin="/bogie", contents=["/bogie/**", "/events/hunting/**"], name="Bogie frames"
+        )
+    )
+    run_views.append(rrb.TimeSeriesView(origin="/carbody", name="Car body"))
+    run_views.append(rrb.TimeSeriesView(origin="/equipment", name="Equipment"))
+    run_tab = rrb.Horizontal(
+        rrb.Vertical(*run_views, name="Signals"),
+        rrb.Vertical(
+            rrb.TextLogView(origin="/events/log", name="Hunting events"),
+            rrb.BarChartView(origin="/spectra", name="Spectrum at the cursor's event"),
+            row_shares=[1, 2],
+        ),
+        column_shares=[3, 1],
+        name="Run",
+    )
+    raw_tab = rrb.Vertical(
+        rrb.TimeSeriesView(origin="/raw", name="Raw rate (envelopes, windows at events)"),
+        rrb.TimeSeriesView(origin="/analysis", name="Analysis lane at full rate (event windows)"),
+        name="Raw around events",
+    )
+    spectra = [
+        rrb.BarChartView(origin=f"/spectra/{_safe(c.name)}", name=c.name)
+        for c in ctx.run
+        if c.role not in ("speed", "position")
+    ]
+    tabs = [run_tab, raw_tab]
+    if spectra:
+        tabs.append(rrb.Grid(*spectra, name="Spectra"))
+    trs = [
+        rrb.Vertical(
+            *(
+                rrb.TimeSeriesView(origin=f"{b}/{q}", name=f"{b.rsplit('/', 1)[-1]} {q}")
+                for q in ("magnitude", "phase_deg", "coherence")
+            ),
+            name=b.rsplit("/", 1)[-1],
+        )
+        for b in transmissibility_bases
+    ]
+    if trs:
+        tabs.append(rrb.Horizontal(*trs, name="Transmissibility (timeline frequency_mhz)"))
+    return rrb.Blueprint(
+        rrb.Tabs(*tabs, active_tab=0),
+        rrb.TimePanel(timeline=TIMELINE),
+        collapse_panels=False,
+    )
+
+
+def write_recording(ctx: RunContext, path: Path) -> RecordingSummary:
+    """Write the run's recording to ``path`` (directly; see :func:`write_recording_stage`).
+
+    Returns
+    -------
+    RecordingSummary
+        Entity paths and row counts, notes (e.g. raw windows skipped), seconds taken.
+    """
+    import rerun as rr
+
+    t0 = time.perf_counter()
+    summary = RecordingSummary(Path(path))
+    rid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"railvib:{ctx.name}:{ctx.run.source}"))
+    rec = rr.RecordingStream("railvib", recording_id=rid)
+    w = _Writer(rec, summary)
+    events = rf.event_rows(ctx.tables) or []
+    windows = event_windows(events)
+    _log_channels(w, ctx)
+    _log_events(w, ctx, events)
+    _log_full_rate(w, ctx, windows)
+    _log_raw(w, ctx, windows)
+    _log_spectra(w, ctx, events)
+    bases = _log_transmissibility(w, ctx)
+    for note in summary.notes:
+        w.text_logs("/events/notes", [0.0], [note], "INFO")
+    rec.save(str(path), default_blueprint=blueprint(ctx, bases))
+    rec.flush()
+    rec.disconnect()
+    summary.seconds = time.perf_counter() - t0
+    return summary
+
+
+def write_recording_stage(ctx: RunContext) -> RunContext:
+    """The ``recording`` stage: write ``ctx.out_dir / "recording.rrd"`` (temp name, then rename)."""
+    final = ctx.out_dir / "recording.rrd"
+    tmp = ctx.out_dir / f".recording.rrd.{os.getpid()}.part"
+    try:
+        write_recording(ctx, tmp)
+        os.replace(tmp, final)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return ctx.with_stage("recording")
+
+
+def rows_by_entity(path: str | Path) -> dict[str, int]:
+    """Rows per entity path of a recording (non-static chunks), read back with ``RrdReader``."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, int] = {}
+    for chunk in RrdReader(str(path)).stream():
+        if chunk.is_static:
+            continue
+        out[chunk.entity_path] = out.get(chunk.entity_path, 0) + chunk.num_rows
+    return out

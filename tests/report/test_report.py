@@ -1,0 +1,142 @@
+"""The HTML reports: self-contained, every event shown, "not computed" where a stage did not run."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+from conftest import EPISODES, event_table, fit_dict, quality_table, synthetic_run
+
+from pipeline import report
+from pipeline import report_figures as rf
+from pipeline.tables import write_json_atomic, write_table
+
+EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)
+
+
+def _table_rows(html: str, name: str) -> list[str]:
+    m = re.search(rf'<table class="data" data-name="{name}">(.*?)</table>', html, re.S)
+    assert m, f"no table {name!r}"
+    return re.findall(r"<tr class=\"[^\"]*\">(.*?)</tr>", m.group(1), re.S)
+
+
+def _assert_self_contained(html: str) -> None:
+    assert "data:image/png;base64," in html or "<svg" in html
+    assert not EXTERNAL.search(html), EXTERNAL.search(html).group(0)
+    assert "<link" not in html and "<script src" not in html
+    assert "@import" not in html
+
+
+def test_bare_run_renders_with_not_computed_sections(bare_ctx):
+    out = report.write_report_stage(bare_ctx)
+    assert out.stages[-1] == "report"
+    assert not list(bare_ctx.out_dir.glob(".report.html.*"))  # the temporary file is gone
+    html = (bare_ctx.out_dir / "report.html").read_text(encoding="utf-8")
+    assert html.startswith("<!DOCTYPE html>")
+    _assert_self_contained(html)
+    assert html.count("data:image/png;base64,") >= 2  # overview and raw-rate spectra
+    for what in ("Hunting detection", "Identification (fit.json)", "Comfort", "Coupling table"):
+        assert f"{what}: {report.NOT_COMPUTED}" in html
+    rows = _table_rows(html, "quality")
+    assert len(rows) == len(bare_ctx.run.channels)
+    assert sum("gap of 0.3 s" in r for r in rows) == 1
+    assert re.search(r'<tr class="bad">[^<]*<td class="text">position</td>', html)
+
+
+def test_every_event_is_shown_with_detail_figures(full_html):
+    html = full_html
+    _assert_self_contained(html)
+    rows = _table_rows(html, "events")
+    assert len(rows) == len(EPISODES)
+    for k in range(1, len(EPISODES) + 1):
+        assert f"<h3>Event {k}</h3>" in html
+    # identified parameters with their CIs, the design verdict, the config and provenance
+    fit_rows = _table_rows(html, "fit-equipment")
+    assert len(fit_rows) == 1 and "[6.7, 6.9]" in fit_rows[0]
+    assert '<tr class="good">' in html
+    assert "Transmissibility: equipment over car body" in html
+    assert "carbody_mass_kg&#34;: 30000.0" in html
+    assert "synthetic" in html  # the channels' provenance steps
+    assert "rerun-sdk" in html and "matplotlib" in html
+
+
+def test_many_events_table_lists_all_and_figures_are_capped(bare_ctx):
+    episodes = [(1.0 + 1.2 * i, 2.0 + 1.2 * i) for i in range(45)]
+    tables = dict(bare_ctx.tables, events=event_table(bare_ctx.name, episodes))
+    ctx = bare_ctx.with_stage("analysis", tables=tables)
+    html = report.build_run_report(ctx, max_detail_events=1)
+    assert len(_table_rows(html, "events")) == 45
+    assert html.count("<h3>Event ") == 1
+    strongest = sorted(range(1, 46), key=lambda k: -(10.0 + k))[:1]
+    for k in strongest:  # peak_ms2 grows with the event number in the fixture
+        assert f"<h3>Event {k}</h3>" in html
+    assert "1 strongest of 45 events" in html
+    assert len(html.encode()) < 3_000_000
+
+
+def test_builder_escapes_text_and_formats_cells():
+    b = report.ReportBuilder("t <x>")
+    b.add_table([{"a": 1.234567, "b": None, "c": [1.0, None], "d": "<b>"}], "tab", section="S")
+    html = b.render()
+    assert "<title>t &lt;x&gt;</title>" in html
+    assert "1.235" in html and "[1, -]" in html and "&lt;b&gt;" in html
+
+
+def test_minmax_downsample_keeps_extremes_and_bound():
+    rng = np.random.default_rng(3)
+    t = np.arange(100_003) / 500.0
+    x = rng.normal(size=t.size)
+    x[777] = 50.0
+    x[5001] = -40.0
+    td, xd = rf.minmax_downsample(t, x, 10_000)
+    assert xd.size <= 10_000
+    assert xd.max() == 50.0 and xd.min() == -40.0
+    assert np.all(np.diff(td) >= 0)
+
+
+def test_measured_transmissibility_recovers_the_mount(full_ctx):
+    (tr,) = [t for t in report.transmissibilities(full_ctx) if t.direction == "lateral"]
+    k = int(np.argmax(tr.magnitude))
+    assert tr.freqs_hz[k] == pytest.approx(6.8 * np.sqrt(1 - 2 * 0.1**2), abs=0.3)
+    above = tr.freqs_hz > 10
+    assert np.median(tr.phase_deg[above]) < -90  # the equipment lags above resonance
+    band = (tr.freqs_hz > 1.0) & (tr.freqs_hz < 12.0)
+    np.testing.assert_allclose(tr.magnitude[band], tr.model_magnitude[band], rtol=0.2)
+
+
+def _write_run_dir(root, name, rng, f_hz):
+    run, _ = synthetic_run(rng)
+    d = root / name
+    d.mkdir(parents=True)
+    write_table(quality_table(run), d / "quality.parquet")
+    write_table(event_table(name), d / "events.parquet")
+    fit = fit_dict(name)
+    fit["equipment"][0]["suspension_frequency_hz"] = f_hz
+    fit["equipment"][0]["within_design"] = f_hz < 7.0
+    write_json_atomic(fit, d / "fit.json")
+    write_json_atomic({"run": name, "status": "done", "stages": ["ingest"]}, d / "run.json")
+
+
+def test_campaign_report_trend_and_links(tmp_path, rng):
+    for name, f in (("day1", 6.6), ("day2", 6.9), ("day3", 7.2)):
+        _write_run_dir(tmp_path, name, rng, f)
+    (tmp_path / ".day4.partial-1").mkdir()  # a staging folder is not a run
+    path = report.write_campaign_report(tmp_path, ["day2", "day1", "day3"])
+    html = path.read_text(encoding="utf-8")
+    _assert_self_contained(html)
+    runs = _table_rows(html, "runs")
+    assert [re.search(r"day\d", r).group(0) for r in runs] == ["day2", "day1", "day3"]
+    assert '<a href="day1/report.html">' in html
+    assert "Identified suspension frequency per equipment and run" in html
+    assert len(_table_rows(html, "events")) == 3 * len(EPISODES)
+    assert '<tr class="bad">' in html  # day3's converter is outside the range
+
+
+def test_campaign_report_without_fits_says_not_computed(tmp_path):
+    d = tmp_path / "r1"
+    d.mkdir()
+    (d / "run.json").write_text(json.dumps({"status": "done"}))
+    html = report.build_campaign_report(tmp_path)
+    assert f"Campaign trend: {report.NOT_COMPUTED}" in html
