@@ -183,6 +183,14 @@ def analysis_stage(ctx: RunContext) -> RunContext:
 def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
     """The stages after ingest, in order; each returns a new context."""
     stages: list[tuple[str, Callable[[RunContext], RunContext]]] = [("analysis", analysis_stage)]
+    if opts.report:
+        from .report import write_report_stage
+
+        stages.append(("report", write_report_stage))
+    if opts.rerun:
+        from .recording import write_recording_stage
+
+        stages.append(("recording", write_recording_stage))
     return stages
 
 
