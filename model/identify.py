@@ -375,7 +375,7 @@ def _result(
 ) -> FitResult:
     t = float(stats.t.ppf(0.975, dof))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    lo, hi = np.exp(theta - t * se), np.exp(theta + t * se)
+    lo, hi = np.exp(np.clip(theta - t * se, -700, 700)), np.exp(np.clip(theta + t * se, -700, 700))
     model = prob.predict(theta)
     coh = np.concatenate([e.coherence for e in prob.estimates])
     freqs = np.concatenate([e.freqs_hz for e in prob.estimates])
@@ -790,7 +790,8 @@ def validation_metrics(
     Returns
     -------
     dict
-        ``level_error_db``: rms over the bins of ``10 log10(psd_model / psd_measured)``;
+        ``level_error_db``: rms over the bins of ``10 log10(psd_model / psd_measured)``,
+        weighted by ``coherence`` (so bins where the measurement is noise count little);
         ``rms_ratio``: ``sqrt(sum psd_model / sum psd_measured)`` (band rms,
         predicted over measured); ``phase_error_deg`` (with cross spectra): rms
         of the wrapped phase difference of the cross spectra to a reference,
@@ -799,26 +800,26 @@ def validation_metrics(
     """
     pm, pp = np.asarray(psd_measured, float), np.asarray(psd_model, float)
     ok = (pm > 0) & (pp > 0) & np.isfinite(pm) & np.isfinite(pp)
-    out = {
-        "level_error_db": float(np.sqrt(np.mean((10 * np.log10(pp[ok] / pm[ok])) ** 2)))
-        if ok.any()
-        else math.nan,
-        "rms_ratio": float(math.sqrt(pp[ok].sum() / pm[ok].sum())) if ok.any() else math.nan,
-        "phase_error_deg": math.nan,
-    }
+    w = np.ones(pm.size) if coherence is None else np.nan_to_num(np.asarray(coherence, float))
+    out = {"level_error_db": math.nan, "rms_ratio": math.nan, "phase_error_deg": math.nan}
+    if ok.any() and w[ok].sum() > 0:
+        err = (10 * np.log10(pp[ok] / pm[ok])) ** 2
+        out["level_error_db"] = float(np.sqrt(np.sum(w[ok] * err) / w[ok].sum()))
+        out["rms_ratio"] = float(math.sqrt(pp[ok].sum() / pm[ok].sum()))
     if cross_measured is not None and cross_model is not None:
         d = np.angle(np.asarray(cross_model) * np.conj(np.asarray(cross_measured)))
-        w = np.ones(d.size) if coherence is None else np.asarray(coherence, float)
         if w.sum() > 0:
             out["phase_error_deg"] = float(np.degrees(np.sqrt(np.sum(w * d**2) / w.sum())))
     return out
 
 
 def rounded(obj: object, digits: int = 4) -> object:
-    """``obj`` with every float rounded to ``digits`` significant digits (for readable JSON)."""
+    """``obj`` with every float rounded to ``digits`` significant digits, inf as NaN (for JSON)."""
     if isinstance(obj, float | np.floating):
         x = float(obj)
-        return x if (x == 0 or not math.isfinite(x)) else float(f"{x:.{digits}g}")
+        if not math.isfinite(x):
+            return math.nan  # JSON writers turn NaN into null; inf has no JSON form
+        return x if x == 0 else float(f"{x:.{digits}g}")
     if isinstance(obj, np.ndarray):
         return [rounded(v, digits) for v in obj.tolist()]
     if isinstance(obj, Mapping):
