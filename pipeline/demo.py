@@ -1,0 +1,84 @@
+"""``railvib demo``: the shipped sample campaign end to end.
+
+Every run in the repository's ``data/sample/`` (``.mcap`` and ``.csv`` files,
+and directories of CSV files) is processed with ``data/sample/campaign.toml``
+into ``--out`` (default ``reports/sample`` under the current directory) by the
+same code path as ``railvib process``; then the campaign report is written
+and the command prints where the reports are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pipeline
+
+from .errors import InputError
+
+SAMPLE_CONFIG = "campaign.toml"
+
+
+def sample_dir() -> Path:
+    """``data/sample`` beside the package source tree.
+
+    Raises
+    ------
+    InputError
+        The folder or its ``campaign.toml`` is absent (an installed wheel has no sample data).
+    """
+    d = Path(pipeline.__file__).resolve().parents[1] / "data" / "sample"
+    if not (d / SAMPLE_CONFIG).is_file():
+        raise InputError(
+            f"{d / SAMPLE_CONFIG}: the sample campaign is not here; `railvib demo` needs a source "
+            "checkout installed with `pip install -e .`"
+        )
+    return d
+
+
+def sample_runs(d: Path) -> list[Path]:
+    """The runs in ``d``: ``.mcap``/``.csv`` files and directories holding CSV files, by name."""
+    runs = []
+    for p in sorted(d.iterdir()):
+        if p.name.startswith("."):
+            continue
+        if p.is_file() and p.suffix.lower() in (".mcap", ".csv"):
+            runs.append(p)
+        elif p.is_dir() and any(p.glob("*.csv")):
+            runs.append(p)
+    if not runs:
+        raise InputError(f"{d}: no run (.mcap, .csv or a CSV directory) in the sample folder")
+    return runs
+
+
+def cmd_demo(args) -> int:
+    """Handler of ``railvib demo``: process the sample campaign, then print where the report is."""
+    from .config import load_config
+    from .process import cmd_process, run_names
+    from .report import write_campaign_report
+
+    d = sample_dir()
+    runs = sample_runs(d)
+    out = Path(args.out)
+    quiet = bool(getattr(args, "quiet", False))
+    ns = argparse.Namespace(
+        runs=[str(p) for p in runs],
+        config=str(d / SAMPLE_CONFIG),
+        out=str(out),
+        workers=None,
+        scheduler=None,
+        no_report=False,
+        no_rerun=False,
+        force=False,
+        quiet=quiet,
+    )
+    rc = cmd_process(ns)
+    names = run_names(ns.runs, load_config(ns.config))
+    report = write_campaign_report(out, names)
+    print(f"railvib: demo: campaign report {report}")
+    for n in names:
+        if (out / n / "report.html").exists():
+            print(f"railvib: demo: run report {out / n / 'report.html'} (railvib view {out / n})")
+    sys.stdout.flush()
+    return rc
