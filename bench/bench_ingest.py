@@ -130,7 +130,7 @@ def floor_mcap(path: Path) -> int:
             fh, validate_crcs=True, decoder_factories=[JsonDecoderFactory(), DecoderFactory()]
         )
         topics = sorted({c[1] for c in CHANNELS} | {"/vehicle/speed"})
-        for _, channel, _, msg in reader.iter_decoded_messages(topics=topics, log_time_order=False):
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=topics):
             if channel.topic == "/vehicle/speed":
                 n += 1
                 continue

@@ -84,7 +84,7 @@ else:
     parts = {}
     with open(path, "rb") as fh:
         r = make_reader(fh, validate_crcs=True, decoder_factories=[JsonDecoderFactory(), DecoderFactory()])
-        for _, ch, _, msg in r.iter_decoded_messages(log_time_order=False):
+        for _, ch, _, msg in r.iter_decoded_messages():
             if ch.topic == "/vehicle/speed":
                 continue
             for fld in ("y", "z"):

@@ -215,7 +215,8 @@ class _Stage:
         y, self.zi = signal.sosfilt(self.sos, x, zi=self.zi)
         first = (-self.count) % self.factor
         self.count += x.size
-        return y[first :: self.factor]
+        # a copy, not a view: a view would keep the whole full-rate block alive with it
+        return np.ascontiguousarray(y[first :: self.factor])
 
     def skip(self, n: int) -> int:
         """Advance over ``n`` gap inputs; returns how many outputs they would have made."""
@@ -443,14 +444,22 @@ def segment_spectra(
         ys = sliding_window_view(y, nseg)[::step]
         ok &= np.isfinite(ys).all(axis=1)
     n_used, n_skipped = int(ok.sum()), int((~ok).sum())
-    fx = _windowed_rfft(xs[ok], window, nfft)
-    sxx = (fx.real**2 + fx.imag**2).sum(axis=0)
-    if ys is None:
-        return sxx, None, None, n_used, n_skipped
-    fy = _windowed_rfft(ys[ok], window, nfft)
-    syy = (fy.real**2 + fy.imag**2).sum(axis=0)
-    sxy = (np.conj(fx) * fy).sum(axis=0)
+    sxx, syy = np.zeros(nf), (np.zeros(nf) if ys is not None else None)
+    sxy = np.zeros(nf, dtype=complex) if ys is not None else None
+    # segments in batches: all at once would materialise ~4x the record (overlap, complex)
+    idx = np.flatnonzero(ok)
+    for i0 in range(0, idx.size, _SEGMENT_BATCH):
+        sel = idx[i0 : i0 + _SEGMENT_BATCH]
+        fx = _windowed_rfft(xs[sel], window, nfft)
+        sxx += (fx.real**2 + fx.imag**2).sum(axis=0)
+        if ys is not None:
+            fy = _windowed_rfft(ys[sel], window, nfft)
+            syy += (fy.real**2 + fy.imag**2).sum(axis=0)
+            sxy += (np.conj(fx) * fy).sum(axis=0)
     return sxx, syy, sxy, n_used, n_skipped
+
+
+_SEGMENT_BATCH = 64  # Welch segments transformed at a time
 
 
 def _windowed_rfft(segs: np.ndarray, window: np.ndarray, nfft: int) -> np.ndarray:

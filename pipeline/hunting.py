@@ -138,19 +138,25 @@ def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.n
     idx_all, val_all = [], []
     for a, b in finite_runs(x):
         seg = x[a:b]
-        state = np.where(seg > hysteresis, 1, np.where(seg < -hysteresis, -1, 0))
+        # small integer types: these temporaries span the whole record (an hour at 500 Hz)
+        state = (seg > hysteresis).view(np.int8) - (seg < -hysteresis).view(np.int8)
         nz = np.flatnonzero(state)
         if nz.size == 0:
             continue
         # forward fill the last definite side; before the first, the first side
-        fill = np.maximum.accumulate(np.where(state != 0, np.arange(seg.size), 0))
+        itype = np.int32 if seg.size < 2**31 else np.int64
+        fill = np.arange(seg.size, dtype=itype)
+        fill[state == 0] = 0
+        np.maximum.accumulate(fill, out=fill)
         side = state[fill]
+        del fill
         side[: nz[0]] = state[nz[0]]
         edges = np.flatnonzero(np.diff(side)) + 1
         if edges.size < 2:
             continue
         starts, stops = edges[:-1], edges[1:]
-        mag = np.abs(seg) * (np.sign(seg) == side)
+        mag = np.abs(seg)
+        mag[np.sign(seg).astype(np.int8) != side] = 0.0
         peak_at = np.array(
             [s + int(np.argmax(mag[s:e])) for s, e in zip(starts, stops, strict=True)]
         )

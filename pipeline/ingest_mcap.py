@@ -10,9 +10,10 @@ Reading rules (the contract's):
   when the message has one, else by the message's log time.
 
 Only the configured topics are read, with CRC validation on. Files with a
-summary are read through the chunk indexes, in log-time order (in file order
-when the chunks already are, which saves the reader's merge); files without
-one (or with a damaged end) are read linearly in file order. A file that ends early (a
+summary are read through the chunk indexes, one chunk at a time: in file
+order when the chunks cover successive time spans (the usual logger layout),
+else merged in log-time order by the mcap reader; files without one (or with
+a damaged end) are read linearly in file order. A file that ends early (a
 logger that lost power) is salvaged up to its last complete record and the
 truncation is recorded as a run issue and on every channel.
 """
@@ -139,6 +140,30 @@ def _chunks_in_time_order(chunk_indexes: list) -> bool:
     return True
 
 
+def _iter_chunks_in_file_order(fh, summary, topics: set[str]) -> Iterator[tuple]:
+    """(schema, channel, message) of ``topics``, one chunk in memory at a time.
+
+    The mcap reader's own file-order mode queues every chunk before yielding
+    (it held ~3x the file in memory for an hour-long log), so chunks are read
+    here one by one, in file order, skipping those without a wanted channel.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
+    for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if ci.message_index_offsets and not wanted.intersection(ci.message_index_offsets):
+            continue
+        fh.seek(ci.chunk_start_offset + 1 + 8)  # past the opcode and the record length
+        chunk = Chunk.read(ReadDataStream(fh))
+        for record in breakup_chunk(chunk, validate_crc=True):
+            if isinstance(record, Message) and record.channel_id in wanted:
+                channel = summary.channels[record.channel_id]
+                schema = summary.schemas.get(channel.schema_id) if channel.schema_id else None
+                yield schema, channel, record
+
+
 class McapRunSource(RunSource):
     """A run in one MCAP file."""
 
@@ -168,10 +193,11 @@ class McapRunSource(RunSource):
             summary = None  # no usable summary or footer: read linearly below
         if summary is not None and summary.chunk_indexes:
             self._check_topics({c.topic for c in summary.channels.values()})
-            fh.seek(0)
-            reader = SeekingReader(fh, validate_crcs=True)
-            ordered = _chunks_in_time_order(summary.chunk_indexes)
-            it = reader.iter_messages(topics=topics, log_time_order=not ordered)
+            if _chunks_in_time_order(summary.chunk_indexes):
+                it = _iter_chunks_in_file_order(fh, summary, set(topics))
+            else:
+                fh.seek(0)
+                it = SeekingReader(fh, validate_crcs=True).iter_messages(topics=topics)
         else:
             fh.seek(0)
             it = NonSeekingReader(fh, validate_crcs=True).iter_messages(

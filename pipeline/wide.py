@@ -18,6 +18,7 @@ the channel's provenance.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -236,6 +237,8 @@ def _assemble(
 def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
     c = ln.cfg
     x = np.concatenate(ln.out) if ln.out else np.empty(0)
+    ln.out.clear()  # the parts are not needed once joined: peak memory stays one run, not two
+    release_freed_memory()
     steps = [f"read {c.source!r} in {c.unit}, converted to SI ({c.to_si:g} x)"]
     steps.append(f"placed on a {ln.grid.rate_hz:.6g} Hz grid (gaps as NaN)")
     steps += ln.steps
@@ -260,6 +263,29 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
         source=c.source,
         provenance=tuple(steps),
     )
+
+
+def release_freed_memory() -> None:
+    """Hand freed heap pages back to the OS (glibc ``malloc_trim``; a no-op elsewhere).
+
+    The analysis lane grows in many small parts; once they are joined their
+    pages are free but glibc keeps them, so a run's peak memory would count the
+    lane twice. Trimming after each channel keeps it once.
+    """
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+@functools.cache
+def _malloc_trim():
+    import ctypes
+    import ctypes.util
+
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
 
 
 def _resample(x: np.ndarray, rate_in: float, rate_out: float) -> tuple[np.ndarray, float]:
