@@ -48,7 +48,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy import linalg, optimize, signal, stats
 
 from .assembly import LinearModel, Point, RigidBody, SpringDamper, assemble
-from .carbody import Parts, add_equipment, carbody_beam
+from .carbody import Parts, add_equipment, carbody_beam, carbody_point
 from .frf import frf
 from .lateral import lateral_model
 from .params import Direction, EquipmentParams, ModeParams, VehicleParams
@@ -444,7 +444,9 @@ def _peak_guess(est: FrfEstimate, usable: np.ndarray) -> tuple[float, float]:
     return float(est.freqs_hz[k]), float(smooth[k])
 
 
-def fit_transmissibility(est: FrfEstimate) -> FitResult:
+def fit_transmissibility(
+    est: FrfEstimate, correction: Callable[[np.ndarray], np.ndarray] | None = None
+) -> FitResult:
     """Fit :func:`base_transmissibility` to a single-input H1 estimate (car body to equipment).
 
     The fit band is ``[f0 / 2, 2 f0]`` about the peak ``f0`` of ``|H1|``; when
@@ -468,7 +470,10 @@ def fit_transmissibility(est: FrfEstimate) -> FitResult:
     if sel.sum() < 6:
         return failed_fit("low_coherence")
     sub = est.select(sel)
-    prob = _problem([sub], lambda th: base_transmissibility(sub.freqs_hz, *np.exp(th))[:, None])
+    corr = np.ones(sub.freqs_hz.size) if correction is None else correction(sub.freqs_hz)
+    prob = _problem(
+        [sub], lambda th: (corr * base_transmissibility(sub.freqs_hz, *np.exp(th)))[:, None]
+    )
     lower = np.log([0.25 * float(sub.freqs_hz.min()), ZETA_BOUNDS[0]])
     upper = np.log([f_max, ZETA_BOUNDS[1]])
     starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)]
@@ -500,6 +505,7 @@ def identify_suspension(
     *,
     min_segments: int = MIN_SEGMENTS,
     max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
+    correction: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> FitResult:
     """Suspension frequency and damping of an equipment from time histories.
 
@@ -517,6 +523,9 @@ def identify_suspension(
         Welch segments the estimate must average; fixes the finest resolution.
     max_bin_width_hz : float
         Coarsest resolution, Hz.
+    correction : callable, optional
+        ``correction(freqs_hz)``: complex factor on the model, e.g. the
+        :func:`base_motion_ratio` of a flexible car body.
 
     Returns
     -------
@@ -531,7 +540,9 @@ def identify_suspension(
     """
     n = min(np.size(base), np.size(equipment))
     return refine_resolution(
-        lambda bw: fit_transmissibility(welch_frf([base[:n]], equipment[:n], fs, bw, band_hz)),
+        lambda bw: fit_transmissibility(
+            welch_frf([base[:n]], equipment[:n], fs, bw, band_hz), correction
+        ),
         n,
         fs,
         min_segments=min_segments,
@@ -862,3 +873,36 @@ def identify_mode(
         return fit_mode(ests, points, vehicle, equipment, mode, input_names, band_hz=(lo, hi))
 
     return refine_resolution(fit_at, n, fs, min_segments=min_segments)
+
+
+def mount_line_point(vehicle: VehicleParams, eq: EquipmentParams, direction: Direction) -> Point:
+    """The mean car-body displacement over an equipment's two mount lines (``x +- length/2``)."""
+    half = eq.length_m / 2
+    front = carbody_point(vehicle, eq.position_m - half, direction)
+    back = carbody_point(vehicle, eq.position_m + half, direction)
+    return (front + back) * 0.5
+
+
+def base_motion_ratio(
+    model: LinearModel,
+    freqs_hz: np.ndarray,
+    s_in: np.ndarray,
+    inputs: Sequence[str],
+    sensor: str | Point,
+    mounts: Point,
+) -> np.ndarray:
+    """Factor between the equipment's true base motion and the car-body sensor, as H1 sees it.
+
+    The equipment's translation follows the *mean* car-body motion over its
+    mount lines, ``g``; the car-body sensor (at the centre of gravity) reads
+    ``c``. A flexible car body makes them differ (a free-free mode's
+    curvature: a few % for a 3 m equipment on a 25 m car body). With the
+    bogie-frame inputs' cross-spectral matrix ``s_in`` (``(nf, q, q)``), the
+    measured H1 (car body -> equipment) is ``T(f)`` times
+    ``sum conj(c_a) g_b S_ab / sum conj(c_a) c_b S_ab``, returned ``(nf,)``.
+    """
+    c = frame_responses(model, freqs_hz, inputs, [sensor])[:, 0, :]
+    g = frame_responses(model, freqs_hz, inputs, [mounts])[:, 0, :]
+    num = np.einsum("fa,fb,fab->f", np.conj(c), g, s_in)
+    den = np.einsum("fa,fb,fab->f", np.conj(c), c, s_in)
+    return np.where(np.abs(den) > 0, num / np.where(den == 0, 1, den), 1.0)

@@ -55,12 +55,14 @@ from model.carbody import carbody_point
 from model.design import design_equipment
 from model.identify import (
     FitResult,
+    base_motion_ratio,
     csd_matrix,
     finest_bin_width,
     frame_input_model,
     frame_responses,
     identify_mode,
     identify_suspension,
+    mount_line_point,
     predicted_csd,
     rounded,
     validation_metrics,
@@ -84,6 +86,8 @@ EVENT_MAX_BIN_WIDTH_HZ = 0.5
 CURVE_POINTS = 400
 DIRECTIONS = ("lateral", "vertical")
 FIT_JSON = "fit.json"
+#: Welch segments of the cross-spectral matrices (model vs measurement, base-motion factor).
+MIN_CSD_SEGMENTS = 15
 
 
 # --------------------------------------------------------------------------- the stage
@@ -125,8 +129,13 @@ def fit_run(run: Run, cfg: Config, analysis: Any = None) -> dict:
         out["skipped"] = [{"reason": "no [vehicle] table in the config: nothing identified"}]
         return rounded(out)
     vehicle, equipment = model_params(cfg)
-    rows, skipped, identified = _equipment_fits(run, cfg, vehicle, equipment, events, hunting_hz)
+    args = (run, cfg, vehicle, equipment, events, hunting_hz)
+    rows, skipped, identified = _equipment_fits(*args)
     modes, mskipped, vehicle_id = _mode_fits(run, vehicle, equipment, identified)
+    corrections = _corrections(run, cfg, vehicle_id, equipment, identified)
+    if corrections:  # second pass: the flexible car body's motion at the mount lines
+        rows, skipped, identified = _equipment_fits(*args, corrections)
+        modes, mskipped, vehicle_id = _mode_fits(run, vehicle, equipment, identified)
     out["equipment"], out["carbody_modes"] = rows, modes
     out["skipped"] = skipped + mskipped
     out["model_vs_measurement"] = _model_vs_measurement(run, cfg, vehicle_id, equipment, identified)
@@ -240,8 +249,13 @@ def _equipment_fits(
     equipment: tuple[EquipmentParams, ...],
     events: list,
     hunting_hz: float | None,
+    corrections: dict | None = None,
 ) -> tuple[list[dict], list[dict], dict[tuple[str, str], FitResult]]:
-    """Entries of ``fit.json``'s ``equipment``, the skipped ones, and the fits by (name, direction)."""
+    """Entries of ``fit.json``'s ``equipment``, the skipped ones, and the fits by (name, direction).
+
+    ``corrections[(name, direction)]`` is the base-motion factor of
+    :func:`model.identify.base_motion_ratio` (none: a locally rigid car body).
+    """
     rows, skipped, fits = [], [], {}
     if not equipment:
         skipped.append({"equipment": None, "reason": "no [[equipment]] in the config"})
@@ -251,18 +265,20 @@ def _equipment_fits(
         skipped += why
         for d, cb, ch in pairs:
             (x, y), fs, t0 = aligned([cb, ch])
-            fit = identify_suspension(x, y, fs, band)
+            corr = (corrections or {}).get((eq.name, d))
+            fit = identify_suspension(x, y, fs, band, correction=corr)
             fits[(eq.name, d)] = fit
             row = _equipment_row(vehicle, eq, d, fit, hunting_hz)
             row.update(channel=ch.name, carbody_channel=cb.name)
-            row["events"], row["events_skipped"] = _event_fits([x, y], fs, t0, band, events)
+            row["base_motion"] = "mount-line mean (identified model)" if corr else "car-body sensor"
+            row["events"], row["events_skipped"] = _event_fits([x, y], fs, t0, band, events, corr)
             row["transmissibility"] = _curve(fit)
             rows.append(row)
     return rows, skipped, fits
 
 
 def _event_fits(
-    arrays: list[np.ndarray], fs: float, t0: float, band: tuple, events: list
+    arrays: list[np.ndarray], fs: float, t0: float, band: tuple, events: list, corr=None
 ) -> tuple[list[dict], list[dict]]:
     done, skipped = [], []
     for ev in events:
@@ -277,6 +293,7 @@ def _event_fits(
             band,
             min_segments=EVENT_MIN_SEGMENTS,
             max_bin_width_hz=EVENT_MAX_BIN_WIDTH_HZ,
+            correction=corr,
         )
         if fit.status == "too_short":
             skipped.append({"event": ev.event, "reason": "too few gap-free samples"})
@@ -502,6 +519,51 @@ def _mode_row(mode, fit: FitResult, setup: dict, cbs: list[Channel]) -> dict:
     return row
 
 
+def _corrections(
+    run: Run,
+    cfg: Config,
+    vehicle: VehicleParams,
+    equipment: tuple[EquipmentParams, ...],
+    fits: dict[tuple[str, str], FitResult],
+) -> dict:
+    """Base-motion factors per identified (equipment, direction) with bogie-frame inputs.
+
+    The identified model (modes and equipment of the first pass) gives the mean
+    car-body motion over the mount lines against the car body at the equipment,
+    weighted by the measured bogie-frame cross-spectral matrix (whole run).
+    """
+    out: dict = {}
+    by_name = {e.name: e for e in equipment}
+    for d in DIRECTIONS:
+        keys = [k for k, f in fits.items() if k[1] == d and f.status in _USABLE]
+        if not keys or not vehicle.modes_in(d):
+            continue
+        setup = _frame_setup(run, vehicle, d, [])
+        if isinstance(setup, str):
+            continue
+        n = setup["inputs"][0].size
+        bw = max(0.05, finest_bin_width(n, setup["fs"], MIN_CSD_SEGMENTS))
+        freqs, s_in, _ = csd_matrix(setup["inputs"], setup["fs"], bw, tuple(cfg.analysis.band_hz))
+        model = frame_input_model(vehicle, identified_equipment(equipment, fits, d), d)
+        for name, _ in keys:
+            mounts = mount_line_point(vehicle, by_name[name], d)
+            out[(name, d)] = _ratio_fn(model, freqs, s_in, setup["input_names"], name, mounts)
+    return out
+
+
+def _ratio_fn(model, freqs, s_in, inputs, name, mounts):
+    def ratio(f: np.ndarray) -> np.ndarray:
+        s = np.empty((f.size, *s_in.shape[1:]), dtype=complex)
+        for a in range(s_in.shape[1]):
+            for b in range(s_in.shape[2]):
+                s[:, a, b] = np.interp(f, freqs, s_in[:, a, b].real) + 1j * np.interp(
+                    f, freqs, s_in[:, a, b].imag
+                )
+        return base_motion_ratio(model, f, s, inputs, f"carbody_at_{name}", mounts)
+
+    return ratio
+
+
 # --------------------------------------------------------------------------- model vs measurement
 
 
@@ -533,7 +595,7 @@ def _model_vs_measurement(
 def _compare(setup, cfg, vehicle, eq_params, cbs, eqs, d) -> dict:
     q, fs = len(setup["inputs"]), setup["fs"]
     n = setup["inputs"][0].size
-    bw = max(0.1, finest_bin_width(n, fs, 15))
+    bw = max(0.1, finest_bin_width(n, fs, MIN_CSD_SEGMENTS))
     if bw > EVENT_MAX_BIN_WIDTH_HZ:
         return {"skipped": "record too short for a spectral comparison"}
     freqs, s, nseg = csd_matrix(
