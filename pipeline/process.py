@@ -183,6 +183,9 @@ def analysis_stage(ctx: RunContext) -> RunContext:
 def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
     """The stages after ingest, in order; each returns a new context."""
     stages: list[tuple[str, Callable[[RunContext], RunContext]]] = [("analysis", analysis_stage)]
+    from .fit import fit_stage
+
+    stages.append(("fit", fit_stage))
     if opts.report:
         from .report import write_report_stage
 
