@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_equipment, make_vehicle
+from model_kit import make_equipment, make_vehicle
 
 from model.assembly import ForceInput, Point, RigidBody, SpringDamper, assemble
 from model.frf import frf

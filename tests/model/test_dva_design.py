@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_equipment, make_vehicle
+from model_kit import make_equipment, make_vehicle
 from scipy.signal import find_peaks
 
 from model import seed

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_equipment
+from model_kit import make_equipment
 
 from model.excitation import HuntingSpec, broadband_motion, envelope, hunting_motion
 from model.frf import frf
@@ -146,7 +146,7 @@ SENSORS = [
 
 @pytest.fixture(scope="module")
 def short_run():
-    from conftest import make_vehicle
+    from model_kit import make_vehicle
 
     from model.params import ModeParams
 
@@ -203,7 +203,7 @@ def test_simulated_equipment_shows_49hz_line_and_is_reproducible(short_run):
     assert amplitude_at(ch["eqv"][-8000:], 2000, 49.0) == pytest.approx(0.5, rel=0.1)
     assert amplitude_at(ch["eqv"][-8000:], 2000, 98.0) == pytest.approx(0.25, rel=0.1)
     assert amplitude_at(ch["cbv"][-8000:], 2000, 49.0) < 0.02
-    from conftest import make_vehicle
+    from model_kit import make_vehicle
 
     from model.params import ModeParams
 

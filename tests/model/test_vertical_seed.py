@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import make_equipment
+from model_kit import make_equipment
 
 from model.beam import mode_shape
 from model.frf import frf
