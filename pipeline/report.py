@@ -489,24 +489,42 @@ FIT_COLUMNS = (
     "damping_ratio_ci95",
     "nominal_frequency_hz",
     "nrmse",
+    "status",
 )
 MODE_COLUMNS = (
     "name",
     "direction",
     "frequency_hz",
     "frequency_ci95_hz",
+    "prior_frequency_hz",
     "damping_ratio",
     "damping_ratio_ci95",
     "nrmse",
+    "status",
 )
 DESIGN_COLUMNS = (
     "name",
     "direction",
     "type",
+    "theory",
     "design_range_hz",
     "suspension_frequency_hz",
     "nominal_frequency_hz",
     "within_design",
+    "advice",
+)
+EVENT_FIT_COLUMNS = (
+    "name",
+    "direction",
+    "event",
+    "t_start_s",
+    "t_end_s",
+    "suspension_frequency_hz",
+    "suspension_frequency_ci95_hz",
+    "damping_ratio",
+    "damping_ratio_ci95",
+    "nrmse",
+    "status",
 )
 
 
@@ -548,26 +566,67 @@ def _identification(b: ReportBuilder, ctx: RunContext) -> None:
         row_class=_verdict_class,
         name="design",
     )
-    extras = {k: v for k, v in fit.items() if k not in ("equipment", "carbody_modes")}
-    extras = {
-        k: v for k, v in extras.items() if not isinstance(v, dict | list) or len(str(v)) < 400
-    }
+    per_event = [
+        dict(ev, name=e.get("name"), direction=e.get("direction"))
+        for e in eq
+        for ev in e.get("events") or []
+    ]
+    if per_event:
+        b.add_table(
+            per_event,
+            "Equipment suspension per hunting event",
+            section=S_FIT,
+            columns=EVENT_FIT_COLUMNS,
+            name="fit-events",
+        )
+    skipped = list(fit.get("skipped") or [])
+    skipped += [dict(s, name=e.get("name")) for e in eq for s in e.get("events_skipped") or []]
+    if skipped:
+        cols = list(dict.fromkeys(k for r in skipped for k in r))
+        b.add_table(skipped, "Not identified", section=S_FIT, columns=cols, name="fit-skipped")
+    big = ("equipment", "carbody_modes", "model_vs_measurement", "skipped")
+    extras = {k: v for k, v in fit.items() if k not in big}
     if extras:
         b.add_pre(json.dumps(extras, indent=2, default=str), "Other fit results", section=S_FIT)
 
 
+MODEL_COLUMNS = (
+    "channel",
+    "direction",
+    "role",
+    "reference",
+    "level_error_db",
+    "rms_ratio",
+    "phase_error_deg",
+)
+
+
 def _model(b: ReportBuilder, ctx: RunContext) -> None:
-    items = rf.model_comparisons(ctx.fit, ctx.analysis)
+    items = rf.model_comparisons(ctx.fit)
+    for note in rf.model_skipped(ctx.fit):
+        b.add_text(f"Skipped: {note}", section=S_MODEL)
     if not items:
-        b.add_missing(
-            "Model vs measurement", section=S_MODEL, why="no comparison in the fit results"
-        )
+        why = "the fit stage did not run" if not ctx.fit else "no comparison in fit.json"
+        b.add_missing("Model vs measurement", section=S_MODEL, why=why)
         return
     b.add_figure(
         rf.model_comparison_figure(items),
-        "Model driven with the measured input, against the measurement",
-        caption="Solid: measured; dashed: the generalized vehicle model.",
+        "The identified model driven by the measured bogie frames, against the measurement",
+        caption="Solid: measured PSD; dashed: the generalized vehicle model's prediction.",
         section=S_MODEL,
+    )
+    rows = [dict(it.metrics, channel=it.name, direction=it.direction) for it in items]
+    b.add_table(
+        rows,
+        "Agreement",
+        section=S_MODEL,
+        columns=MODEL_COLUMNS,
+        caption=(
+            "level_error_db: coherence-weighted rms of 10 log10(model/measured); rms_ratio: "
+            "band rms predicted over measured; phase_error_deg: rms phase difference to the "
+            "reference."
+        ),
+        name="model",
     )
 
 
@@ -673,22 +732,47 @@ def _read_run_dir(d: Path) -> dict:
     return out
 
 
-def campaign_trend_points(runs: Sequence[dict]) -> list[dict]:
-    """Identified suspension frequencies per (equipment, direction) per run, for the trend figure."""
-    pts = []
-    for r in runs:
-        for e in (r.get("fit.json") or {}).get("equipment") or []:
-            pts.append(
-                {
-                    "run": r["name"],
-                    "series": f"{e.get('name')} {e.get('direction', '')}".strip(),
-                    "frequency_hz": e.get("suspension_frequency_hz"),
-                    "ci95_hz": e.get("suspension_frequency_ci95_hz"),
-                    "design_range_hz": e.get("design_range_hz"),
-                    "within_design": e.get("within_design"),
-                }
-            )
-    return pts
+def campaign_trend_points(out_dir: Path, runs: Sequence[dict]) -> list[dict]:
+    """Identified suspension frequencies per (equipment, direction) per run, for the trend figure.
+
+    From :func:`pipeline.fit.campaign_trend` (the fit stage's campaign table)
+    where it reads, else straight from each run's ``fit.json``.
+    """
+    names = [r["name"] for r in runs if r.get("fit.json")]
+    try:
+        from .fit import campaign_trend
+
+        rows = campaign_trend(out_dir, names).to_pylist()
+    except Exception:  # noqa: BLE001 - an older or absent fit stage: read fit.json directly
+        rows = [
+            {
+                "run": r["name"],
+                "equipment": e.get("name"),
+                "direction": e.get("direction"),
+                "suspension_frequency_hz": e.get("suspension_frequency_hz"),
+                "ci95_low_hz": (e.get("suspension_frequency_ci95_hz") or [None, None])[0],
+                "ci95_high_hz": (e.get("suspension_frequency_ci95_hz") or [None, None])[1],
+                "design_low_hz": (e.get("design_range_hz") or [None, None])[0],
+                "design_high_hz": (e.get("design_range_hz") or [None, None])[1],
+                "within_design": e.get("within_design"),
+            }
+            for r in runs
+            for e in (r.get("fit.json") or {}).get("equipment") or []
+        ]
+    return [_trend_point(row) for row in rows]
+
+
+def _trend_point(row: Mapping) -> dict:
+    lo, hi = row.get("ci95_low_hz"), row.get("ci95_high_hz")
+    dlo, dhi = row.get("design_low_hz"), row.get("design_high_hz")
+    return {
+        "run": row["run"],
+        "series": f"{row.get('equipment')} {row.get('direction') or ''}".strip(),
+        "frequency_hz": row.get("suspension_frequency_hz"),
+        "ci95_hz": [lo, hi] if lo is not None and hi is not None else None,
+        "design_range_hz": [dlo, dhi] if dlo is not None else None,
+        "within_design": row.get("within_design"),
+    }
 
 
 def _run_summary(r: dict) -> dict:
@@ -735,7 +819,7 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
         empty_text="No complete run.",
         name="runs",
     )
-    _campaign_trend(b, runs)
+    _campaign_trend(b, out_dir, runs)
     _campaign_table(b, runs, "events", "Hunting events", EVENT_COLUMNS)
     _campaign_design(b, runs)
     _campaign_table(b, runs, "quality", "Data quality", rf_cols("quality"), only_issues=True)
@@ -747,9 +831,9 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
     return b.render()
 
 
-def _campaign_trend(b: ReportBuilder, runs: Sequence[dict]) -> None:
+def _campaign_trend(b: ReportBuilder, out_dir: Path, runs: Sequence[dict]) -> None:
     sec = "Suspension frequency trend"
-    pts = campaign_trend_points(runs)
+    pts = campaign_trend_points(out_dir, runs)
     if not [p for p in pts if p.get("frequency_hz") is not None]:
         b.add_missing(
             "Campaign trend", section=sec, why="no run has identified suspension frequencies"

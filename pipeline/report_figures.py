@@ -31,7 +31,7 @@ matplotlib.use("Agg", force=False)
 
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import LogLocator, NullFormatter, NullLocator  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator  # noqa: E402
 from scipy import signal  # noqa: E402
 
 from .types import Channel, Run  # noqa: E402
@@ -338,7 +338,7 @@ def with_model(tr: Transmissibility, entry: Mapping | None) -> Transmissibility:
     curves = entry.get("transmissibility")
     if isinstance(curves, Mapping):
         f = _first(curves, "frequency_hz", "freqs_hz", "f_hz")
-        mag = _first(curves, "model_magnitude", "model_mag", "model")
+        mag = _first(curves, "model_ratio", "model_magnitude", "model_mag", "model")
         if f is not None and mag is not None:
             ph = _first(curves, "model_phase_deg", "model_phase")
             return _replace_model(tr, np.asarray(f, float), np.asarray(mag, float), ph, "fit model")
@@ -359,12 +359,12 @@ def _replace_model(tr, f, mag, phase, label) -> Transmissibility:
 
 def fit_transmissibility(entry: Mapping) -> Transmissibility | None:
     """Measured curves carried in a ``fit.json`` entry (``transmissibility`` with
-    ``frequency_hz``, ``magnitude``, ``phase_deg``, ``coherence``), or None."""
+    ``frequency_hz``, ``measured_ratio``, ``measured_phase_deg``, ``coherence``), or None."""
     curves = entry.get("transmissibility")
     if not isinstance(curves, Mapping):
         return None
     f = _first(curves, "frequency_hz", "freqs_hz", "f_hz")
-    mag = _first(curves, "magnitude", "mag", "measured_magnitude")
+    mag = _first(curves, "measured_ratio", "magnitude", "mag", "measured_magnitude")
     if f is None or mag is None:
         return None
     ph = _first(curves, "phase_deg", "measured_phase_deg")
@@ -734,6 +734,8 @@ def transmissibility_figure(items: Sequence[Transmissibility], coupling: Sequenc
         _log_limits(
             mag, [tr.magnitude, *(() if tr.model_magnitude is None else (tr.model_magnitude,))], 1e4
         )
+        mag.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0), numticks=12))
+        mag.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
         mag.yaxis.set_minor_formatter(NullFormatter())
         mag.set_title(f"{tr.equipment} / car body, {tr.direction}", fontsize=9)
         mag.legend(fontsize=7, loc="upper right")
@@ -749,43 +751,62 @@ def transmissibility_figure(items: Sequence[Transmissibility], coupling: Sequenc
 
 @dataclass(frozen=True)
 class ModelComparison:
-    """A measured and a model spectrum of one output (amplitude, m/s^2, against Hz)."""
+    """A measured and a model PSD of one channel ((m/s^2)^2/Hz against Hz) and the agreement."""
 
     name: str
+    direction: str
     freqs_hz: np.ndarray
     measured: np.ndarray
     model: np.ndarray
+    metrics: dict
 
 
-def model_comparisons(fit: Mapping | None, analysis: object) -> list[ModelComparison]:
-    """Model-vs-measurement spectra from ``fit["model_vs_measurement"]`` (or the analysis).
+def model_comparisons(fit: Mapping | None) -> list[ModelComparison]:
+    """Model-vs-measurement spectra from ``fit["model_vs_measurement"]``.
 
-    Accepted shape: a list of mappings with ``name`` (or ``channel``),
-    ``frequency_hz``, ``measured`` and ``model``; or a mapping of name to such
-    a mapping. Empty when neither stage provides it.
+    The fit stage's shape: per direction a mapping with ``channels``, each
+    with ``channel``, ``curves`` (``frequency_hz``, ``measured_psd``,
+    ``model_psd``) and agreement metrics (``level_error_db``, ``rms_ratio``,
+    ``phase_error_deg``); a direction may instead hold ``skipped``. Empty when
+    the fit has none.
     """
-    src = None
-    if fit:
-        src = _first(fit, "model_vs_measurement", "comparison", "model_comparison")
-    if src is None:
-        src = getattr(analysis, "model_vs_measurement", None)
-    if src is None:
+    src = (fit or {}).get("model_vs_measurement")
+    if not isinstance(src, Mapping):
         return []
-    items = [dict(v, name=k) for k, v in src.items()] if isinstance(src, Mapping) else list(src)
     out = []
-    for it in items:
-        f, m, y = _first(it, "frequency_hz", "freqs_hz"), it.get("measured"), it.get("model")
-        if f is None or m is None or y is None:
-            continue
-        name = str(_first(it, "name", "channel", "output") or "output")
-        out.append(
-            ModelComparison(name, np.asarray(f, float), np.asarray(m, float), np.asarray(y, float))
-        )
+    for direction, block in src.items():
+        rows = block.get("channels") if isinstance(block, Mapping) else None
+        for row in rows or []:
+            c = row.get("curves") or {}
+            f, m, y = c.get("frequency_hz"), c.get("measured_psd"), c.get("model_psd")
+            if f is None or m is None or y is None:
+                continue
+            metrics = {k: v for k, v in row.items() if k != "curves"}
+            out.append(
+                ModelComparison(
+                    str(row.get("channel", "?")),
+                    str(direction),
+                    np.asarray(f, float),
+                    np.asarray(m, float),
+                    np.asarray(y, float),
+                    metrics,
+                )
+            )
     return out
 
 
+def model_skipped(fit: Mapping | None) -> list[str]:
+    """Directions the model comparison skipped, with the reason."""
+    src = (fit or {}).get("model_vs_measurement")
+    if not isinstance(src, Mapping):
+        return []
+    return [
+        f"{d}: {b['skipped']}" for d, b in src.items() if isinstance(b, Mapping) and "skipped" in b
+    ]
+
+
 def model_comparison_figure(items: Sequence[ModelComparison]) -> Figure:
-    """Model (dashed) against measured (line) spectra, one panel per output."""
+    """Model (dashed) against measured (line) PSDs, one panel per channel."""
     n = max(1, len(items))
     cols = min(3, n)
     nrows = int(math.ceil(n / cols))
@@ -795,8 +816,9 @@ def model_comparison_figure(items: Sequence[ModelComparison]) -> Figure:
         ax.semilogy(it.freqs_hz, it.measured, color="#d62728", lw=0.9, label="measured")
         ax.semilogy(it.freqs_hz, it.model, "--", color="#1f77b4", lw=0.9, label="model")
         _log_limits(ax, [it.measured, it.model], 1e6)
-        ax.set_title(it.name, fontsize=9)
+        ax.set_title(f"{it.name} ({it.direction})", fontsize=9)
         ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("PSD ((m/s²)²/Hz)")
         ax.legend(fontsize=7)
     for ax in axes[len(items) :]:
         ax.set_visible(False)

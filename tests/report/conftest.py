@@ -184,8 +184,45 @@ def event_table(run_name: str, episodes=EPISODES):
     return make_table("events", rows)
 
 
+def _fit_curves() -> dict:
+    f = np.linspace(3.0, 14.0, 60)
+    r = f / FN_HZ
+    h = (1 + 2j * ZETA * r) / (1 - r**2 + 2j * ZETA * r)
+    return {
+        "frequency_hz": f.tolist(),
+        "measured_ratio": (np.abs(h) * 1.02).tolist(),
+        "measured_phase_deg": np.degrees(np.angle(h)).tolist(),
+        "model_ratio": np.abs(h).tolist(),
+        "model_phase_deg": np.degrees(np.angle(h)).tolist(),
+        "coherence": np.full(f.size, 0.97).tolist(),
+    }
+
+
+def _model_vs_measurement() -> dict:
+    f = np.linspace(0.5, 15.0, 80)
+    psd = 1e-3 / (1 + ((f - HUNT_HZ) / 0.3) ** 2)
+    curves = {
+        "frequency_hz": f.tolist(),
+        "measured_psd": psd.tolist(),
+        "model_psd": (0.9 * psd).tolist(),
+    }
+    row = {
+        "role": "car_body",
+        "reference": "frame1_lat",
+        "level_error_db": 0.46,
+        "rms_ratio": 0.95,
+        "phase_error_deg": 8.0,
+        "curves": curves,
+    }
+    return {
+        "lateral": {"channels": [dict(row, channel="cb_lat"), dict(row, channel="conv_lat")]},
+        "vertical": {"skipped": "no bogie_frame vertical channel"},
+    }
+
+
 def fit_dict(run_name: str) -> dict:
     return {
+        "model_vs_measurement": _model_vs_measurement(),
         "run": run_name,
         "hunting_frequency_hz": HUNT_HZ,
         "equipment": [
@@ -201,6 +238,20 @@ def fit_dict(run_name: str) -> dict:
                 "design_range_hz": [5.0, 35.4],
                 "within_design": True,
                 "nrmse": 0.05,
+                "transmissibility": _fit_curves(),
+                "events": [
+                    {
+                        "event": 1,
+                        "t_start_s": 8.5,
+                        "t_end_s": 13.5,
+                        "suspension_frequency_hz": 6.75,
+                        "suspension_frequency_ci95_hz": [6.6, 6.9],
+                        "damping_ratio": 0.1,
+                        "damping_ratio_ci95": [0.08, 0.12],
+                        "nrmse": 0.07,
+                        "status": "ok",
+                    }
+                ],
             }
         ],
         "carbody_modes": [

@@ -96,8 +96,26 @@ def test_minmax_downsample_keeps_extremes_and_bound():
     assert np.all(np.diff(td) >= 0)
 
 
-def test_measured_transmissibility_recovers_the_mount(full_ctx):
+def test_fit_results_are_shown(full_html):
+    assert len(_table_rows(full_html, "fit-events")) == 1
+    model = _table_rows(full_html, "model")
+    assert len(model) == 2 and "0.46" in model[0]
+    assert "Skipped: vertical: no bogie_frame vertical channel" in full_html
+    assert "The identified model driven by the measured bogie frames" in full_html
+
+
+def test_fit_curves_win_over_the_local_estimate(full_ctx):
     (tr,) = [t for t in report.transmissibilities(full_ctx) if t.direction == "lateral"]
+    assert tr.freqs_hz.size == 60 and tr.model_label == "fit model"
+    np.testing.assert_allclose(tr.magnitude, 1.02 * tr.model_magnitude)
+
+
+def test_measured_transmissibility_recovers_the_mount(bare_ctx):
+    run = bare_ctx.run
+    tr = rf.with_model(
+        rf.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0),
+        {"suspension_frequency_hz": 6.8, "damping_ratio": 0.1},
+    )
     k = int(np.argmax(tr.magnitude))
     assert tr.freqs_hz[k] == pytest.approx(6.8 * np.sqrt(1 - 2 * 0.1**2), abs=0.3)
     above = tr.freqs_hz > 10
