@@ -175,9 +175,11 @@ def comfort_blocks(t0: float, t1: float, block_s: float) -> list[tuple[float, fl
 
 
 def _floor_groups(cbs: list[Channel]) -> list[dict[str, Channel]]:
-    groups: dict[tuple[object, object], dict[str, Channel]] = {}
+    # a floor location is the sensor position when given, else the equipment it sits at
+    groups: dict[object, dict[str, Channel]] = {}
     for c in cbs:
-        groups.setdefault((c.at_equipment, c.position_m), {})[c.direction or ""] = c
+        key = c.position_m if c.position_m is not None else ("at", c.at_equipment)
+        groups.setdefault(key, {})[c.direction or ""] = c
     out = []
     for g in groups.values():
         if {"longitudinal", "lateral", "vertical"} <= set(g):

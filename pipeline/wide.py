@@ -19,6 +19,7 @@ the channel's provenance.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -244,7 +245,11 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
     steps += ln.steps
     rate = ln.out_rate_hz or ln.grid.rate_hz
     if ln.decimator is not None:
-        t0_s -= ln.decimator.delay_s  # output sample m shows the input at t_m - delay
+        # output sample m shows the input at t_m - delay; the first samples (NaN while
+        # the filter settles) that would then fall before the run's start are dropped
+        t0_s -= ln.decimator.delay_s
+        skip = max(0, math.ceil(-t0_s * rate - 1e-9))
+        x, t0_s = x[skip:], t0_s + skip / rate
     if ln.decimator is not None and abs(rate - rate_an) > 1e-9 * rate_an:
         x, rate = _resample(x, rate, rate_an)
         steps.append(f"polyphase resampling -> {rate:g} Hz")
