@@ -4,14 +4,17 @@ Each file has its own time column: ``[input] time_column`` when set, else the
 first of ``time_s``, ``time``, ``t``, ``timestamp`` (case-insensitive). A
 channel's column is its ``source`` or, when no column has that name, the
 channel's ``name`` (so one config serves MCAP and CSV runs); a column name is
-unique across the directory. Files are
-read in blocks with pyarrow's streaming CSV reader; comma or semicolon
-separators are detected from the header line; empty or NaN cells are kept
-as NaN (gaps).
+unique across the directory. Files are read in blocks with pyarrow's
+streaming CSV reader. The layout is sniffed from the first lines: comma,
+semicolon or tab separator; units in brackets after a column name
+(``Time (s)``, ``acc_y [g]``) are stripped from the name and kept; a units row
+under the header (logger exports) is skipped and read; a decimal comma in
+``;``-separated files is honoured. Empty or NaN cells are kept as NaN (gaps).
 
 Time units are inferred from the column, so an epoch-nanosecond column and
-a seconds column are never mistaken for one another: a column whose name
-ends in ``_ns``/``_us``/``_ms``/``_s`` uses that unit; otherwise integer or
+a seconds column are never mistaken for one another: a stated unit (in
+brackets or a units row) wins; a name ending in ``_ns``/``_us``/``_ms``/``_s``
+uses that unit; otherwise integer or
 float values are read by magnitude (median |t| above 1e16 is ns since the
 epoch, above 1e13 us, above 1e10 ms, else seconds; phone-app exports such as
 Sensor Logger write epoch ns in ``time`` next to ``seconds_elapsed``).
@@ -19,7 +22,9 @@ Sensor Logger write epoch ns in ``time`` next to ``seconds_elapsed``).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,8 +40,22 @@ BLOCK_BYTES = 8 << 20  # pyarrow CSV block size
 _SUFFIX_SCALE = {"_ns": 1, "_us": 1_000, "_ms": 1_000_000, "_s": 1_000_000_000}
 
 
-def _sniff(path: Path) -> tuple[str, list[str]]:
-    """(delimiter, header names) of a text CSV; errors for binary or empty files."""
+@dataclass(frozen=True)
+class CsvLayout:
+    """How a CSV file is laid out, from its first lines."""
+
+    delimiter: str
+    names: list[str]
+    skip_rows: int  # header lines before the data (a units row under the header counts)
+    decimal_point: str
+    units: dict[str, str]  # unit of a column, from "Time (s)" / "t [ms]" or a units row
+
+
+_UNIT_IN_NAME = re.compile(r"^(.*?)\s*[\(\[]\s*([^\)\]]*)\s*[\)\]]\s*$")
+_NUMBER = re.compile(r"^\s*[-+]?(\d+([.,]\d*)?|[.,]\d+)([eE][-+]?\d+)?\s*$")
+
+
+def _read_head(path: Path) -> str:
     try:
         with open(path, "rb") as fh:
             head = fh.read(65536)
@@ -47,18 +66,44 @@ def _sniff(path: Path) -> tuple[str, list[str]]:
     if b"\x00" in head:
         raise IngestError(f"{path}: not a text CSV file (binary content)")
     try:
-        text = head.decode("utf-8-sig")
+        return head.decode("utf-8-sig")
     except UnicodeDecodeError:
         try:
-            text = head[:-4].decode("utf-8-sig")  # a multi-byte char cut at the read boundary
+            return head[:-4].decode("utf-8-sig")  # a multi-byte char cut at the read boundary
         except UnicodeDecodeError:
             raise IngestError(f"{path}: not a text CSV file (not UTF-8)") from None
-    first = text.splitlines()[0]
-    delim = ";" if first.count(";") > first.count(",") else ","
-    names = [n.strip().strip('"').strip() for n in first.split(delim)]
+
+
+def _split(line: str, delim: str) -> list[str]:
+    return [c.strip().strip('"').strip() for c in line.split(delim)]
+
+
+def sniff(path: Path) -> CsvLayout:
+    """The layout of a text CSV: separator (``,``, ``;`` or tab), header, units, decimal mark.
+
+    A second line whose cells are not numbers is a units row (as Dewesoft and
+    other logger exports write); ``;``-separated files whose numbers use a
+    decimal comma are read with ``decimal_point=","``.
+    """
+    lines = [ln for ln in _read_head(path).splitlines() if ln.strip()]
+    first = lines[0]
+    delim = max((",", ";", "\t"), key=first.count)
+    names = _split(first, delim)
     if len(names) < 2:
         raise IngestError(f"{path}: no columns found in the header line {first[:60]!r}")
-    return delim, names
+    units: dict[str, str] = {}
+    for i, n in enumerate(names):
+        m = _UNIT_IN_NAME.match(n)
+        if m and m.group(1):
+            names[i], units[m.group(1)] = m.group(1), m.group(2).strip()
+    skip = 1
+    second = _split(lines[1], delim) if len(lines) > 1 else []
+    if second and not any(_NUMBER.match(c) for c in second if c):
+        units.update({n: u for n, u in zip(names, second, strict=False) if u})
+        skip = 2
+    data = lines[skip] if len(lines) > skip else ""
+    decimal = "," if delim != "," and re.search(r"\d,\d", data) else "."
+    return CsvLayout(delim, names, skip, decimal, units)
 
 
 def _time_column(path: Path, names: list[str], wanted: str | None) -> str:
@@ -76,8 +121,20 @@ def _time_column(path: Path, names: list[str], wanted: str | None) -> str:
     )
 
 
-def time_scale_ns(name: str, sample: np.ndarray) -> int:
-    """Nanoseconds per unit of a time column, from its name suffix or its magnitude."""
+_UNIT_SCALE = {
+    "ns": 1,
+    "us": 1_000,
+    "µs": 1_000,
+    "ms": 1_000_000,
+    "s": 1_000_000_000,
+    "sec": 1_000_000_000,
+}
+
+
+def time_scale_ns(name: str, sample: np.ndarray, unit: str | None = None) -> int:
+    """Nanoseconds per unit of a time column: its stated unit, name suffix, else its magnitude."""
+    if unit is not None and unit.lower() in _UNIT_SCALE:
+        return _UNIT_SCALE[unit.lower()]
     low = name.lower()
     for suffix, scale in _SUFFIX_SCALE.items():
         if low.endswith(suffix):
@@ -115,16 +172,16 @@ class CsvRunSource(RunSource):
             raise IngestError(f"{path}: directory has no .csv files")
         self._plan = self._plan_files(files)
 
-    def _plan_files(self, files: list[Path]) -> list[tuple[Path, str, str, dict[str, str]]]:
-        """(file, delimiter, time column, {column: channel}) per file that holds channels."""
-        headers = [(f, *_sniff(f)) for f in files]
-        present = {n for _, _, names in headers for n in names}
+    def _plan_files(self, files: list[Path]) -> list[tuple[Path, CsvLayout, str, dict[str, str]]]:
+        """(file, layout, time column, {column: channel}) per file that holds channels."""
+        layouts = [(f, sniff(f)) for f in files]
+        present = {n for _, lay in layouts for n in lay.names}
         # a channel's column is its source, else its name (one config for MCAP and CSV runs)
         wanted = {(c.source if c.source in present else c.name): c.name for c in self.cfg.channels}
         owner: dict[str, Path] = {}
         plan = []
-        for f, delim, names in headers:
-            cols = {n: wanted[n] for n in names if n in wanted}
+        for f, lay in layouts:
+            cols = {n: wanted[n] for n in lay.names if n in wanted}
             for n in cols:
                 if n in owner:
                     raise IngestError(
@@ -133,25 +190,31 @@ class CsvRunSource(RunSource):
                     )
                 owner[n] = f
             if cols:
-                plan.append((f, delim, _time_column(f, names, self.cfg.input.time_column), cols))
+                plan.append((f, lay, _time_column(f, lay.names, self.cfg.input.time_column), cols))
         for c in self.cfg.channels:
             if c.source not in owner and c.name not in owner:
                 raise IngestError(f"{self.path}: channel {c.name!r}: column {c.source!r} not found")
         return plan
 
     def blocks(self) -> Iterator[Block]:
-        for f, delim, tcol, cols in self._plan:
-            yield from self._file_blocks(f, delim, tcol, cols)
+        for f, lay, tcol, cols in self._plan:
+            yield from self._file_blocks(f, lay, tcol, cols)
 
-    def _file_blocks(self, f: Path, delim: str, tcol: str, cols: dict[str, str]) -> Iterator[Block]:
+    def _file_blocks(
+        self, f: Path, lay: CsvLayout, tcol: str, cols: dict[str, str]
+    ) -> Iterator[Block]:
         factors = {c.name: c.to_si for c in self.cfg.channels}
         types = {c: pa.float64() for c in cols}
-        read = pacsv.ReadOptions(block_size=BLOCK_BYTES)
-        parse = pacsv.ParseOptions(delimiter=delim)
+        # our own (stripped) names, so headers with spaces or units still match
+        read = pacsv.ReadOptions(
+            block_size=BLOCK_BYTES, column_names=lay.names, skip_rows=lay.skip_rows
+        )
+        parse = pacsv.ParseOptions(delimiter=lay.delimiter)
         conv = pacsv.ConvertOptions(
             include_columns=[tcol, *cols],
             column_types=types,
             strings_can_be_null=True,
+            decimal_point=lay.decimal_point,
         )
         scale = None
         try:
@@ -161,7 +224,9 @@ class CsvRunSource(RunSource):
                     continue
                 tcol_arr = batch.column(tcol)
                 if scale is None:
-                    scale = time_scale_ns(tcol, _numeric_time(tcol_arr, f, tcol))
+                    scale = time_scale_ns(
+                        tcol, _numeric_time(tcol_arr, f, tcol), lay.units.get(tcol)
+                    )
                 t_ns = _to_ns(tcol_arr, scale, f, tcol)
                 for col, ch in cols.items():
                     vals = batch.column(col).to_numpy(zero_copy_only=False)

@@ -177,3 +177,40 @@ def test_column_found_by_channel_name_when_source_is_an_mcap_path(tmp_path):
     write_csv_run(tmp_path / "r", [CsvFile("a", t, {"bf1_lat": np.full(t.size, 0.5)})])
     w = _read(tmp_path / "r", _cfg(tmp_path, ch))
     assert np.nanmax(w.run["bf1_lat"].samples) == pytest.approx(0.5 * G0)
+
+
+def test_phone_app_export_with_units_in_header(tmp_path):
+    """phyphox-style: quoted headers with units in brackets, time column 'Time (s)'."""
+    f = tmp_path / "Raw Data.csv"
+    rows = ['"Time (s)","Acceleration x (m/s^2)","Acceleration y (m/s^2)","Acceleration z (m/s^2)"']
+    rows += [f"{i * 0.01:.4E},{0.0},{0.5 * np.sin(i / 10):.6E},{9.81}" for i in range(1000)]
+    f.write_text("\n".join(rows) + "\n")
+    ch = channel_toml("cb_lat", "Acceleration y", "car_body", "m/s^2", direction="lateral")
+    w = _read(f, _cfg(tmp_path, ch))
+    q = w.run.quality[0]
+    assert q.rate_hz == pytest.approx(100.0, rel=1e-6) and q.t_end_s == pytest.approx(
+        9.99, abs=1e-9
+    )
+    assert np.nanmax(w.run["cb_lat"].samples) == pytest.approx(0.5, abs=1e-3)
+
+
+def test_logger_export_semicolon_decimal_comma_units_row(tmp_path):
+    """Dewesoft-style: ';' separator, decimal comma, a units row under the header, time in ms."""
+    f = tmp_path / "export.csv"
+    rows = ["Time; bf1_lat ; cb_lat", "ms;g;m/s^2"]
+    rows += [
+        f"{i * 0.5:.1f}".replace(".", ",") + f";{0.1 * (i % 7):.2f}".replace(".", ",") + ";1,5"
+        for i in range(4000)
+    ]
+    f.write_text("\n".join(rows) + "\n")
+    w = _read(f, _cfg(tmp_path))
+    q = {r.channel: r for r in w.run.quality}
+    assert q["bf1_lat"].rate_hz == pytest.approx(2000.0, rel=1e-9)
+    assert q["cb_lat"].t_end_s == pytest.approx(1.9995, abs=1e-9)
+    assert q["cb_lat"].nan_count == 0
+
+
+def test_tab_separated(tmp_path):
+    f = tmp_path / "r.csv"
+    f.write_text("t\tbf1_lat\tcb_lat\n" + "".join(f"{i / 1000}\t1\t2\n" for i in range(500)))
+    assert _read(f, _cfg(tmp_path)).run.quality[0].rate_hz == pytest.approx(1000.0)
