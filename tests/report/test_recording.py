@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import EPISODES, event_table
 from railvib_testkit import channel_toml, write_config
+from report_kit import EPISODES, event_table, full_context
 from rerun.chunk import RrdReader
 
 from pipeline import recording
@@ -19,13 +20,9 @@ from pipeline.writers import CsvFile, write_csv_run
 
 
 @pytest.fixture(scope="module")
-def rrd(tmp_path_factory, _bare_session):
-    from conftest import _full
-
+def rrd(tmp_path_factory, bare_session):
     out = tmp_path_factory.mktemp("rrd")
-    from dataclasses import replace
-
-    ctx = replace(_full(_bare_session), out_dir=out)
+    ctx = replace(full_context(bare_session), out_dir=out)
     done = recording.write_recording_stage(ctx)
     assert done.stages[-1] == "recording"
     return out / "recording.rrd", ctx

@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import EPISODES, event_table, fit_dict, quality_table, synthetic_run
+from report_kit import EPISODES, event_table, fit_dict, quality_table, synthetic_run
 
 from pipeline import report
 from pipeline import report_figures as rf
