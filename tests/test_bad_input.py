@@ -1,0 +1,118 @@
+"""Every kind of bad input through the CLI: exit 2, one line naming the file/channel/key, no traceback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mcap.writer import CompressionType
+from railvib_testkit import channel_toml, write_config
+
+from pipeline.cli import main
+from pipeline.writers import ArraySeries, write_mcap_run
+
+CH = channel_toml(
+    "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
+)
+CSV_CH = channel_toml("bf1_lat", "bf1_lat", "bogie_frame", "g", direction="lateral", bogie=1)
+
+
+def _good_mcap(path, **opts):
+    t = np.arange(8000) / 2000
+    write_mcap_run(
+        path, [ArraySeries("/bogie1/frame/accel", {"y": 0.1 * np.sin(t)}, 2000.0, 0)], **opts
+    )
+    return path
+
+
+def _flip(path):
+    data = bytearray(path.read_bytes())
+    data[len(data) // 3] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def _truncate_to_header(path):
+    path.write_bytes(path.read_bytes()[:40])
+
+
+CASES = {
+    "mcap-crc": (
+        "run.mcap",
+        CH,
+        lambda p: _flip(_good_mcap(p, compression=CompressionType.NONE)),
+        "corrupt MCAP",
+    ),
+    "mcap-no-topics": (
+        "run.mcap",
+        CH.replace("/bogie1/frame/accel", "/other"),
+        _good_mcap,
+        "topic '/other' not in file",
+    ),
+    "mcap-not-mcap": ("run.mcap", CH, lambda p: p.write_bytes(b"RIFF" * 64), "not an MCAP file"),
+    "mcap-truncated-to-nothing": (
+        "run.mcap",
+        CH,
+        lambda p: _truncate_to_header(_good_mcap(p)),
+        "bf1_lat",
+    ),
+    "csv-binary": (
+        "run.csv",
+        CSV_CH,
+        lambda p: p.write_bytes(bytes(range(256)) * 8),
+        "not a text CSV file",
+    ),
+    "csv-no-time": (
+        "run.csv",
+        CSV_CH,
+        lambda p: p.write_text("a,bf1_lat\n1,2\n"),
+        "no time column",
+    ),
+    "csv-junk-cells": (
+        "run.csv",
+        CSV_CH,
+        lambda p: p.write_text("t,bf1_lat\n0,1\n0.001,x1\n"),
+        "non-numeric",
+    ),
+    "csv-decreasing": (
+        "run.csv",
+        CSV_CH,
+        lambda p: p.write_text(
+            "t,bf1_lat\n" + "".join(f"{(999 - i) / 1000},1\n" for i in range(1000))
+        ),
+        "timestamps decrease",
+    ),
+    "csv-missing-channel": (
+        "run.csv",
+        CSV_CH.replace('"bf1_lat"', '"bf9"'),
+        lambda p: p.write_text("t,bf1_lat\n0,1\n"),
+        "column 'bf9' not found",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_exit_2_one_line(tmp_path, capsys, case):
+    fname, channels, make, expect = CASES[case]
+    run = tmp_path / fname
+    make(run)
+    cfg = write_config(tmp_path / "c.toml", channels)
+    rc = main(["process", str(run), "--config", str(cfg), "--out", str(tmp_path / "o"), "-q"])
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert rc == 2, err
+    assert len(lines) == 1 and lines[0].startswith("railvib: error: ") and "Traceback" not in err
+    assert expect in lines[0]
+    assert fname in lines[0] or "bf1_lat" in lines[0] or "bf9" in lines[0]
+    assert not (tmp_path / "o" / "run").exists(), "a failed run leaves no output folder"
+
+
+def test_truncated_mcap_is_salvaged_not_failed(tmp_path, capsys):
+    run = _good_mcap(tmp_path / "run.mcap", chunk_size=4096)
+    run.write_bytes(run.read_bytes()[: int(run.stat().st_size * 0.7)])
+    cfg = write_config(tmp_path / "c.toml", CH)
+    assert (
+        main(["process", str(run), "--config", str(cfg), "--out", str(tmp_path / "o"), "-q"]) == 0
+    )
+    import pyarrow.parquet as pq
+
+    q = pq.read_table(tmp_path / "o" / "run" / "quality.parquet").to_pylist()[0]
+    assert "file truncated" in q["issues"]
