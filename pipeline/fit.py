@@ -200,7 +200,12 @@ def _hunting_frequency(run: Run, cfg: Config, analysis: Any) -> tuple[float | No
 
 
 def _run_info(run: Run, events: list) -> dict:
-    info: dict[str, Any] = {"date": None, "duration_s": run.t_end_s, "n_events": len(events)}
+    start = run.start_utc
+    info: dict[str, Any] = {
+        "date": start.isoformat(timespec="seconds") if start is not None else None,
+        "duration_s": run.t_end_s,
+        "n_events": len(events),
+    }
     pos = run.select(role="position")
     spd = run.select(role="speed")
     if pos:

@@ -15,9 +15,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
 from types import MappingProxyType
 
 import numpy as np
+
+EPOCH_2000_NS = 946_684_800_000_000_000  # 2000-01-01T00:00:00Z; earlier clocks are logger-relative
 
 ROLES = ("bogie_frame", "axle_box", "car_body", "equipment", "speed", "position")
 DIRECTIONS = ("lateral", "vertical", "longitudinal")
@@ -165,6 +168,10 @@ class Run:
         One row per channel (see :mod:`pipeline.quality`).
     issues : tuple of str
         Run-level issues (e.g. a salvaged truncated file).
+    start_ns : int or None
+        Time of the run's first sample on the file's own clock, ns (t = 0 s of
+        every output). Loggers with a real-time clock write ns since the Unix
+        epoch; see :attr:`start_utc`.
     """
 
     name: str
@@ -172,6 +179,7 @@ class Run:
     channels: Mapping[str, Channel] = field(default_factory=dict)
     quality: tuple[QualityRow, ...] = ()
     issues: tuple[str, ...] = ()
+    start_ns: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "channels", MappingProxyType(dict(self.channels)))
@@ -203,6 +211,13 @@ class Run:
     def with_channels(self, channels: Mapping[str, Channel]) -> Run:
         """A new run with its channels replaced."""
         return replace(self, channels=channels)
+
+    @property
+    def start_utc(self) -> datetime | None:
+        """The run's start as a UTC time, when the file's clock is an epoch clock (after 2000)."""
+        if self.start_ns is None or self.start_ns < EPOCH_2000_NS:
+            return None
+        return datetime.fromtimestamp(self.start_ns / 1e9, tz=UTC)
 
     @property
     def t_end_s(self) -> float:

@@ -231,6 +231,7 @@ def _assemble(
         channels=channels,
         quality=tuple(quality),
         issues=tuple(source.notes.issues),
+        start_ns=int(t0_run),
     )
     return WideResult(run, spectra, envelopes, raw)
 
