@@ -47,10 +47,10 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import linalg, optimize, signal, stats
 
-from .assembly import LinearModel, Point, RigidBody, SpringDamper, assemble
-from .carbody import Parts, add_equipment, carbody_beam, carbody_point
+from .assembly import LinearModel, Point
+from .carbody import carbody_point
 from .frf import frf
-from .lateral import lateral_model
+from .lateral import carbody_on_frames
 from .params import Direction, EquipmentParams, ModeParams, VehicleParams
 
 #: Floor of a bin's error standard deviation relative to its |H|: caps the weight of bins
@@ -601,33 +601,7 @@ def frame_input_model(
     ``bogie2.z`` at the bogie centres (the measured frames replace the running
     gear below them). Output points as in :mod:`model.carbody`.
     """
-    if direction == "lateral":
-        return lateral_model(vehicle, equipment)
-    cb = carbody_beam(vehicle, "vertical")
-    parts = Parts(bodies=[cb])
-    parts.points["carbody_centre"] = cb.point(vehicle.carbody_length_m / 2)
-    for i, x in enumerate(vehicle.bogie_x, start=1):
-        frame = RigidBody(f"bogie{i}", x, 0.0, translation="z", prescribed=True)
-        parts.bodies.append(frame)
-        parts.elements.append(
-            SpringDamper(
-                cb.point(x),
-                frame.point(x),
-                vehicle.secondary_vertical_stiffness_n_per_m,
-                vehicle.secondary_vertical_damping_ns_per_m,
-                "secondary_vertical",
-            )
-        )
-        parts.points[f"bogie{i}"] = frame.point(x)
-    for eq in equipment:
-        add_equipment(cb, eq, "vertical", parts)
-    return assemble(
-        parts.bodies,
-        parts.elements,
-        inertias=parts.inertias,
-        forces=parts.forces,
-        points=parts.points,
-    )
+    return carbody_on_frames(vehicle, equipment, direction)
 
 
 def with_mode(

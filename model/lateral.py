@@ -36,24 +36,49 @@ def lateral_model(vehicle: VehicleParams, equipment: Sequence[EquipmentParams] =
         Points ``carbody_centre``, ``carbody_at_<E>``, ``equipment_<E>``,
         ``bogie1``, ``bogie2``.
     """
-    cb = carbody_beam(vehicle, "lateral")
+    return carbody_on_frames(vehicle, equipment, "lateral")
+
+
+_SECONDARY = {
+    "lateral": ("y", "secondary_lateral_stiffness_n_per_m", "secondary_lateral_damping_ns_per_m"),
+    "vertical": (
+        "z",
+        "secondary_vertical_stiffness_n_per_m",
+        "secondary_vertical_damping_ns_per_m",
+    ),
+}
+
+
+def carbody_on_frames(
+    vehicle: VehicleParams, equipment: Sequence[EquipmentParams], direction: str
+) -> LinearModel:
+    """The car body and its equipment on the secondary suspension, bogie frames as inputs.
+
+    Lateral, this is the contract's lateral model; vertical, the same assembly
+    with the secondary vertical suspension to prescribed bogie-frame bounces
+    (the measured frames replace the running gear below them). Inputs
+    ``bogie1.<y|z>``, ``bogie2.<y|z>`` (m) at the bogie centres; points
+    ``carbody_centre``, ``carbody_at_<E>``, ``equipment_<E>``, ``bogie1``, ``bogie2``.
+    """
+    axis, k_key, c_key = _SECONDARY[direction]
+    cb = carbody_beam(vehicle, direction)
     parts = Parts(bodies=[cb])
     parts.points["carbody_centre"] = cb.point(vehicle.carbody_length_m / 2)
     for i, x in enumerate(vehicle.bogie_x, start=1):
-        frame = RigidBody(f"bogie{i}", x, 0.0, translation="y", prescribed=True)
+        frame = RigidBody(f"bogie{i}", x, 0.0, translation=axis, prescribed=True)
         parts.bodies.append(frame)
         parts.elements.append(
             SpringDamper(
                 cb.point(x),
                 frame.point(x),
-                vehicle.secondary_lateral_stiffness_n_per_m,
-                vehicle.secondary_lateral_damping_ns_per_m,
-                "secondary_lateral",
+                getattr(vehicle, k_key),
+                getattr(vehicle, c_key),
+                k_key.removesuffix("_stiffness_n_per_m"),
             )
         )
         parts.points[f"bogie{i}"] = frame.point(x)
     for eq in equipment:
-        add_equipment(cb, eq, "lateral", parts)
+        add_equipment(cb, eq, direction, parts)
     return assemble(
         parts.bodies,
         parts.elements,
