@@ -38,8 +38,8 @@ from . import report_figures as rf
 from .context import RunContext
 from .tables import write_bytes_atomic
 
-MAX_DETAIL_EVENTS = 12  # events drawn in detail; every event is in the events table
-FIG_DPI = 80  # PNG resolution of embedded figures
+MAX_DETAIL_EVENTS = 10  # events drawn in detail; every event is in the events table
+FIG_DPI = 72  # PNG resolution of embedded figures
 MAX_TABLE_ROWS = 2000  # rows shown per table (the Parquet tables have them all)
 TEMPLATES = Path(__file__).parent / "templates"
 PACKAGES = (
@@ -167,6 +167,7 @@ class ReportBuilder:
         ``row_class`` maps a row to a CSS class (``good``/``bad``) or None; at most
         :data:`MAX_TABLE_ROWS` rows are shown, and the caption says so.
         """
+        title = "" if title == section else title  # the section heading says it already
         data = rows.to_pylist() if isinstance(rows, pa.Table) else list(rows or [])
         cols = list(columns) if columns else (list(data[0]) if data else [])
         shown = data[:MAX_TABLE_ROWS]
@@ -755,6 +756,7 @@ def campaign_trend_points(out_dir: Path, runs: Sequence[dict]) -> list[dict]:
                 "design_low_hz": (e.get("design_range_hz") or [None, None])[0],
                 "design_high_hz": (e.get("design_range_hz") or [None, None])[1],
                 "within_design": e.get("within_design"),
+                "status": e.get("status"),
             }
             for r in runs
             for e in (r.get("fit.json") or {}).get("equipment") or []
@@ -772,6 +774,7 @@ def _trend_point(row: Mapping) -> dict:
         "ci95_hz": [lo, hi] if lo is not None and hi is not None else None,
         "design_range_hz": [dlo, dhi] if dlo is not None else None,
         "within_design": row.get("within_design"),
+        "status": row.get("status"),
     }
 
 
@@ -821,6 +824,8 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
     )
     _campaign_trend(b, out_dir, runs)
     _campaign_table(b, runs, "events", "Hunting events", EVENT_COLUMNS)
+    _campaign_coupling(b, runs)
+    _campaign_comfort(b, runs)
     _campaign_design(b, runs)
     _campaign_table(b, runs, "quality", "Data quality", rf_cols("quality"), only_issues=True)
     b.add_table(
@@ -834,23 +839,80 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
 def _campaign_trend(b: ReportBuilder, out_dir: Path, runs: Sequence[dict]) -> None:
     sec = "Suspension frequency trend"
     pts = campaign_trend_points(out_dir, runs)
-    if not [p for p in pts if p.get("frequency_hz") is not None]:
+    if [p for p in pts if p.get("frequency_hz") is not None]:
+        b.add_figure(
+            rf.trend_figure(pts),
+            "Identified suspension frequency per equipment and run",
+            caption="Error bars: 95 % confidence interval; shaded: the equipment's design range.",
+            section=sec,
+        )
+    else:
         b.add_missing(
             "Campaign trend", section=sec, why="no run has identified suspension frequencies"
         )
-        return
-    b.add_figure(
-        rf.trend_figure(pts),
-        "Identified suspension frequency per equipment and run",
-        caption="Error bars: 95 % confidence interval; shaded: the equipment's design range.",
-        section=sec,
-    )
     b.add_table(
         pts,
         "Trend points",
         section=sec,
-        columns=("run", "series", "frequency_hz", "ci95_hz", "design_range_hz", "within_design"),
+        columns=(
+            "run",
+            "series",
+            "frequency_hz",
+            "ci95_hz",
+            "design_range_hz",
+            "within_design",
+            "status",
+        ),
+        empty_text="No fit.json in any run.",
         row_class=_verdict_class,
+        name="trend",
+    )
+
+
+def _campaign_comfort(b: ReportBuilder, runs: Sequence[dict]) -> None:
+    rows = []
+    for r in runs:
+        tab = r["tables"].get("comfort")
+        by: dict[str, list[dict]] = {}
+        for row in tab.to_pylist() if tab is not None else []:
+            by.setdefault(row["channel"], []).append(row)
+        for ch, rr in by.items():
+            wz = [x["sperling_wz"] for x in rr if x["sperling_wz"] is not None]
+            nmv = [x["nmv"] for x in rr if x["nmv"] is not None]
+            rows.append(
+                {
+                    "run": r["name"],
+                    "channel": ch,
+                    "blocks": len(rr),
+                    "mean_sperling_wz": sum(wz) / len(wz) if wz else None,
+                    "max_sperling_wz": max(wz) if wz else None,
+                    "max_nmv": max(nmv) if nmv else None,
+                }
+            )
+    b.add_table(
+        rows,
+        "Comfort per run and channel",
+        section="Comfort",
+        name="comfort",
+        empty_text="No comfort rows.",
+    )
+
+
+def _campaign_coupling(b: ReportBuilder, runs: Sequence[dict]) -> None:
+    rows = []
+    for r in runs:
+        tab = r["tables"].get("coupling")
+        for row in tab.to_pylist() if tab is not None else []:
+            if row["event"] == 0 and row["label"] == "hunting":
+                rows.append(row)
+    cols = [c for c in rf_cols("coupling") if c not in ("event", "label")]
+    b.add_table(
+        rows,
+        "Equipment against car body at the hunting frequency (whole run)",
+        section="Coupling at hunting",
+        columns=cols,
+        empty_text="No hunting coupling row.",
+        name="coupling",
     )
 
 
