@@ -493,7 +493,7 @@ def overview_figure(
         _shade_events(ax, events, label=True)
         _number_events(ax, [e for e in events if e.get("channel") in (None, ch.name)])
         ax.set_ylabel(f"{ch.name}\nm/s²")
-        ax.legend(loc="upper right", fontsize=7, ncol=3)
+        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=3, frameon=False)
         k += 1
     if k == 0:
         axes[0].text(
