@@ -13,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -66,22 +67,26 @@ def cmd_view(args) -> int:
             f"with `rerun --web-viewer {rrd}`"
         )
     cmd = viewer_command(rrd)
-    try:
-        proc = subprocess.Popen(
-            cmd,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            start_new_session=True,
-        )
-    except OSError as exc:
-        raise InputError(f"cannot start the Rerun viewer ({cmd[0]}): {exc}") from None
-    try:
-        rc = proc.wait(timeout=STARTUP_GRACE_S)
-    except subprocess.TimeoutExpired:
-        print(f"railvib: opened {rrd} in the Rerun viewer (pid {proc.pid})")
-        return 0
-    err = (proc.stderr.read() or b"").decode(errors="replace").strip().splitlines()
+    # stderr goes to a file, not a pipe: a pipe nobody reads would fill up (or break once
+    # this command returns) and stall or kill the viewer
+    with tempfile.TemporaryFile() as log:
+        try:
+            proc = subprocess.Popen(
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=log,
+                start_new_session=True,
+            )
+        except OSError as exc:
+            raise InputError(f"cannot start the Rerun viewer ({cmd[0]}): {exc}") from None
+        try:
+            rc = proc.wait(timeout=STARTUP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            print(f"railvib: opened {rrd} in the Rerun viewer (pid {proc.pid})")
+            return 0
+        log.seek(0)
+        err = log.read().decode(errors="replace").strip().splitlines()
     if rc == 0:
         print(f"railvib: {rrd} was handed to the Rerun viewer")
         return 0
