@@ -56,7 +56,6 @@ def cmd_demo(args) -> int:
     """Handler of ``railvib demo``: process the sample campaign, then print where the report is."""
     from .config import load_config
     from .process import cmd_process, run_names
-    from .report import write_campaign_report
 
     d = sample_dir()
     runs = sample_runs(d)
@@ -73,10 +72,9 @@ def cmd_demo(args) -> int:
         force=False,
         quiet=quiet,
     )
-    rc = cmd_process(ns)
+    rc = cmd_process(ns)  # writes the campaign report too
     names = run_names(ns.runs, load_config(ns.config))
-    report = write_campaign_report(out, names)
-    print(f"railvib: demo: campaign report {report}")
+    print(f"railvib: demo: campaign report {out / 'report.html'}")
     for n in names:
         if (out / n / "report.html").exists():
             print(f"railvib: demo: run report {out / n / 'report.html'} (railvib view {out / n})")

@@ -308,6 +308,10 @@ def cmd_process(args) -> int:
     campaign = Progress("campaign", quiet=quiet, total=len(jobs))
     outcomes = _execute(jobs, workers, args.scheduler, lambda o: campaign.run_done(o))
     rebuild_campaign_tables(out, names)
+    if opts.report:
+        from .report import write_campaign_report
+
+        write_campaign_report(out, names)
     bad = [o for o in outcomes if o.status in ("failed", "crashed")]
     for o in bad:
         kind = "error" if o.status == "failed" else "internal error"

@@ -1,18 +1,21 @@
 """Make the shipped sample campaign from the vehicle model (``python data/sample/make_sample.py``).
 
-Two runs of the car in ``campaign.toml`` at 250 km/h, simulated by
+Three runs of the car in ``campaign.toml`` at 250 km/h, simulated by
 ``model.simulate`` (lateral and vertical models, Hertz wheel-rail contact,
 German high-speed track irregularity, hunting episodes, 49/98 Hz
 electromagnetic excitation of the converter, sensor noise and full scale):
 
-- ``hd250_day1.mcap``: 30 s, JSON-batch MCAP, bogie 1 hunting at 7.6 Hz
-  (the seed's Figure 9 case, ~1 g at the frame) from 10 s to 22 s;
+- ``hd250_day1.mcap``: 60 s, JSON-batch MCAP, bogie 1 hunting at 7.6 Hz
+  (the seed's Figure 9 case, ~1 g at the frame) from 15 s to 40 s;
 - ``hd250_day2/``: 20 s, a CSV-directory run (one file per sample rate),
-  bogie 2 hunting at 6.9 Hz from 6 s to 15 s, and a stiffer converter mount
-  (rubber aged by the mileage between the two days).
+  bogie 2 hunting at 6.9 Hz from 6 s to 15 s; too short for identification
+  (the fit says so), as a short stretch of a real campaign would be;
+- ``hd250_day3.mcap``: 60 s, bogie 1 hunting at 7.2 Hz from 20 s to 38 s.
 
-Samples are stored as a 16-bit logger would: rounded to 1e-5 of the channel
-unit (g), which keeps the files small (a few MB in all). Each run has a
+The converter's mounts stiffen from run to run (412, 430, 470 N/mm: rubber
+ageing over the mileage), which the campaign trend of identified suspension
+frequencies shows. Samples are stored as a logger would: rounded to 1e-4 of
+the channel unit (1 mm/s^2 in g), which keeps the files small. Each run has a
 ``<run>.truth.json`` beside it with the parameters and episodes behind it.
 """
 
@@ -39,19 +42,19 @@ from pipeline.model_commands import (
 from pipeline.writers import write_csv_run, write_mcap_run
 
 HERE = Path(__file__).resolve().parent
-DECIMALS = 5  # storage resolution: 1e-5 of the channel's unit
+DECIMALS = 4  # storage resolution: 1e-4 of the channel's unit (1 mm/s^2 in g)
 
 RUNS = [
     {
         "out": "hd250_day1.mcap",
         "seed": 11,
-        "duration_s": 30.0,
+        "duration_s": 60.0,
         "simulate": {
             "start_km": 412.0,
             "hunting": [
                 {
-                    "t_start_s": 10.0,
-                    "t_end_s": 22.0,
+                    "t_start_s": 15.0,
+                    "t_end_s": 40.0,
                     "frequency_hz": 7.6,
                     "amplitude_ms2": 9.8,
                     "bogie": 1,
@@ -78,7 +81,26 @@ RUNS = [
                 }
             ],
         },
-        "mount_stiffness_n_per_mm": 455.0,
+        "mount_stiffness_n_per_mm": 430.0,
+    },
+    {
+        "out": "hd250_day3.mcap",
+        "seed": 13,
+        "duration_s": 60.0,
+        "simulate": {
+            "start_km": 1630.0,
+            "hunting": [
+                {
+                    "t_start_s": 20.0,
+                    "t_end_s": 38.0,
+                    "frequency_hz": 7.2,
+                    "amplitude_ms2": 9.0,
+                    "bogie": 1,
+                    "ramp_s": 1.5,
+                }
+            ],
+        },
+        "mount_stiffness_n_per_mm": 470.0,
     },
 ]
 
