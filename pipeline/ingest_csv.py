@@ -36,7 +36,7 @@ from .errors import IngestError
 from .ingest import Block, RunSource
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
-BLOCK_BYTES = 8 << 20  # pyarrow CSV block size
+BLOCK_BYTES = 16 << 20  # bytes of CSV text parsed at a time
 _SUFFIX_SCALE = {"_ns": 1, "_us": 1_000, "_ms": 1_000_000, "_s": 1_000_000_000}
 
 
@@ -151,13 +151,16 @@ def time_scale_ns(name: str, sample: np.ndarray, unit: str | None = None) -> int
 
 
 def _to_ns(col: pa.ChunkedArray | pa.Array, scale: int, path: Path, name: str) -> np.ndarray:
-    arr = col.to_numpy(zero_copy_only=False) if hasattr(col, "to_numpy") else np.asarray(col)
+    arr = col.to_numpy()
     if arr.dtype.kind in "iu":
-        return arr.astype(np.int64) * scale
-    arr = arr.astype(np.float64)
-    if not np.all(np.isfinite(arr)):
+        out = arr.astype(np.int64)
+        out *= scale
+        return out
+    x = arr * float(scale)  # a new float64 array, worked on in place below
+    if not np.isfinite(x).all():
         raise IngestError(f"{path}: time column {name!r} has empty or non-numeric cells")
-    return np.rint(arr * scale).astype(np.int64)
+    np.rint(x, out=x)
+    return x.astype(np.int64)
 
 
 class CsvRunSource(RunSource):
@@ -206,9 +209,6 @@ class CsvRunSource(RunSource):
         factors = {c.name: c.to_si for c in self.cfg.channels}
         types = {c: pa.float64() for c in cols}
         # our own (stripped) names, so headers with spaces or units still match
-        read = pacsv.ReadOptions(
-            block_size=BLOCK_BYTES, column_names=lay.names, skip_rows=lay.skip_rows
-        )
         parse = pacsv.ParseOptions(delimiter=lay.delimiter)
         conv = pacsv.ConvertOptions(
             include_columns=[tcol, *cols],
@@ -217,23 +217,52 @@ class CsvRunSource(RunSource):
             decimal_point=lay.decimal_point,
         )
         scale = None
+        read = pacsv.ReadOptions(column_names=lay.names, use_threads=True)
         try:
-            reader = pacsv.open_csv(f, read_options=read, parse_options=parse, convert_options=conv)
-            for batch in reader:
-                if batch.num_rows == 0:
+            for chunk in _text_chunks(f, lay.skip_rows):
+                table = pacsv.read_csv(
+                    pa.py_buffer(chunk),
+                    read_options=read,
+                    parse_options=parse,
+                    convert_options=conv,
+                )
+                if table.num_rows == 0:
                     continue
-                tcol_arr = batch.column(tcol)
+                tcol_arr = table.column(tcol)
                 if scale is None:
                     scale = time_scale_ns(
                         tcol, _numeric_time(tcol_arr, f, tcol), lay.units.get(tcol)
                     )
                 t_ns = _to_ns(tcol_arr, scale, f, tcol)
                 for col, ch in cols.items():
-                    vals = batch.column(col).to_numpy(zero_copy_only=False)
+                    vals = table.column(col).to_numpy()
                     k = factors[ch]
                     yield Block(ch, t_ns, vals * k if k != 1.0 else vals)
         except pa.ArrowInvalid as exc:
             raise IngestError(f"{f}: {_arrow_msg(exc)}") from None
+
+
+def _text_chunks(path: Path, skip_lines: int) -> Iterator[bytes | memoryview]:
+    """The file's data lines in chunks of about :data:`BLOCK_BYTES`, each ending at a line end.
+
+    Each chunk is parsed by pyarrow's multi-threaded ``read_csv`` (its streaming
+    reader converts on one thread), so a file is read at the speed of
+    ``read_csv`` while only one chunk is ever in memory. Sensor CSVs have no
+    quoted line breaks, which this splitting relies on.
+    """
+    with open(path, "rb") as fh:
+        skipped = 0
+        while skipped < skip_lines:
+            line = fh.readline()
+            if not line:
+                return
+            skipped += bool(line.strip())
+        while True:
+            buf = bytearray(fh.read(BLOCK_BYTES))
+            if not buf:
+                return
+            buf += fh.readline()  # complete the last line (grows in place, no copy of the chunk)
+            yield memoryview(buf)  # blank lines parse to no rows
 
 
 def _numeric_time(col: pa.Array, f: Path, name: str) -> np.ndarray:
