@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--short-minutes", type=float, default=6.0)
     ap.add_argument("--long-minutes", type=float, default=60.0)
-    ap.add_argument("--campaign-minutes", type=float, default=3.0)
+    ap.add_argument("--campaign-minutes", type=float, default=15.0)
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--only", choices=("memory", "throughput", "campaign"), default=None)
     args = ap.parse_args(argv)

@@ -11,6 +11,7 @@ distributed cluster, and a run whose worker is lost is retried by Dask.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -34,6 +35,7 @@ def run_jobs(
     scheduler: str | None = None,
     on_done: Callable | None = None,
     crashed: Callable[[tuple, str], object] = _raise_crash,
+    preload: Sequence[str] = (),
 ) -> list:
     """Run ``func(*job)`` for each job; outcomes in job order.
 
@@ -52,6 +54,9 @@ def run_jobs(
     crashed : callable
         ``crashed(job, why)`` gives the outcome of a job whose worker died on
         every attempt (the default raises).
+    preload : sequence of str
+        Modules imported here before a local pool starts, so forked workers
+        share them instead of each paying the import (about a second).
     """
     note = on_done or (lambda o: None)
     if scheduler:
@@ -62,6 +67,8 @@ def run_jobs(
             out.append(func(*job))
             note(out[-1])
         return out
+    for module in preload:
+        importlib.import_module(module)
     return _run_pool(func, jobs, workers, note, crashed)
 
 

@@ -35,6 +35,19 @@ from .progress import Progress
 from .wide import read_run
 
 MANIFEST = "run.json"
+#: imported before a local pool forks its workers (they share them)
+PRELOAD = (
+    "pipeline.wide",
+    "pipeline.ingest_mcap",
+    "pipeline.ingest_csv",
+    "pipeline.analysis",
+    "pipeline.fit",
+    "mcap.reader",
+    "mcap_protobuf.decoder",
+    "mcap_ros2.decoder",
+    "pyarrow.parquet",
+    "pyarrow.csv",
+)
 HASH_VERSION = "1"
 
 
@@ -275,7 +288,13 @@ def _execute(
     from .orchestrate import run_jobs
 
     return run_jobs(
-        process_run, jobs, workers=workers, scheduler=scheduler, on_done=report, crashed=_crashed
+        process_run,
+        jobs,
+        workers=workers,
+        scheduler=scheduler,
+        on_done=report,
+        crashed=_crashed,
+        preload=PRELOAD,
     )
 
 
