@@ -203,3 +203,40 @@ def test_csv_directory_run(tmp_path, capsys):
         == 0
     )
     assert pq.read_table(tmp_path / "o" / "dirrun" / "quality.parquet").num_rows == 1
+
+
+def test_crash_in_a_stage_leaves_no_run_folder_and_exit_1(tmp_path, capsys, monkeypatch):
+    import pipeline.process as proc
+
+    def boom(ctx):
+        raise RuntimeError("simulated crash in the analysis stage")
+
+    monkeypatch.setattr(proc, "analysis_stage", boom)
+    cfg = write_config(tmp_path / "c.toml", CH)
+    out = tmp_path / "o"
+    rc = main(
+        ["process", str(_mcap(tmp_path / "a.mcap")), "--config", str(cfg), "--out", str(out), "-q"]
+    )
+    err = capsys.readouterr().err
+    assert (
+        rc == 1 and "internal error" in err and "simulated crash" in err and "Traceback" not in err
+    )
+    assert not (out / "a").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")], "no staging folder left"
+    # the campaign tables exist, with the contract's columns and no rows
+    assert pq.read_table(out / "events.parquet").num_rows == 0
+
+
+def test_crash_keeps_the_previous_complete_outputs(tmp_path, capsys, monkeypatch):
+    import pipeline.process as proc
+
+    cfg = write_config(tmp_path / "c.toml", CH)
+    out = tmp_path / "o"
+    run = _mcap(tmp_path / "a.mcap")
+    assert main(["process", str(run), "--config", str(cfg), "--out", str(out), "-q"]) == 0
+    before = (out / "a" / "run.json").read_text()
+    monkeypatch.setattr(proc, "analysis_stage", lambda ctx: 1 / 0)
+    assert (
+        main(["process", str(run), "--config", str(cfg), "--out", str(out), "-q", "--force"]) == 1
+    )
+    assert (out / "a" / "run.json").read_text() == before
