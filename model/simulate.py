@@ -18,8 +18,9 @@ What is simulated, per sensor role and direction:
   broadband noise (``axle_box_noise_ms2``); **longitudinal**: broadband
   ``longitudinal_rms_ms2`` only;
 - **equipment excitation**: equipment with ``excitation="electromagnetic"``
-  carries a force ``m a (sin(2 pi f t) + 0.5 sin(4 pi f t))`` at
-  ``electromagnetic_hz`` (49 Hz, the seed's field value) and its harmonic (98 Hz),
+  carries a force ``m a (sin(2 pi f t) + 0.5 sin(4 pi f t))`` at the
+  equipment's ``excitation_frequency_hz`` (else ``electromagnetic_hz``, 49 Hz,
+  the seed's field value) and its harmonic,
   ``a = electromagnetic_ms2``; "rotating" and "impact" carry one sine at their
   excitation frequency with ``rotating_ms2``; in both directions;
 - **sensors**: white noise ``noise_ms2`` (rms), the channel's unit, clipping at
@@ -196,11 +197,8 @@ def equipment_forces(
         if eq.excitation == "none" or f"{eq.name}.force" not in model.forces:
             continue
         if eq.excitation == "electromagnetic":
-            freqs, rel, acc = (
-                (s.electromagnetic_hz, 2 * s.electromagnetic_hz),
-                (1.0, 0.5),
-                s.electromagnetic_ms2,
-            )
+            f_em = eq.excitation_frequency_hz or s.electromagnetic_hz
+            freqs, rel, acc = (f_em, 2 * f_em), (1.0, 0.5), s.electromagnetic_ms2
         else:
             freqs, rel, acc = (eq.excitation_frequency_hz or 20.0,), (1.0,), s.rotating_ms2
         phases = ctx.rngs["force"].uniform(0, 2 * np.pi, len(freqs))

@@ -287,7 +287,6 @@ class SimulateConfig(_Strict):
     noise_ms2: NonNegative = 0.05
     frame_rms_ms2: NonNegative = 0.5  # broadband bogie-frame lateral acceleration, rms
     frame_band_hz: tuple[Positive, Positive] = (0.5, 20.0)
-    electromagnetic_hz: Positive = 49.0  # and its 2nd harmonic, on "electromagnetic" equipment
     electromagnetic_ms2: NonNegative = 0.5  # equipment acceleration amplitude it causes
     rotating_ms2: NonNegative = 0.3  # "rotating"/"impact" equipment, at excitation_hz
     axle_box_noise_ms2: NonNegative = 1.0  # extra broadband on lateral axle boxes, rms

@@ -129,7 +129,6 @@ def simulation_settings(cfg: Config, duration_s: float, seed: int):
         seed=seed,
         frame_rms_ms2=s.frame_rms_ms2,
         frame_band_hz=tuple(s.frame_band_hz),
-        electromagnetic_hz=s.electromagnetic_hz,
         electromagnetic_ms2=s.electromagnetic_ms2,
         rotating_ms2=s.rotating_ms2,
         axle_box_noise_ms2=s.axle_box_noise_ms2,
