@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ChannelConfig, Config
+from .config import Config
 from .errors import IngestError
 
 
@@ -71,10 +71,6 @@ class RunSource:
     def name(self) -> str:
         """The run's name: ``[run] name`` when set, else the file stem or directory name."""
         return self.cfg.run_name or (self.path.stem if self.path.is_file() else self.path.name)
-
-    @property
-    def channels(self) -> list[ChannelConfig]:
-        return list(self.cfg.channels)
 
     def blocks(self) -> Iterator[Block]:  # pragma: no cover - abstract
         raise NotImplementedError
