@@ -7,7 +7,8 @@ Reading rules (the contract's):
 - an array FIELD holds samples spread at the message's ``rate_hz`` from its
   ``t0_ns`` (looked up beside the field first, then at the message's top level);
 - a scalar FIELD is timed by ``header.stamp`` (``sec`` + ``nanosec``/``nsec``)
-  when the message has one, else by the message's log time.
+  when the message has one (or a Foxglove-style ``timestamp``), else by the
+  message's log time.
 
 Only the configured topics are read, with CRC validation on. Files with a
 summary are read through the chunk indexes, one chunk at a time: in file
@@ -96,17 +97,33 @@ def _is_array(value: object) -> bool:
     )
 
 
+_STAMP_PATHS = (("header", "stamp"), ("timestamp",))  # ROS 2 / ours; Foxglove schemas
+_SEC_NAMES = ("sec", "seconds", "secs")
+_NSEC_NAMES = ("nanosec", "nsec", "nanos", "nsecs")
+
+
+def _first(obj: object, names: tuple[str, ...]) -> object:
+    for n in names:
+        v = _get(obj, n)
+        if v is not _MISSING:
+            return v
+    return _MISSING
+
+
 def _stamp_ns(msg: object) -> int | None:
-    stamp, _ = _resolve(msg, ("header", "stamp"))
-    if stamp is _MISSING:
-        return None
-    sec = _get(stamp, "sec")
-    nsec = _get(stamp, "nanosec")
-    if nsec is _MISSING:
-        nsec = _get(stamp, "nsec")
-    if sec is _MISSING or nsec is _MISSING:
-        return None
-    return int(sec) * 1_000_000_000 + int(nsec)
+    """A scalar message's time, ns: ``header.stamp`` (ROS 2) or ``timestamp`` (Foxglove).
+
+    Both ``sec``/``nanosec`` (ROS 2), ``sec``/``nsec`` and ``seconds``/``nanos``
+    (google.protobuf.Timestamp) spellings are read; None when absent.
+    """
+    for path in _STAMP_PATHS:
+        stamp, _ = _resolve(msg, path)
+        if stamp is _MISSING or stamp is None:
+            continue
+        sec, nsec = _first(stamp, _SEC_NAMES), _first(stamp, _NSEC_NAMES)
+        if sec is not _MISSING and nsec is not _MISSING:
+            return int(sec) * 1_000_000_000 + int(nsec)
+    return None
 
 
 def _batch_timing(msg: object, parent: object, src: _Source) -> tuple[int, float]:

@@ -282,3 +282,33 @@ def test_clipping_flagged_against_range(tmp_path, cfg):
     assert q.clipped_fraction == pytest.approx(expected, abs=1e-9)
     assert 0.3 < expected < 0.7
     assert any("clipped" in i for i in q.issues)
+
+
+def test_scalar_timed_by_foxglove_timestamp_else_log_time(tmp_path):
+    import json
+
+    from mcap.writer import Writer
+
+    path = tmp_path / "fox.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        a = w.register_channel("/a", "json", sid)
+        b = w.register_channel("/b", "json", sid)
+        for i in range(300):
+            t = 10**18 + i * 10_000_000  # 100 Hz
+            msg = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "v": float(i)}
+            w.add_message(a, log_time=t + 3_000_000, data=json.dumps(msg).encode(), publish_time=t)
+            w.add_message(b, log_time=t, data=json.dumps({"v": -float(i)}).encode(), publish_time=t)
+        w.finish()
+    cfg = load_config(
+        write_config(
+            tmp_path / "c.toml",
+            channel_toml("cb_lat", "/a:v", "car_body", "m/s^2", direction="lateral")
+            + channel_toml("cb_vert", "/b:v", "car_body", "m/s^2", direction="vertical"),
+        )
+    )
+    blocks = {b.channel: b for b in open_run(path, cfg).blocks()}
+    assert blocks["cb_lat"].t_ns[0] == 10**18  # the stamp, not the late log time
+    assert blocks["cb_vert"].t_ns[5] == 10**18 + 50_000_000  # no stamp: the log time
