@@ -254,6 +254,12 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
     if ln.decimator is not None and abs(rate - rate_an) > 1e-9 * rate_an:
         x, rate = _resample(x, rate, rate_an)
         steps.append(f"polyphase resampling -> {rate:g} Hz")
+    if ln.decimator is not None:
+        x, t0_s, shift = to_common_grid(x, t0_s, rate)
+        if shift:
+            steps.append(
+                f"cubic interpolation onto the run's {rate:g} Hz grid (shift {1e3 * shift:.3f} ms)"
+            )
     return Channel(
         name=c.name,
         role=c.role,
@@ -269,6 +275,41 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
         source=c.source,
         provenance=tuple(steps),
     )
+
+
+def to_common_grid(x: np.ndarray, t0_s: float, rate_hz: float) -> tuple[np.ndarray, float, float]:
+    """``x`` (first sample at ``t0_s``) re-sampled at the run's grid ``k / rate_hz``.
+
+    After the decimation-delay correction each raw rate leaves its own
+    sub-sample start time (a 2 kHz and a 5 kHz logger differ by ~0.7 ms), and
+    channels compared sample by sample (coupling, fits) must share one time
+    grid. Third-order Lagrange interpolation at the fractional offset: its
+    error is below 1e-4 in amplitude and 0.01 deg in phase up to 15 Hz at
+    500 Hz. A NaN spreads to the two neighbouring samples.
+
+    Returns
+    -------
+    x, t0_s, shift_s
+        The samples at ``t0_s = k0 / rate_hz`` (an integer ``k0``) and the time
+        shift applied (0 when ``x`` already was on the grid).
+    """
+    pos = t0_s * rate_hz
+    k0 = math.ceil(pos - 1e-6)
+    mu = k0 - pos  # offset, in samples, of the first grid point after t0
+    if abs(mu) < 1e-6 or x.size < 4:
+        return x, round(pos) / rate_hz if abs(mu) < 1e-6 else t0_s, 0.0
+    # grid point j sits at sample position j - 1 + mu between samples j - 1 and j
+    # (j >= 1); Lagrange weights on samples j - 2 .. j + 1 (x[m - 1], x[m], x[m + 1], x[m + 2])
+    h = (
+        -mu * (mu - 1) * (mu - 2) / 6,
+        (mu + 1) * (mu - 1) * (mu - 2) / 2,
+        -(mu + 1) * mu * (mu - 2) / 2,
+        (mu + 1) * mu * (mu - 1) / 6,
+    )
+    n = x.size - 3
+    y = h[0] * x[0:n] + h[1] * x[1 : n + 1] + h[2] * x[2 : n + 2] + h[3] * x[3 : n + 3]
+    # y[i] is the value at sample position i + 1 + mu
+    return y, (k0 + 1) / rate_hz, mu / rate_hz
 
 
 def release_freed_memory() -> None:
