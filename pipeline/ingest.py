@@ -50,6 +50,7 @@ class SourceNotes:
 
     issues: list[str] = field(default_factory=list)
     channel_issues: dict[str, list[str]] = field(default_factory=dict)
+    truncated: bool = False
 
     def channel(self, name: str, issue: str) -> None:
         lst = self.channel_issues.setdefault(name, [])

@@ -22,6 +22,7 @@ truncation is recorded as a run issue and on every channel.
 from __future__ import annotations
 
 import json
+import os
 import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -169,9 +170,14 @@ def _iter_chunks_in_file_order(fh, summary, topics: set[str]) -> Iterator[tuple]
     from mcap.stream_reader import breakup_chunk
 
     wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
+    size = os.fstat(fh.fileno()).st_size
     for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
         if ci.message_index_offsets and not wanted.intersection(ci.message_index_offsets):
             continue
+        if ci.chunk_start_offset + ci.chunk_length > size:
+            raise ValueError(
+                f"chunk at offset {ci.chunk_start_offset} runs past the end of the file"
+            )
         fh.seek(ci.chunk_start_offset + 1 + 8)  # past the opcode and the record length
         chunk = Chunk.read(ReadDataStream(fh))
         for record in breakup_chunk(chunk, validate_crc=True):
@@ -179,6 +185,22 @@ def _iter_chunks_in_file_order(fh, summary, topics: set[str]) -> Iterator[tuple]
                 channel = summary.channels[record.channel_id]
                 schema = summary.schemas.get(channel.schema_id) if channel.schema_id else None
                 yield schema, channel, record
+
+
+def _corrupt_errors() -> tuple[type[BaseException], ...]:
+    """What the mcap reader's decompressors and record parsers raise on damaged bytes."""
+    errs: list[type[BaseException]] = [UnicodeDecodeError, ValueError, MemoryError, OverflowError]
+    try:
+        import zstandard
+
+        errs.append(zstandard.ZstdError)
+    except ImportError:  # pragma: no cover - zstandard comes with mcap
+        pass
+    errs.append(RuntimeError)  # lz4.frame reports a damaged frame as RuntimeError
+    return tuple(errs)
+
+
+_CORRUPT = _corrupt_errors()
 
 
 class McapRunSource(RunSource):
@@ -208,7 +230,8 @@ class McapRunSource(RunSource):
             raise IngestError(f"{self.path}: not an MCAP file (bad magic bytes)") from None
         except (McapError, EndOfFile, struct.error, ValueError, OSError):
             summary = None  # no usable summary or footer: read linearly below
-        if summary is not None and summary.chunk_indexes:
+        complete = summary is not None and bool(summary.chunk_indexes)
+        if complete:
             self._check_topics({c.topic for c in summary.channels.values()})
             if _chunks_in_time_order(summary.chunk_indexes):
                 it = _iter_chunks_in_file_order(fh, summary, set(topics))
@@ -231,10 +254,16 @@ class McapRunSource(RunSource):
             raise IngestError(f"{self.path}: not an MCAP file (bad magic bytes)") from None
         except (EndOfFile, struct.error, McapError) as exc:
             what = type(exc).__name__ if not str(exc) else str(exc)
+            if complete:  # the footer and summary are intact: the file is damaged, not cut short
+                raise IngestError(f"{self.path}: corrupt MCAP: {what}") from None
             issue = f"truncated MCAP: salvaged {n} messages before the end of data ({what})"
             self.notes.issues.append(issue)
+            self.notes.truncated = True
             for s in self._sources:
                 self.notes.channel(s.cfg.name, "file truncated")
+        except _CORRUPT as exc:  # damaged compressed data, strings or record lengths
+            what = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            raise IngestError(f"{self.path}: corrupt MCAP: {' '.join(what.split())}") from None
 
     def _check_topics(self, present: set[str]) -> None:
         missing = [s for s in self._sources if s.topic not in present]
@@ -282,8 +311,13 @@ class McapRunSource(RunSource):
     def _check_seen(self, seen: set[str]) -> None:
         for s in self._sources:
             if s.topic not in seen:
+                what = (
+                    "truncated MCAP with no complete message"
+                    if self.notes.truncated
+                    else "no messages"
+                )
                 raise IngestError(
-                    f"{self.path}: channel {s.cfg.name!r}: no messages on topic {s.topic!r}"
+                    f"{self.path}: channel {s.cfg.name!r}: {what} on topic {s.topic!r}"
                 )
 
     def _decoder(self, factories, schema, channel) -> Callable[[bytes], object]:

@@ -34,7 +34,18 @@ def _truncate_to_header(path):
     path.write_bytes(path.read_bytes()[:40])
 
 
+def _flip_compressed(path):
+    """A byte of zstd-compressed chunk data flipped: the decompressor, not the CRC, sees it."""
+    t = np.arange(40000) / 2000
+    y = 0.1 * np.sin(t) + np.random.default_rng(3).standard_normal(t.size)
+    write_mcap_run(path, [ArraySeries("/bogie1/frame/accel", {"y": y}, 2000.0, 0)])
+    data = bytearray(path.read_bytes())
+    data[200] ^= 0x55
+    path.write_bytes(bytes(data))
+
+
 CASES = {
+    "mcap-zstd-damaged": ("run.mcap", CH, _flip_compressed, "corrupt MCAP"),
     "mcap-crc": (
         "run.mcap",
         CH,
