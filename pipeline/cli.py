@@ -33,6 +33,26 @@ def _handler(module: str, func: str) -> Callable[[argparse.Namespace], int]:
     return run
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def _scheduler_address(text: str) -> str:
+    proto, sep, rest = text.partition("://")
+    host, colon, port = rest.rpartition(":")
+    if not (sep and proto and host and colon and port.isdigit()):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be PROTOCOL://HOST:PORT, e.g. tcp://10.0.0.5:8786"
+        )
+    return text
+
+
 def _add_process(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "process",
@@ -46,7 +66,11 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
         "--workers", type=int, default=None, help="local worker processes (default: cores)"
     )
     p.add_argument(
-        "--scheduler", default=None, metavar="ADDR", help="Dask scheduler, tcp://HOST:PORT"
+        "--scheduler",
+        type=_scheduler_address,
+        default=None,
+        metavar="ADDR",
+        help="Dask scheduler, tcp://HOST:PORT",
     )
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
@@ -86,7 +110,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", "-c", required=True, metavar="C.toml")
     p.add_argument("--duration", required=True, type=float, metavar="S", help="seconds")
     p.add_argument("--out", "-o", required=True, metavar="RUN.mcap|RUN_DIR")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (>= 0)")
     p.add_argument("--encoding", choices=("json", "protobuf"), default="json", help="MCAP encoding")
     p.set_defaults(func=_handler("pipeline.model_commands", "cmd_simulate"))
 
@@ -134,6 +158,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:  # an unwritable --out, a full disk: the user's to fix, not a bug
+        where = exc.filename or "railvib"
+        print(f"{PROG}: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except Exception as exc:  # an internal error: exit 1, traceback only on request
         if os.environ.get("RAILVIB_DEBUG"):
             raise

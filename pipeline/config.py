@@ -19,12 +19,37 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .errors import ConfigError
 
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+def _real(v: object) -> object:
+    """TOML is typed: a number key takes an integer or a float, not a string or a boolean."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ValueError(f"expected a number, got {type(v).__name__}")
+    return v
+
+
+def _integer(v: object) -> object:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ValueError(f"expected an integer, got {type(v).__name__}")
+    return v
+
+
+Real = Annotated[float, BeforeValidator(_real)]
+Positive = Annotated[float, BeforeValidator(_real), Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, BeforeValidator(_real), Field(ge=0, allow_inf_nan=False)]
+Ratio = Annotated[float, BeforeValidator(_real), Field(ge=0, lt=1)]
+Integer = Annotated[int, BeforeValidator(_integer)]
 
 G0 = 9.80665  # standard gravity, m/s^2
 
@@ -39,15 +64,24 @@ class _Strict(BaseModel):
 class RunTable(_Strict):
     name: str | None = None
 
+    @field_validator("name")
+    @classmethod
+    def _plain(cls, v: str | None) -> str | None:
+        if v is not None and (not v.strip() or v.startswith(".") or any(c in v for c in "/\\:")):
+            raise ValueError(
+                "expected a plain run name (no path separators, not starting with '.')"
+            )
+        return v
+
 
 class ModeConfig(_Strict):
     """A flexible car-body mode with a free-free Euler-Bernoulli shape."""
 
     name: str
     direction: Literal["lateral", "vertical"]
-    order: Annotated[int, Field(ge=1, le=20)]
+    order: Annotated[Integer, Field(ge=1, le=20)]
     frequency_hz: Positive
-    damping_ratio: Annotated[float, Field(ge=0, lt=1)]
+    damping_ratio: Ratio
 
 
 class VehicleConfig(_Strict):
@@ -118,10 +152,10 @@ class EquipmentConfig(_Strict):
     length_m: Positive
     pitch_inertia_kg_m2: Positive | None = None
     yaw_inertia_kg_m2: Positive | None = None
-    mount_count: Annotated[int, Field(ge=1)]
+    mount_count: Annotated[Integer, Field(ge=1)]
     mount_stiffness_n_per_mm: Positive
     lateral_mount_stiffness_n_per_mm: Positive | None = None
-    mount_damping_ratio: Annotated[float, Field(ge=0, lt=1)] = 0.1
+    mount_damping_ratio: Ratio = 0.1
     excitation: Literal["none", "electromagnetic", "rotating", "impact"] = "none"
     excitation_frequency_hz: Positive | None = None
     design_mode: str | None = None
@@ -184,7 +218,7 @@ class ChannelConfig(_Strict):
     unit: Literal["g", "m/s^2", "km/h", "m/s", "km", "m"]
     position_m: NonNegative | None = None
     at_equipment: str | None = None
-    bogie: Literal[1, 2] | None = None
+    bogie: Annotated[Literal[1, 2], BeforeValidator(_integer)] | None = None
     equipment: str | None = None
     range: Positive | None = None
 
@@ -222,7 +256,7 @@ class HuntingConfig(_Strict):
     criterion: Literal["uic515", "en14363", "both"] = "uic515"
     band_hz: tuple[Positive, Positive] = (0.5, 10.0)
     peak_threshold_ms2: Positive = 8.0
-    consecutive_peaks: Annotated[int, Field(ge=2)] = 6
+    consecutive_peaks: Annotated[Integer, Field(ge=2)] = 6
     merge_gap_s: NonNegative = 2.0
     en14363_window_m: Positive = 100.0
     en14363_window_s: Positive = 2.0
@@ -241,10 +275,10 @@ class AnalysisConfig(_Strict):
     rate_hz: Positive = 500.0  # divides 1/2/2.5/5/10 kHz; see pipeline.conditioning
     bin_width_hz: Positive = 0.1
     wide_bin_width_hz: Positive = 0.25  # raw-rate (wide-band) Welch PSD bin width
-    peak_count: Annotated[int, Field(ge=1, le=50)] = 5  # peaks per channel in peaks.parquet
+    peak_count: Annotated[Integer, Field(ge=1, le=50)] = 5  # peaks per channel in peaks.parquet
     peak_prominence_db: Positive = 6.0  # minimum PSD peak prominence
     label_tolerance_hz: Positive = 0.3  # a peak within this of a known frequency gets its label
-    min_event_segments: Annotated[int, Field(ge=1)] = 3  # Welch segments per event spectrum
+    min_event_segments: Annotated[Integer, Field(ge=1)] = 3  # Welch segments per event spectrum
     comfort_block_s: Positive = 300.0  # EN 12299 evaluation block
     sperling_window_s: Positive = 5.0  # GB/T 5599-2019; 18 for the classic evaluation
     hunting: HuntingConfig = Field(default_factory=HuntingConfig)
@@ -268,7 +302,7 @@ class HuntingEpisode(_Strict):
     t_end_s: Positive
     frequency_hz: Positive
     amplitude_ms2: Positive
-    bogie: Literal[1, 2] | None = None  # None: both bogies
+    bogie: Annotated[Literal[1, 2], BeforeValidator(_integer)] | None = None  # None: both
     ramp_s: NonNegative = 1.0
 
     @model_validator(mode="after")
@@ -282,7 +316,7 @@ class SimulateConfig(_Strict):
     """Optional ``[simulate]`` table for ``railvib simulate`` (a railvib extension)."""
 
     speed_kmh: Positive = 250.0
-    start_km: float = 0.0
+    start_km: Annotated[Real, Field(allow_inf_nan=False)] = 0.0
     hunting: list[HuntingEpisode] = Field(default_factory=list)
     noise_ms2: NonNegative = 0.05
     frame_rms_ms2: NonNegative = 0.5  # broadband bogie-frame lateral acceleration, rms

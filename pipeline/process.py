@@ -134,6 +134,9 @@ def process_run(
         stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
     except InputError as exc:
         return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
+    except OSError as exc:  # unreadable input, unwritable output, a full disk
+        where = exc.filename or run_path
+        return RunOutcome(run_path, name, "failed", f"{where}: {exc.strerror or exc}")
     except Exception as exc:  # an internal error: reported, and the campaign goes on
         if os.environ.get("RAILVIB_DEBUG"):
             raise

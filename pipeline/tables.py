@@ -8,6 +8,7 @@ looks complete.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -131,6 +132,8 @@ _FILE_MODE = 0o666 & ~_umask()
 
 def _atomic_target(path: Path) -> tuple[int, str]:
     """A temporary file beside ``path`` with the mode a plain ``open`` would give."""
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, expected a file path", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.fchmod(fd, _FILE_MODE)

@@ -127,3 +127,64 @@ def test_truncated_mcap_is_salvaged_not_failed(tmp_path, capsys):
 
     q = pq.read_table(tmp_path / "o" / "run" / "quality.parquet").to_pylist()[0]
     assert "file truncated" in q["issues"]
+
+
+@pytest.mark.parametrize(
+    "argv, expect",
+    [
+        (
+            [
+                "simulate",
+                "--config",
+                "{cfg}",
+                "--duration",
+                "1",
+                "--out",
+                "{tmp}/x.mcap",
+                "--seed",
+                "-1",
+            ],
+            "--seed: -1 must be >= 0",
+        ),
+        (
+            [
+                "process",
+                "{run}",
+                "--config",
+                "{cfg}",
+                "--out",
+                "{tmp}/o",
+                "--scheduler",
+                "nonsense",
+            ],
+            "must be PROTOCOL://HOST:PORT",
+        ),
+        (["process", "{run}", "--config", "{cfg}", "--out", "{tmp}/afile"], "afile"),
+        (
+            [
+                "model",
+                "frf",
+                "--config",
+                "{cfg}",
+                "--direction",
+                "lateral",
+                "--excitation",
+                "bogie1",
+                "--freq",
+                "1:2:0.5",
+                "--out",
+                "{tmp}",
+            ],
+            "is a directory",
+        ),
+    ],
+    ids=["negative-seed", "bad-scheduler", "out-is-a-file", "frf-out-is-a-dir"],
+)
+def test_usage_errors_exit_2(tmp_path, capsys, argv, expect):
+    run = _good_mcap(tmp_path / "run.mcap")
+    cfg = write_config(tmp_path / "c.toml", CH)
+    (tmp_path / "afile").write_text("x")
+    argv = [a.format(cfg=cfg, tmp=tmp_path, run=run) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("railvib: error: ") and expect in err[0]

@@ -122,3 +122,29 @@ def test_file_errors(tmp_path):
     bad.write_text("[vehicle\ncarbody_mass_kg = 1")
     with pytest.raises(ConfigError, match=r"bad\.toml: not valid TOML"):
         load_config(bad)
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (
+            lambda d: d["equipment"][0].update(mount_count=True),
+            "equipment[0].mount_count=True: expected an integer",
+        ),
+        (
+            lambda d: d["equipment"][0].update(mass_kg="3155"),
+            "equipment[0].mass_kg='3155': expected a number",
+        ),
+        (
+            lambda d: d["vehicle"].update(wheelbase_m=False),
+            "vehicle.wheelbase_m=False: expected a number",
+        ),
+        (
+            lambda d: d.update(run={"name": "../../etc/evil"}),
+            "run.name='../../etc/evil': expected a plain run name",
+        ),
+    ],
+    ids=["bool-count", "string-mass", "bool-length", "path-in-run-name"],
+)
+def test_toml_types_are_not_coerced(mutate, expected):
+    assert expected in _err(mutate)
