@@ -287,11 +287,12 @@ class AnalysisConfig(_Strict):
     def _band(self) -> AnalysisConfig:
         if self.band_hz[0] >= self.band_hz[1]:
             raise ValueError(f"band_hz={list(self.band_hz)} must be [low, high] with low < high")
-        if self.band_hz[1] >= self.rate_hz / 2:
-            raise ValueError(
-                f"band_hz upper edge {self.band_hz[1]} Hz must be below the analysis "
-                f"Nyquist frequency rate_hz/2 = {self.rate_hz / 2} Hz"
-            )
+        for key, band in (("band_hz", self.band_hz), ("hunting.band_hz", self.hunting.band_hz)):
+            if band[1] >= self.rate_hz / 2:
+                raise ValueError(
+                    f"{key} upper edge {band[1]} Hz must be below the analysis "
+                    f"Nyquist frequency rate_hz/2 = {self.rate_hz / 2} Hz"
+                )
         return self
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import sys
 import time
@@ -185,6 +186,7 @@ def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
         "railvib_version": _version(),
         "python": sys.version.split()[0],
         "issues": list(ctx.run.issues),
+        "problems": list(ctx.analysis.problems) if ctx.analysis is not None else [],
     }
 
 
@@ -193,7 +195,20 @@ def analysis_stage(ctx: RunContext) -> RunContext:
     from .analysis import analyse_run
 
     result = analyse_run(ctx.run, ctx.cfg)
-    return ctx.with_stage("analysis", analysis=result, tables={**ctx.tables, **result.tables})
+    # what could not be evaluated is said where a --no-report user looks: the quality
+    # table (per channel) and run.json (all of it), not only in the report
+    quality = _quality_table(ctx.run, _problems_by_channel(result.problems, ctx.run))
+    tables = {**ctx.tables, **result.tables, "quality": quality}
+    return ctx.with_stage("analysis", analysis=result, tables=tables)
+
+
+def _problems_by_channel(problems: Sequence[str], run) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for p in problems:
+        for name in re.findall(r"channel '([^']+)'", p):
+            if name in run.channels:
+                out.setdefault(name, []).append(p.replace(f"channel '{name}': ", ""))
+    return out
 
 
 def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
@@ -233,7 +248,8 @@ def _swap_into_place(staging: Path, final: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def _quality_table(run):
+def _quality_table(run, extra: dict[str, list[str]] | None = None):
+    extra = extra or {}
     rows = [
         {
             "run": run.name,
@@ -246,7 +262,7 @@ def _quality_table(run):
             "gap_total_s": q.gap_total_s,
             "nan_count": q.nan_count,
             "clipped_fraction": q.clipped_fraction,
-            "issues": "; ".join(q.issues),
+            "issues": "; ".join([*q.issues, *extra.get(q.channel, [])]),
         }
         for q in run.quality
     ]

@@ -240,3 +240,34 @@ def test_crash_keeps_the_previous_complete_outputs(tmp_path, capsys, monkeypatch
         main(["process", str(run), "--config", str(cfg), "--out", str(out), "-q", "--force"]) == 1
     )
     assert (out / "a" / "run.json").read_text() == before
+
+
+def test_what_could_not_be_evaluated_is_in_quality_and_manifest(tmp_path, capsys):
+    """A 20 Hz frame channel cannot carry the 0.5-10 Hz hunting band: said in the tables."""
+    t = np.arange(2000) / 20
+    write_csv_run(tmp_path / "slow", [CsvFile("a", t, {"bf1": np.sin(2 * np.pi * 2 * t)})])
+    cfg = write_config(
+        tmp_path / "c.toml",
+        channel_toml("bf1", "bf1", "bogie_frame", "g", direction="lateral", bogie=1),
+    )
+    out = tmp_path / "o"
+    assert (
+        main(
+            [
+                "process",
+                str(tmp_path / "slow"),
+                "--config",
+                str(cfg),
+                "--out",
+                str(out),
+                "-q",
+                "--no-report",
+                "--no-rerun",
+            ]
+        )
+        == 0
+    )
+    q = pq.read_table(out / "slow" / "quality.parquet").to_pylist()[0]
+    assert "Nyquist" in q["issues"]
+    man = json.loads((out / "slow" / "run.json").read_text())
+    assert any("Nyquist" in p for p in man["problems"])
