@@ -91,6 +91,9 @@ def sniff(path: Path) -> CsvLayout:
     names = _split(first, delim)
     if len(names) < 2:
         raise IngestError(f"{path}: no columns found in the header line {first[:60]!r}")
+    dup = next((n for i, n in enumerate(names) if n and n in names[:i]), None)
+    if dup is not None:
+        raise IngestError(f"{path}: column {dup!r} appears twice in the header")
     units: dict[str, str] = {}
     for i, n in enumerate(names):
         m = _UNIT_IN_NAME.match(n)
@@ -230,9 +233,9 @@ class CsvRunSource(RunSource):
                     continue
                 tcol_arr = table.column(tcol)
                 if scale is None:
-                    scale = time_scale_ns(
-                        tcol, _numeric_time(tcol_arr, f, tcol), lay.units.get(tcol)
-                    )
+                    t_raw = _numeric_time(tcol_arr, f, tcol)
+                    scale = time_scale_ns(tcol, t_raw, lay.units.get(tcol))
+                    _check_time_unit(self.cfg, f, tcol, t_raw, scale, lay, cols)
                 t_ns = _to_ns(tcol_arr, scale, f, tcol)
                 for col, ch in cols.items():
                     vals = table.column(col).to_numpy()
@@ -240,6 +243,29 @@ class CsvRunSource(RunSource):
                     yield Block(ch, t_ns, vals * k if k != 1.0 else vals)
         except pa.ArrowInvalid as exc:
             raise IngestError(f"{f}: {_arrow_msg(exc)}") from None
+
+
+def _check_time_unit(
+    cfg: Config, f: Path, tcol: str, t: np.ndarray, scale: int, lay: CsvLayout, cols: dict[str, str]
+) -> None:
+    """Refuse a guessed time unit that makes an accelerometer slower than 5 Hz.
+
+    Loggers that count milliseconds from power-on write small numbers that look
+    like seconds; read as seconds, a 500 Hz accelerometer would be a 0.5 Hz one.
+    Rather than guess, ask for the unit.
+    """
+    stated = lay.units.get(tcol) is not None or tcol.lower().endswith(tuple(_SUFFIX_SCALE))
+    accel = [c for c in cfg.channels if c.name in cols.values() and c.direction is not None]
+    if stated or scale != 1_000_000_000 or not accel or t.size < 3:
+        return
+    dt = np.diff(t[: min(t.size, 2000)].astype(np.float64))
+    step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 0.0
+    if step >= 0.2:
+        raise IngestError(
+            f"{f}: time column {tcol!r} read as seconds would sample acceleration channel "
+            f"{accel[0].name!r} at {1 / step:.3g} Hz; if it counts milliseconds, name its unit "
+            f"(e.g. '{tcol}_ms', '{tcol} (ms)' or a units row)"
+        )
 
 
 def _text_chunks(path: Path, skip_lines: int) -> Iterator[bytes | memoryview]:

@@ -214,3 +214,22 @@ def test_tab_separated(tmp_path):
     f = tmp_path / "r.csv"
     f.write_text("t\tbf1_lat\tcb_lat\n" + "".join(f"{i / 1000}\t1\t2\n" for i in range(500)))
     assert _read(f, _cfg(tmp_path)).run.quality[0].rate_hz == pytest.approx(1000.0)
+
+
+def test_millisecond_time_column_is_not_guessed_as_seconds(tmp_path):
+    f = tmp_path / "ms.csv"
+    f.write_text("time,bf1_lat,cb_lat\n" + "".join(f"{2 * i},{i % 5},0\n" for i in range(3000)))
+    with pytest.raises(IngestError, match=r"would sample acceleration channel 'bf1_lat' at 0.5 Hz"):
+        _read(f, _cfg(tmp_path))
+    g = tmp_path / "ms_named.csv"
+    g.write_text("time_ms,bf1_lat,cb_lat\n" + "".join(f"{2 * i},{i % 5},0\n" for i in range(3000)))
+    assert _read(g, _cfg(tmp_path, extra='[input]\ntime_column = "time_ms"\n')).run.quality[
+        0
+    ].rate_hz == pytest.approx(500.0)
+
+
+def test_duplicate_header_column_is_an_error(tmp_path):
+    f = tmp_path / "dup.csv"
+    f.write_text("time_s,bf1_lat,bf1_lat,cb_lat\n0,1,2,3\n")
+    with pytest.raises(IngestError, match="column 'bf1_lat' appears twice in the header"):
+        _read(f, _cfg(tmp_path))
