@@ -342,12 +342,14 @@ def _equipment_row(
     lo, hi = design.design_range_hz
     row = {"name": eq.name, "direction": direction, **_suspension_values(fit)}
     f = row["suspension_frequency_hz"]
+    applies = _design_applies(design, direction)
     row.update(
         nominal_frequency_hz=nominal,
         type=design.type,
         theory=design.theory,
         design_range_hz=[lo, hi],
-        within_design=_within(fit, lo, hi),
+        design_direction=design.direction,
+        within_design=_within(fit, lo, hi) if applies else None,
         drift_from_nominal_pct=(100.0 * (f / nominal - 1.0)) if f else None,
         detuning_from_hunting_pct=(100.0 * (f / hunting_hz - 1.0)) if f and hunting_hz else None,
         chi2_reduced=fit.chi2_reduced,
@@ -357,6 +359,28 @@ def _equipment_row(
         advice=_advice(vehicle, eq, direction, fit, nominal),
     )
     return row
+
+
+def _design_applies(design, direction: str) -> bool:
+    """Whether a design range speaks of ``direction``.
+
+    Isolation (A) and a stiff mount (D) hold in every direction; a damped DVA (B)
+    is tuned to its design mode and an undamped DVA (C) to the lateral bogie
+    hunting, so their ranges say nothing of another direction.
+    """
+    return design.type in ("A", "D") or design.direction == direction
+
+
+def _design_advice(vehicle: VehicleParams, eq: EquipmentParams, direction: str) -> str:
+    design = design_equipment(vehicle, eq)
+    if not _design_applies(design, direction):
+        return (
+            f"Type {design.type} ({design.theory}) is designed in the {design.direction} "
+            f"direction; no design range applies to the {direction} suspension."
+        )
+    return design.advice.replace(
+        f"the {design.direction} suspension", f"the {direction} suspension"
+    )
 
 
 def _within(fit: FitResult, lo: float, hi: float | None) -> bool | None:
@@ -379,7 +403,8 @@ def _advice(
     if fit.status == "above_band":
         return (
             f"The {direction} mount shows no resonance in the band: a rigid or stiff connection "
-            f"(at least {fit.frequency_ci95_hz[0]:.1f} Hz). " + design_equipment(vehicle, eq).advice
+            f"(at least {fit.frequency_ci95_hz[0]:.1f} Hz). "
+            + _design_advice(vehicle, eq, direction)
         )
     if not math.isfinite(fit.frequency_hz):
         return f"The {direction} suspension could not be identified ({fit.status})."
@@ -388,7 +413,7 @@ def _advice(
         f"Identified {direction} suspension {f:.2f} Hz, {100 * (f / nominal - 1):+.1f} % from the "
         f"nominal {nominal:.2f} Hz of the mounts. "
     )
-    return head + design_equipment(vehicle, eq.with_frequency(f)).advice
+    return head + _design_advice(vehicle, eq.with_frequency(f), direction)
 
 
 def _curve(fit: FitResult) -> dict:
