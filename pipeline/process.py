@@ -283,15 +283,18 @@ def run_names(paths: Sequence[str], cfg: Config) -> list[str]:
     return names
 
 
-def rebuild_campaign_tables(out: Path, names: Sequence[str] | None = None) -> None:
-    """Campaign tables at ``out`` as the union of the per-run tables of every complete run."""
+def rebuild_campaign_tables(out: Path, exclude: Sequence[str] = ()) -> list[str]:
+    """Campaign tables at ``out``: the union of the per-run tables of every complete run.
+
+    Runs named in ``exclude`` (those that failed in this call, whose folders
+    still hold an earlier result) are left out, so the campaign tables never mix
+    a stale result with this call's. Returns the names of the runs included.
+    """
     run_dirs = sorted(
-        p.parent for p in out.glob(f"*/{MANIFEST}") if not p.parent.name.startswith(".")
+        p.parent
+        for p in out.glob(f"*/{MANIFEST}")
+        if not p.parent.name.startswith(".") and p.parent.name not in set(exclude)
     )
-    if names is not None:
-        run_dirs = [d for d in run_dirs if d.name in set(names)] + [
-            d for d in run_dirs if d.name not in set(names)
-        ]
     for tname in tables.TABLE_NAMES:
         parts = [
             tables.read_table(d / f"{tname}.parquet", tname)
@@ -299,6 +302,7 @@ def rebuild_campaign_tables(out: Path, names: Sequence[str] | None = None) -> No
             if (d / f"{tname}.parquet").exists()
         ]
         tables.write_table(tables.concat_tables(tname, parts), out / f"{tname}.parquet")
+    return [d.name for d in run_dirs]
 
 
 def _execute(
@@ -345,15 +349,17 @@ def cmd_process(args) -> int:
     ]
     campaign = Progress("campaign", quiet=quiet, total=len(jobs))
     outcomes = _execute(jobs, workers, args.scheduler, lambda o: campaign.run_done(o))
-    rebuild_campaign_tables(out, names)
+    bad = [o for o in outcomes if o.status in ("failed", "crashed")]
+    included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])
     if opts.report:
         from .report import write_campaign_report
 
-        write_campaign_report(out, names)
-    bad = [o for o in outcomes if o.status in ("failed", "crashed")]
+        write_campaign_report(out, included)
     for o in bad:
         kind = "error" if o.status == "failed" else "internal error"
-        print(f"railvib: {kind}: {o.message}", file=sys.stderr)
+        kept = " (its earlier outputs are kept but left out of the campaign tables)"
+        stale = kept if (out / o.name / MANIFEST).exists() else ""
+        print(f"railvib: {kind}: {o.message}{stale}", file=sys.stderr)
     campaign.summary(outcomes, out)
     if any(o.status == "crashed" for o in bad) and not any(o.status == "failed" for o in bad):
         return 1

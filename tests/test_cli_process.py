@@ -271,3 +271,17 @@ def test_what_could_not_be_evaluated_is_in_quality_and_manifest(tmp_path, capsys
     assert "Nyquist" in q["issues"]
     man = json.loads((out / "slow" / "run.json").read_text())
     assert any("Nyquist" in p for p in man["problems"])
+
+
+def test_a_failed_rerun_is_left_out_of_the_campaign_tables(tmp_path, capsys):
+    cfg = write_config(tmp_path / "c.toml", CH)
+    out = tmp_path / "o"
+    runs = [str(_mcap(tmp_path / "a.mcap")), str(_mcap(tmp_path / "b.mcap"))]
+    assert main(["process", *runs, "--config", str(cfg), "--out", str(out), "-q"]) == 0
+    assert {r["run"] for r in pq.read_table(out / "quality.parquet").to_pylist()} == {"a", "b"}
+    (tmp_path / "b.mcap").write_bytes(b"junk" * 50)  # b's input is now damaged
+    assert main(["process", *runs, "--config", str(cfg), "--out", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "left out of the campaign tables" in err
+    assert {r["run"] for r in pq.read_table(out / "quality.parquet").to_pylist()} == {"a"}
+    assert (out / "b" / "run.json").exists()  # the earlier complete result is kept
