@@ -47,6 +47,19 @@ def _config_file(root: Path, kind: str) -> Path:
     return path
 
 
+_PEAK = r"""
+def peak_mb():
+    # VmHWM is this process's own peak; ru_maxrss would carry the parent's peak over
+    # fork and exec on Linux (the parent held the generated signals)
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+"""
+
 _CHILD = r"""
 import json, resource, sys, time
 from pipeline.process import RunOptions, process_run
@@ -56,7 +69,7 @@ t0 = time.perf_counter()  # imports are outside the timing, as in the floor
 o = process_run(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], RunOptions(report=False, rerun=False, force=True))
 dt = time.perf_counter() - t0
 assert o.status == "done", o
-print(json.dumps({"seconds": dt, "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+print(json.dumps({"seconds": dt, "maxrss_mb": peak_mb()}))
 """
 
 _FLOOR = r"""
@@ -98,14 +111,17 @@ for x, fs in chans.values():
         continue
     sos = butter(4, [0.5, 15.0], btype="bandpass", fs=fs, output="sos")
     sosfiltfilt(sos, x)
-print(json.dumps({"seconds": time.perf_counter() - t0, "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+print(json.dumps({"seconds": time.perf_counter() - t0, "maxrss_mb": peak_mb()}))
 """
 
 
 def _child(code: str, *args: str) -> dict:
-    out = subprocess.run(
-        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    code = code.replace(
+        "import json, resource, sys, time", "import json, resource, sys, time" + _PEAK, 1
     )
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"benchmark child failed: {out.stderr.strip().splitlines()[-1:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
