@@ -33,6 +33,7 @@ from .context import RunContext
 from .errors import InputError
 from .ingest import open_run, run_name
 from .progress import Progress
+from .quality import quality_table
 from .wide import read_run
 
 MANIFEST = "run.json"
@@ -160,7 +161,7 @@ def _run_stages(
     staging.mkdir(parents=True)
     try:
         ctx = RunContext(name=name, cfg=cfg, config_path=cfg_path, wide=wide, out_dir=staging)
-        ctx = ctx.with_stage("ingest", tables={"quality": _quality_table(wide.run)})
+        ctx = ctx.with_stage("ingest", tables={"quality": quality_table(wide.run)})
         for stage, func in _later_stages(opts):
             progress.stage(stage)
             ctx = func(ctx)
@@ -197,7 +198,7 @@ def analysis_stage(ctx: RunContext) -> RunContext:
     result = analyse_run(ctx.run, ctx.cfg)
     # what could not be evaluated is said where a --no-report user looks: the quality
     # table (per channel) and run.json (all of it), not only in the report
-    quality = _quality_table(ctx.run, _problems_by_channel(result.problems, ctx.run))
+    quality = quality_table(ctx.run, _problems_by_channel(result.problems, ctx.run))
     tables = {**ctx.tables, **result.tables, "quality": quality}
     return ctx.with_stage("analysis", analysis=result, tables=tables)
 
@@ -246,27 +247,6 @@ def _swap_into_place(staging: Path, final: Path) -> None:
     os.replace(staging, final)
     if old.exists():
         shutil.rmtree(old, ignore_errors=True)
-
-
-def _quality_table(run, extra: dict[str, list[str]] | None = None):
-    extra = extra or {}
-    rows = [
-        {
-            "run": run.name,
-            "channel": q.channel,
-            "rate_hz": q.rate_hz,
-            "n_samples": q.n_samples,
-            "t_start_s": q.t_start_s,
-            "t_end_s": q.t_end_s,
-            "gap_count": q.gap_count,
-            "gap_total_s": q.gap_total_s,
-            "nan_count": q.nan_count,
-            "clipped_fraction": q.clipped_fraction,
-            "issues": "; ".join([*q.issues, *extra.get(q.channel, [])]),
-        }
-        for q in run.quality
-    ]
-    return tables.make_table("quality", rows)
 
 
 # --- campaign ------------------------------------------------------------------------------

@@ -11,9 +11,11 @@ sensor's full scale, and issues in words.
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 
 from .grid import ON_GRID_TOL, Regridder
-from .types import QualityRow
+from .tables import make_table
+from .types import QualityRow, Run
 
 CLIP_MARGIN = 1e-6  # |x| >= range * (1 - margin) counts as clipped
 IRREGULAR_FRACTION = 0.05  # more off-grid samples than this: the channel is irregular
@@ -93,3 +95,25 @@ class QualityAccumulator:
                 f"{ON_GRID_TOL:g} interval): resampled linearly to {rate:.6g} Hz"
             )
         return out
+
+
+def quality_table(run: Run, extra: dict[str, list[str]] | None = None) -> pa.Table:
+    """The run's ``quality.parquet`` table; ``extra`` adds issues per channel name."""
+    extra = extra or {}
+    rows = [
+        {
+            "run": run.name,
+            "channel": q.channel,
+            "rate_hz": q.rate_hz,
+            "n_samples": q.n_samples,
+            "t_start_s": q.t_start_s,
+            "t_end_s": q.t_end_s,
+            "gap_count": q.gap_count,
+            "gap_total_s": q.gap_total_s,
+            "nan_count": q.nan_count,
+            "clipped_fraction": q.clipped_fraction,
+            "issues": "; ".join([*q.issues, *extra.get(q.channel, [])]),
+        }
+        for q in run.quality
+    ]
+    return make_table("quality", rows)

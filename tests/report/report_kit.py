@@ -19,6 +19,7 @@ from scipy import signal
 
 from pipeline.config import load_config
 from pipeline.context import RunContext
+from pipeline.quality import quality_table  # noqa: F401  (re-exported for the tests)
 from pipeline.tables import make_table
 from pipeline.types import Channel, QualityRow, Run
 from pipeline.wide import ENVELOPE_S, Envelope, WideResult, WideSpectrum
@@ -137,28 +138,6 @@ def _wide(run: Run) -> WideResult:
         f, p = signal.welch(ch.samples, fs=ch.rate_hz, nperseg=int(ch.rate_hz / 0.25))
         spectra[ch.name] = WideSpectrum(f, p, 29, ch.rate_hz)
     return WideResult(run, spectra, envelopes, {c.name: c.rate_hz for c in run})
-
-
-def quality_table(run: Run):
-    return make_table(
-        "quality",
-        [
-            {
-                "run": run.name,
-                "channel": q.channel,
-                "rate_hz": q.rate_hz,
-                "n_samples": q.n_samples,
-                "t_start_s": q.t_start_s,
-                "t_end_s": q.t_end_s,
-                "gap_count": q.gap_count,
-                "gap_total_s": q.gap_total_s,
-                "nan_count": q.nan_count,
-                "clipped_fraction": q.clipped_fraction,
-                "issues": "; ".join(q.issues),
-            }
-            for q in run.quality
-        ],
-    )
 
 
 def event_table(run_name: str, episodes=EPISODES):
