@@ -36,7 +36,7 @@ from .errors import IngestError
 from .ingest import Block, RunSource
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
-BLOCK_BYTES = 16 << 20  # bytes of CSV text parsed at a time
+BLOCK_BYTES = 64 << 20  # bytes of CSV text parsed at a time (fewer, larger parses run faster)
 _SUFFIX_SCALE = {"_ns": 1, "_us": 1_000, "_ms": 1_000_000, "_s": 1_000_000_000}
 
 
@@ -231,6 +231,9 @@ class CsvRunSource(RunSource):
                 )
                 if table.num_rows == 0:
                     continue
+                # one contiguous chunk per column: ChunkedArray.to_numpy over many chunks
+                # is ten times slower than joining them once
+                table = table.combine_chunks()
                 tcol_arr = table.column(tcol)
                 if scale is None:
                     t_raw = _numeric_time(tcol_arr, f, tcol)
