@@ -24,7 +24,13 @@ def main(argv: list[str] | None = None) -> int:
         ["bench_ingest.py", "--minutes", "2" if q else "6"],
         ["bench_analysis.py", "--minutes", "5" if q else "20"],
         ["bench_model.py"],
-        ["bench_scale.py", "--short-minutes", "2" if q else "6", "--long-minutes", "20" if q else "60"],
+        [
+            "bench_scale.py",
+            "--short-minutes",
+            "2" if q else "6",
+            "--long-minutes",
+            "20" if q else "60",
+        ],
     ]
     failed = 0
     for cmd in runs:
