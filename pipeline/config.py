@@ -16,6 +16,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -318,6 +319,7 @@ class SimulateConfig(_Strict):
 
     speed_kmh: Positive = 250.0
     start_km: Annotated[Real, Field(allow_inf_nan=False)] = 0.0
+    start_utc: datetime = datetime(2024, 1, 1, tzinfo=UTC)  # the logger clock at t = 0 (MCAP)
     hunting: list[HuntingEpisode] = Field(default_factory=list)
     noise_ms2: NonNegative = 0.05
     frame_rms_ms2: NonNegative = 0.5  # broadband bogie-frame lateral acceleration, rms

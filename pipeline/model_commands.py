@@ -13,6 +13,7 @@ import argparse
 import io
 import json
 import math
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,6 @@ from .errors import InputError
 from .tables import write_bytes_atomic, write_json_atomic
 
 #: Start of every simulated run, ns since the Unix epoch (2024-01-01T00:00:00Z).
-SIM_T0_NS = 1_704_067_200 * 1_000_000_000
 MAX_FREQUENCIES = 1_000_000
 #: Longest simulated run, s: the simulator holds whole records (~13 MB per simulated second).
 MAX_SIM_DURATION_S = 600.0
@@ -350,12 +350,21 @@ def _split_source(source: str) -> tuple[str, str] | None:
     return (topic, field) if sep and topic and field else None
 
 
+def sim_start_ns(cfg: Config) -> int:
+    """The simulated logger clock at t = 0, ns since the Unix epoch (``[simulate] start_utc``)."""
+    start = cfg.simulate.start_utc
+    if start.tzinfo is None:  # a TOML local date-time: taken as UTC
+        start = start.replace(tzinfo=UTC)
+    return (start - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
+
+
 def mcap_series(cfg: Config, run) -> tuple[list, list]:
     """Group simulated channels into :mod:`pipeline.writers` array and scalar series."""
     from .writers import ArraySeries, ScalarSeries
 
     arrays: dict[str, dict] = {}
     scalars = []
+    t0_ns = sim_start_ns(cfg)
     for ch, sim in zip(cfg.channels, run.channels, strict=True):
         parts = _split_source(ch.source)
         if parts is None:
@@ -364,7 +373,7 @@ def mcap_series(cfg: Config, run) -> tuple[list, list]:
             )
         topic, field = parts
         if ch.role in ("speed", "position"):
-            times = SIM_T0_NS + np.round(np.arange(sim.samples.size) * 1e9 / sim.rate_hz).astype(
+            times = t0_ns + np.round(np.arange(sim.samples.size) * 1e9 / sim.rate_hz).astype(
                 np.int64
             )
             scalars.append(ScalarSeries(topic, field, times, sim.samples))
@@ -377,7 +386,7 @@ def mcap_series(cfg: Config, run) -> tuple[list, list]:
         if field in entry["fields"]:
             raise InputError(f"channel {ch.name!r}: {topic}:{field} is used twice")
         entry["fields"][field] = sim.samples
-    series = [ArraySeries(t, e["fields"], e["rate"], SIM_T0_NS) for t, e in arrays.items()]
+    series = [ArraySeries(t, e["fields"], e["rate"], t0_ns) for t, e in arrays.items()]
     return series, scalars
 
 

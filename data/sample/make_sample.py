@@ -26,6 +26,7 @@ import json
 import sys
 import tomllib
 from dataclasses import replace
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,7 @@ RUNS = [
         "seed": 11,
         "duration_s": 60.0,
         "simulate": {
+            "start_utc": datetime(2024, 3, 4, 9, 12, tzinfo=UTC),
             "start_km": 412.0,
             "hunting": [
                 {
@@ -69,6 +71,7 @@ RUNS = [
         "seed": 12,
         "duration_s": 20.0,
         "simulate": {
+            "start_utc": datetime(2024, 6, 18, 14, 40, tzinfo=UTC),
             "start_km": 955.0,
             "hunting": [
                 {
@@ -88,6 +91,7 @@ RUNS = [
         "seed": 13,
         "duration_s": 60.0,
         "simulate": {
+            "start_utc": datetime(2024, 10, 7, 7, 55, tzinfo=UTC),
             "start_km": 1630.0,
             "hunting": [
                 {
