@@ -27,6 +27,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
+
 from . import tables
 from .config import Config, load_config
 from .context import RunContext
@@ -153,7 +155,8 @@ def _run_stages(
     progress = Progress(name, quiet=opts.quiet)
     source = open_run(path, cfg)
     progress.stage("ingest")
-    wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
+        wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
     wide = replace(wide, run=replace(wide.run, name=name))
     staging = out / f".{name}.partial-{os.getpid()}"
     if staging.exists():
@@ -195,7 +198,8 @@ def analysis_stage(ctx: RunContext) -> RunContext:
     """Hunting, spectra, coupling and comfort on the analysis lane (:mod:`pipeline.analysis`)."""
     from .analysis import analyse_run
 
-    result = analyse_run(ctx.run, ctx.cfg)
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
+        result = analyse_run(ctx.run, ctx.cfg)
     # what could not be evaluated is said where a --no-report user looks: the quality
     # table (per channel) and run.json (all of it), not only in the report
     quality = quality_table(ctx.run, _problems_by_channel(result.problems, ctx.run))

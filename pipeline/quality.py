@@ -18,6 +18,15 @@ from .tables import make_table
 from .types import QualityRow, Run
 
 CLIP_MARGIN = 1e-6  # |x| >= range * (1 - margin) counts as clipped
+#: |x| beyond which a sample cannot be a measurement, by role (SI units): 10 000 g for
+#: accelerations, 720 km/h for speed
+IMPLAUSIBLE_SI = {
+    "bogie_frame": 1e5,
+    "axle_box": 1e5,
+    "car_body": 1e5,
+    "equipment": 1e5,
+    "speed": 200.0,
+}
 IRREGULAR_FRACTION = 0.05  # more off-grid samples than this: the channel is irregular
 
 
@@ -30,8 +39,10 @@ class QualityAccumulator:
         Sensor full scale in SI units; None disables the clipping check.
     """
 
-    def __init__(self, range_si: float | None) -> None:
+    def __init__(self, range_si: float | None, implausible_si: float | None = None) -> None:
         self.range_si = range_si
+        self.implausible_si = implausible_si
+        self.n_implausible = 0
         self.n_grid = 0
         self.n_nan = 0
         self.n_clipped = 0
@@ -45,9 +56,12 @@ class QualityAccumulator:
         self.n_grid += block.size
         self.n_nan += block.size - nf
         self.n_finite += nf
-        if self.range_si is not None:
-            lim = self.range_si * (1 - CLIP_MARGIN)
-            self.n_clipped += int(np.count_nonzero(np.abs(block[finite]) >= lim))
+        if self.range_si is not None or self.implausible_si is not None:
+            mag = np.abs(block[finite])
+            if self.range_si is not None:
+                self.n_clipped += int(np.count_nonzero(mag >= self.range_si * (1 - CLIP_MARGIN)))
+            if self.implausible_si is not None:
+                self.n_implausible += int(np.count_nonzero(mag > self.implausible_si))
 
     def row(
         self, name: str, grid: Regridder, run_t0_ns: int, extra_issues: list[str] | None = None
@@ -82,6 +96,11 @@ class QualityAccumulator:
             out.append(f"{st.gap_count} gap(s), {gap_s:.3g} s in all")
         if nan_cells:
             out.append(f"{nan_cells} NaN sample(s)")
+        if self.n_implausible:
+            out.append(
+                f"{self.n_implausible} physically implausible sample(s) above "
+                f"{self.implausible_si:g} (SI units): wrong unit or a corrupt file?"
+            )
         if clipped > 0:
             out.append(f"clipped at full scale {self.range_si:g}: {100 * clipped:.3g} % of samples")
         if st.n_duplicate:

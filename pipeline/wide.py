@@ -30,7 +30,7 @@ from .config import ChannelConfig, Config
 from .errors import IngestError
 from .grid import MAX_BACKWARDS_FRACTION, Regridder
 from .ingest import RunSource
-from .quality import QualityAccumulator
+from .quality import IMPLAUSIBLE_SI, QualityAccumulator
 from .types import Channel, Run
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
@@ -101,7 +101,9 @@ class _ChannelLane:
         self.analysis_rate_hz = analysis_rate_hz
         self.wide_bin_hz = wide_bin_hz
         self.grid = Regridder(cfg.name)
-        self.quality = QualityAccumulator(cfg.range * cfg.to_si if cfg.range else None)
+        self.quality = QualityAccumulator(
+            cfg.range * cfg.to_si if cfg.range else None, IMPLAUSIBLE_SI.get(cfg.role)
+        )
         self.envelope = _EnvelopeAcc()
         self.decimator = None
         self.welch = None

@@ -188,3 +188,33 @@ def test_usage_errors_exit_2(tmp_path, capsys, argv, expect):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("railvib: error: ") and expect in err[0]
+
+
+def test_absurd_values_are_a_quality_issue_not_warnings(tmp_path, capsys):
+    t = np.arange(20000) / 2000
+    f = tmp_path / "huge.csv"
+    f.write_text(
+        "time_s,bf1_lat\n"
+        + "".join(f"{a},{b}\n" for a, b in zip(t, 1e300 * np.sin(2 * np.pi * 7 * t), strict=True))
+    )
+    cfg = write_config(tmp_path / "c.toml", CSV_CH)
+    assert (
+        main(
+            [
+                "process",
+                str(f),
+                "--config",
+                str(cfg),
+                "--out",
+                str(tmp_path / "o"),
+                "--no-report",
+                "--no-rerun",
+            ]
+        )
+        == 0
+    )
+    assert capsys.readouterr().err.strip() == ""
+    import pyarrow.parquet as pq
+
+    issues = pq.read_table(tmp_path / "o" / "huge" / "quality.parquet").to_pylist()[0]["issues"]
+    assert "physically implausible" in issues
