@@ -478,7 +478,31 @@ def density_scale(window: np.ndarray, rate_hz: float, nfft: int) -> np.ndarray:
     return scale
 
 
-class CrossWelchAccumulator:
+class _WelchSegments:
+    """Segmenting shared by the Welch accumulators: 50 % overlap, a window, counters."""
+
+    def __init__(self, rate_hz: float, bin_width_hz: float, window: str = "hann") -> None:
+        self.rate_hz = _check_rate("rate_hz", rate_hz)
+        self.nperseg = welch_segment_length(rate_hz, bin_width_hz)
+        self.bin_width_hz = self.rate_hz / self.nperseg
+        try:
+            self.window = signal.get_window(window, self.nperseg)
+        except ValueError as exc:
+            raise InputError(f"window={window!r} is not a scipy.signal window: {exc}") from None
+        self.step = self.nperseg - self.nperseg // 2
+        self.n_segments = 0
+        self.n_skipped = 0
+
+    @property
+    def freqs_hz(self) -> np.ndarray:
+        return np.fft.rfftfreq(self.nperseg, 1.0 / self.rate_hz)
+
+    def _scale(self) -> np.ndarray:
+        """Summed ``|X|^2`` to a one-sided mean density per Hz."""
+        return density_scale(self.window, self.rate_hz, self.nperseg) / self.n_segments
+
+
+class CrossWelchAccumulator(_WelchSegments):
     """Welch auto and cross spectra of two channels, accumulated block by block.
 
     Same segmenting as :class:`WelchAccumulator`; a segment is skipped when
@@ -497,20 +521,11 @@ class CrossWelchAccumulator:
     """
 
     def __init__(self, rate_hz: float, bin_width_hz: float, window: str = "hann") -> None:
-        self.rate_hz = _check_rate("rate_hz", rate_hz)
-        self.nperseg = welch_segment_length(rate_hz, bin_width_hz)
-        self.bin_width_hz = self.rate_hz / self.nperseg
-        try:
-            self.window = signal.get_window(window, self.nperseg)
-        except ValueError as exc:
-            raise InputError(f"window={window!r} is not a scipy.signal window: {exc}") from None
-        self.step = self.nperseg - self.nperseg // 2
+        super().__init__(rate_hz, bin_width_hz, window)
         self._bx = np.empty(0)
         self._by = np.empty(0)
         nf = self.nperseg // 2 + 1
         self._sxx, self._syy, self._sxy = np.zeros(nf), np.zeros(nf), np.zeros(nf, complex)
-        self.n_segments = 0
-        self.n_skipped = 0
 
     def update(self, x_block: np.ndarray, y_block: np.ndarray) -> None:
         """Add the next contiguous blocks of both channels (equal lengths)."""
@@ -532,11 +547,11 @@ class CrossWelchAccumulator:
 
     def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
         """``(freqs_hz, S_xx, S_yy, S_xy, n_segments)``, densities per Hz (NaN before any segment)."""
-        freqs = np.fft.rfftfreq(self.nperseg, 1.0 / self.rate_hz)
+        freqs = self.freqs_hz
         if self.n_segments == 0:
             nan = np.full(freqs.size, np.nan)
             return freqs, nan, nan.copy(), nan.astype(complex), 0
-        scale = density_scale(self.window, self.rate_hz, self.nperseg) / self.n_segments
+        scale = self._scale()
         return (
             freqs,
             self._sxx * scale,
@@ -546,7 +561,7 @@ class CrossWelchAccumulator:
         )
 
 
-class WelchAccumulator:
+class WelchAccumulator(_WelchSegments):
     """Welch PSD of one channel, accumulated block by block at its (raw) rate.
 
     One-sided power spectral density in (unit)^2/Hz ((m/s^2)^2/Hz for an
@@ -568,18 +583,9 @@ class WelchAccumulator:
     """
 
     def __init__(self, rate_hz: float, bin_width_hz: float, window: str = "hann") -> None:
-        self.rate_hz = _check_rate("rate_hz", rate_hz)
-        self.nperseg = welch_segment_length(rate_hz, bin_width_hz)
-        self.bin_width_hz = self.rate_hz / self.nperseg
-        try:
-            self.window = signal.get_window(window, self.nperseg)
-        except ValueError as exc:
-            raise InputError(f"window={window!r} is not a scipy.signal window: {exc}") from None
-        self.step = self.nperseg - self.nperseg // 2
+        super().__init__(rate_hz, bin_width_hz, window)
         self._buf = np.empty(0)
         self._sxx = np.zeros(self.nperseg // 2 + 1)
-        self.n_segments = 0
-        self.n_skipped = 0
 
     def update(self, block: np.ndarray) -> None:
         """Add the next contiguous block of samples (NaN marks a gap)."""
@@ -594,10 +600,10 @@ class WelchAccumulator:
 
     def result(self) -> tuple[np.ndarray, np.ndarray, int]:
         """``(freqs_hz, psd, n_segments)``; the PSD is NaN before any segment was used."""
-        freqs = np.fft.rfftfreq(self.nperseg, 1.0 / self.rate_hz)
+        freqs = self.freqs_hz
         if self.n_segments == 0:
             return freqs, np.full(freqs.size, np.nan), 0
-        scale = density_scale(self.window, self.rate_hz, self.nperseg) / self.n_segments
+        scale = self._scale()
         return freqs, self._sxx * scale, self.n_segments
 
 
