@@ -125,20 +125,6 @@ class VehicleConfig(_Strict):
         return self
 
     @property
-    def pitch_inertia_kg_m2(self) -> float:
-        """Car-body pitch inertia, default m L^2 / 12 (uniform beam)."""
-        return (
-            self.carbody_pitch_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
-        )
-
-    @property
-    def yaw_inertia_kg_m2(self) -> float:
-        """Car-body yaw inertia, default m L^2 / 12 (uniform beam)."""
-        return (
-            self.carbody_yaw_inertia_kg_m2 or self.carbody_mass_kg * self.carbody_length_m**2 / 12
-        )
-
-    @property
     def stability_bogie_mass_t(self) -> float:
         """Bogie mass in t for the EN 14363 limit (12 - m_b/5)/2."""
         return self.bogie_mass_t_for_stability or self.bogie_mass_kg / 1000.0
@@ -160,16 +146,6 @@ class EquipmentConfig(_Strict):
     excitation: Literal["none", "electromagnetic", "rotating", "impact"] = "none"
     excitation_frequency_hz: Positive | None = None
     design_mode: str | None = None
-
-    @property
-    def pitch_inertia(self) -> float:
-        """Pitch inertia, kg m^2; default m length^2 / 12."""
-        return self.pitch_inertia_kg_m2 or self.mass_kg * self.length_m**2 / 12
-
-    @property
-    def yaw_inertia(self) -> float:
-        """Yaw inertia, kg m^2; default the pitch inertia."""
-        return self.yaw_inertia_kg_m2 or self.pitch_inertia
 
     @property
     def vertical_stiffness_n_per_m(self) -> float:

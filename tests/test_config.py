@@ -42,8 +42,11 @@ def test_valid_config_defaults_and_derived_values():
     assert e.nominal_frequency_hz == pytest.approx(math.sqrt(14 * 412e3 / 3155) / (2 * math.pi))
     assert round(e.nominal_frequency_hz, 1) == 6.8
     assert e.excitation_hz == 50.0
-    assert e.pitch_inertia == pytest.approx(3155 * 9 / 12)
-    assert c.vehicle.pitch_inertia_kg_m2 == pytest.approx(30000 * 25.5**2 / 12)
+    from pipeline.model_commands import model_params
+
+    vehicle, (conv,) = model_params(c)  # the model owns the inertia defaults
+    assert conv.pitch_inertia == pytest.approx(3155 * 9 / 12)
+    assert vehicle.pitch_inertia == pytest.approx(30000 * 25.5**2 / 12)
     assert c.vehicle.stability_bogie_mass_t == pytest.approx(2.6)
     assert (
         c.analysis.hunting.peak_threshold_ms2 == 8.0 and c.analysis.hunting.consecutive_peaks == 6
