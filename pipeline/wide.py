@@ -34,7 +34,6 @@ from .quality import IMPLAUSIBLE_SI, QualityAccumulator
 from .types import Channel, Run
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
-COALESCE_SAMPLES = 32768  # raw samples gathered per channel before the wide-lane stages run
 
 
 @dataclass(frozen=True)
@@ -110,9 +109,6 @@ class _ChannelLane:
         self.out: list[np.ndarray] = []
         self.out_rate_hz: float | None = None
         self.steps: list[str] = []
-        self._buf: list[tuple[np.ndarray, np.ndarray]] = []
-        self._nbuf = 0
-        self._rate_hint: float | None = None
 
     def _start(self, rate_hz: float) -> None:
         from .conditioning import StreamDecimator, WelchAccumulator
@@ -131,25 +127,9 @@ class _ChannelLane:
         )
 
     def feed(self, t_ns: np.ndarray, values: np.ndarray, rate_hz: float | None) -> None:
-        # small blocks (one MCAP batch is ~0.1 s) are coalesced: the per-block cost of the
-        # grid, filter and Welch calls would otherwise dominate
-        self._buf.append((t_ns, values))
-        self._nbuf += t_ns.size
-        self._rate_hint = rate_hz or self._rate_hint
-        if self._nbuf >= COALESCE_SAMPLES:
-            self._flush_buffer()
-
-    def _flush_buffer(self) -> None:
-        if not self._buf:
-            return
-        if len(self._buf) == 1:
-            t, v = self._buf[0]
-        else:
-            t = np.concatenate([b[0] for b in self._buf])
-            v = np.concatenate([b[1] for b in self._buf])
-        self._buf.clear()
-        self._nbuf = 0
-        self._consume(self.grid.push(t, v, self._rate_hint))
+        # the readers already gather samples into large blocks (MCAP batches into
+        # ~32k-sample blocks, CSV in 64 MB chunks), so each stage runs per block
+        self._consume(self.grid.push(t_ns, values, rate_hz))
 
     def _consume(self, grid: np.ndarray) -> None:
         if grid.size == 0:
@@ -163,7 +143,6 @@ class _ChannelLane:
         self.out.append(self.decimator.process(grid) if self.decimator else grid)
 
     def finish(self) -> None:
-        self._flush_buffer()
         self._consume(self.grid.finish())
         st = self.grid.stats
         if st.n_received and st.n_backwards > MAX_BACKWARDS_FRACTION * st.n_received:
