@@ -3,7 +3,7 @@
 Run ``python bench/bench_analysis.py [--minutes M] [--repeat R]``. It builds a
 seeded synthetic run at the analysis rate (two bogie frames with hunting
 episodes, car-body floor in three directions at the converter, the
-converter, speed and position), times :func:`pipeline.analysis.analyse_run`
+converter, speed and position), times :func:`pipeline.analysis.stage.analyse_run`
 and, in the same process, one ``sosfiltfilt`` pass (the default 0.5-15 Hz
 4th-order Butterworth band-pass) over the same acceleration channels, and
 prints the analysis cost in seconds per hour of data and as a ratio to the
@@ -18,9 +18,9 @@ import time
 import numpy as np
 from scipy import signal
 
-from pipeline.analysis import analyse_run
-from pipeline.conditioning import bandpass_sos
+from pipeline.analysis.stage import analyse_run
 from pipeline.config import Config, parse_config
+from pipeline.dsp.conditioning import bandpass_sos
 from pipeline.types import Channel, Run
 
 FS = 500.0

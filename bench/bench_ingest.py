@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import parse_config
-from pipeline.ingest import open_run
-from pipeline.wide import read_run
-from pipeline.writers import ArraySeries, CsvFile, ScalarSeries, write_csv_run, write_mcap_run
+from pipeline.io.registry import open_run
+from pipeline.io.writers import ArraySeries, CsvFile, ScalarSeries, write_csv_run, write_mcap_run
+from pipeline.wide.lane import read_run
 
 CHANNELS = [
     # name, topic, field, rate, role, extra
@@ -122,7 +122,7 @@ def floor_mcap(path: Path) -> int:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
 
-    from pipeline.ingest_mcap import JsonDecoderFactory
+    from pipeline.io.mcap.reader import JsonDecoderFactory
 
     n = 0
     with open(path, "rb") as fh:

@@ -31,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 import bench_ingest as bi  # noqa: E402
 
-from pipeline.config import parse_config  # noqa: E402
+from pipeline.config import parse_config
 
 
 def _config_file(root: Path, kind: str) -> Path:
@@ -62,8 +62,8 @@ def peak_mb():
 
 _CHILD = r"""
 import json, resource, sys, time
-from pipeline.process import RunOptions, process_run
-import pipeline.analysis, pipeline.ingest_mcap, pipeline.ingest_csv, pipeline.conditioning  # noqa: F401
+from pipeline.commands.process import RunOptions, process_run
+import pipeline.analysis.stage, pipeline.io.mcap.reader, pipeline.io.csv.reader, pipeline.dsp.conditioning  # noqa: F401
 import mcap.reader, mcap_protobuf.decoder, mcap_ros2.decoder, pyarrow.parquet, pyarrow.csv  # noqa: F401
 t0 = time.perf_counter()  # imports are outside the timing, as in the floor
 o = process_run(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], RunOptions(report=False, rerun=False, force=True))
@@ -78,7 +78,7 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 sys.path.insert(0, sys.argv[3])
 import bench_ingest as bi
-import mcap.reader, mcap_protobuf.decoder, pyarrow.csv, pipeline.ingest_mcap  # noqa: F401
+import mcap.reader, mcap_protobuf.decoder, pyarrow.csv, pipeline.io.mcap.reader  # noqa: F401
 RATES = {c[0]: c[3] for c in bi.CHANNELS} | {(c[1], c[2]): c[3] for c in bi.CHANNELS}
 t0 = time.perf_counter()
 kind, path = sys.argv[1], sys.argv[2]
@@ -93,7 +93,7 @@ if kind == "csv":
 else:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
-    from pipeline.ingest_mcap import JsonDecoderFactory
+    from pipeline.io.mcap.reader import JsonDecoderFactory
     parts = {}
     with open(path, "rb") as fh:
         r = make_reader(fh, validate_crcs=True, decoder_factories=[JsonDecoderFactory(), DecoderFactory()])

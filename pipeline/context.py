@@ -13,9 +13,9 @@ from typing import Any
 
 import pyarrow as pa
 
-from .config import Config
-from .types import Run
-from .wide import WideResult
+from pipeline.config import Config
+from pipeline.types import Run
+from pipeline.wide.lane import WideResult
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ class RunContext:
     wide : WideResult
         Wide-lane output: the analysis-lane run, raw-rate spectra, envelopes.
     analysis : object or None
-        :class:`pipeline.analysis.AnalysisResult` once the analysis stage ran.
+        :class:`pipeline.analysis.stage.AnalysisResult` once the analysis stage ran.
     fit : dict or None
         The run's ``fit.json`` content once the identification stage ran.
     tables : dict of str to pyarrow.Table

@@ -165,7 +165,7 @@ class Run:
     channels : Mapping[str, Channel]
         Channels by name, all on the run's common time origin.
     quality : tuple of QualityRow
-        One row per channel (see :mod:`pipeline.quality`).
+        One row per channel (see :mod:`pipeline.wide.quality`).
     issues : tuple of str
         Run-level issues (e.g. a salvaged truncated file).
     start_ns : int or None

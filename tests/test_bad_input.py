@@ -7,8 +7,8 @@ import pytest
 from mcap.writer import CompressionType
 from railvib_testkit import channel_toml, write_config
 
-from pipeline.cli import main
-from pipeline.writers import ArraySeries, write_mcap_run
+from pipeline.commands.cli import main
+from pipeline.io.writers import ArraySeries, write_mcap_run
 
 CH = channel_toml(
     "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1

@@ -11,9 +11,9 @@ import pyarrow.parquet as pq
 import pytest
 from railvib_testkit import channel_toml, write_config
 
-from pipeline.cli import main
+from pipeline.commands.cli import main
+from pipeline.io.writers import ArraySeries, CsvFile, write_csv_run, write_mcap_run
 from pipeline.tables import SCHEMAS
-from pipeline.writers import ArraySeries, CsvFile, write_csv_run, write_mcap_run
 
 CH = channel_toml(
     "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
@@ -165,7 +165,7 @@ def test_console_script_never_prints_a_traceback(tmp_path):
         [
             sys.executable,
             "-m",
-            "pipeline.cli",
+            "pipeline.commands.cli",
             "process",
             str(f),
             "--config",
@@ -206,7 +206,7 @@ def test_csv_directory_run(tmp_path, capsys):
 
 
 def test_crash_in_a_stage_leaves_no_run_folder_and_exit_1(tmp_path, capsys, monkeypatch):
-    import pipeline.process as proc
+    import pipeline.commands.process as proc
 
     def boom(ctx):
         raise RuntimeError("simulated crash in the analysis stage")
@@ -228,7 +228,7 @@ def test_crash_in_a_stage_leaves_no_run_folder_and_exit_1(tmp_path, capsys, monk
 
 
 def test_crash_keeps_the_previous_complete_outputs(tmp_path, capsys, monkeypatch):
-    import pipeline.process as proc
+    import pipeline.commands.process as proc
 
     cfg = write_config(tmp_path / "c.toml", CH)
     out = tmp_path / "o"

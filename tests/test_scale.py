@@ -14,10 +14,10 @@ import pyarrow.parquet as pq
 import pytest
 from railvib_testkit import channel_toml, write_config
 
-from pipeline.cli import main
-from pipeline.orchestrate import run_jobs
+from pipeline.commands.cli import main
+from pipeline.commands.orchestrate import run_jobs
+from pipeline.io.writers import ArraySeries, write_mcap_run
 from pipeline.tables import SCHEMAS
-from pipeline.writers import ArraySeries, write_mcap_run
 
 CH = channel_toml(
     "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1

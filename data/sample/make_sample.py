@@ -31,8 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config import parse_config
-from pipeline.model_commands import (
+from pipeline.commands.model import (
     csv_files,
     mcap_series,
     model_params,
@@ -40,7 +39,8 @@ from pipeline.model_commands import (
     simulation_settings,
     truth_path,
 )
-from pipeline.writers import write_csv_run, write_mcap_run
+from pipeline.config import parse_config
+from pipeline.io.writers import write_csv_run, write_mcap_run
 
 HERE = Path(__file__).resolve().parent
 DECIMALS = 4  # storage resolution: 1e-4 of the channel's unit (1 mm/s^2 in g)

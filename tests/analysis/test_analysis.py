@@ -19,7 +19,7 @@ from railsynth_helpers import (
 from scipy import signal
 from test_spectra_coupling import _cfg_dict
 
-from pipeline.analysis import AnalysisResult, analyse_run, comfort_blocks
+from pipeline.analysis.stage import AnalysisResult, analyse_run, comfort_blocks
 from pipeline.config import parse_config
 from pipeline.tables import SCHEMAS
 from pipeline.types import Channel

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from pipeline.comfort import (
+from pipeline.analysis.comfort import (
     WEIGHTINGS,
     nmv,
     sperling,

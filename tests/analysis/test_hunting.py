@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from railsynth_helpers import FS, Episode, frame_signal, impact, make_run, track_channels
 
-from pipeline.config import HuntingConfig
-from pipeline.hunting import (
+from pipeline.analysis.hunting import (
     HuntingEvent,
     detect_hunting,
     dominant_frequency,
@@ -17,6 +16,7 @@ from pipeline.hunting import (
     half_cycle_peaks,
     run_hunting_frequency,
 )
+from pipeline.config import HuntingConfig
 from pipeline.types import Channel
 
 UIC = HuntingConfig()

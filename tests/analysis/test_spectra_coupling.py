@@ -9,9 +9,8 @@ import pytest
 from railsynth_helpers import FS, base_excited_response, transmissibility
 from scipy import signal
 
-from pipeline.config import parse_config
-from pipeline.coupling import coupling_at, cross_spectrum, frequency_list, wrap_phase_deg
-from pipeline.spectra import (
+from pipeline.analysis.coupling import coupling_at, cross_spectrum, frequency_list, wrap_phase_deg
+from pipeline.analysis.spectra import (
     Spectrum,
     band_amplitude,
     label_candidates,
@@ -19,6 +18,7 @@ from pipeline.spectra import (
     pick_peaks,
     welch_psd,
 )
+from pipeline.config import parse_config
 from pipeline.types import Channel
 
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 
 from model.simulate import simulate_run
-from pipeline.analysis import analyse_run
-from pipeline.conditioning import decimate
+from pipeline.analysis.stage import analyse_run
+from pipeline.commands.model import model_params, sensor_specs, simulation_settings
 from pipeline.config import load_config
-from pipeline.fit import fit_run
-from pipeline.model_commands import model_params, sensor_specs, simulation_settings
+from pipeline.dsp.conditioning import decimate
+from pipeline.fit.stage import fit_run
 from pipeline.types import Channel, Run
 
 CONFIG = Path(__file__).resolve().parents[2] / "data" / "sample" / "campaign.toml"

@@ -12,13 +12,13 @@ from fit_synth import FS, broadband, mode_record
 from railvib_testkit import channel_toml, write_config
 
 from model.identify import with_mode
+from pipeline.commands.model import model_params
 from pipeline.config import load_config
 from pipeline.context import RunContext
 from pipeline.errors import InputError
-from pipeline.fit import campaign_trend, fit_run, fit_stage, read_fit
-from pipeline.model_commands import model_params
+from pipeline.fit.stage import campaign_trend, fit_run, fit_stage, read_fit
 from pipeline.types import Channel, Run
-from pipeline.wide import WideResult
+from pipeline.wide.lane import WideResult
 
 CONTRACT_EQ = {
     "name", "direction", "suspension_frequency_hz", "suspension_frequency_ci95_hz",

@@ -47,7 +47,11 @@ def json_differences(got: object, ref: object, where: str = "") -> list[str]:
     if isinstance(ref, list) and isinstance(got, list):
         if len(got) != len(ref):
             return [f"{where}: {len(got)} items != reference {len(ref)}"]
-        return [d for i, (g, r) in enumerate(zip(got, ref)) for d in json_differences(g, r, f"{where}[{i}]")]
+        return [
+            d
+            for i, (g, r) in enumerate(zip(got, ref, strict=True))
+            for d in json_differences(g, r, f"{where}[{i}]")
+        ]
     if isinstance(ref, float) or isinstance(got, float):
         if isinstance(got, bool) or isinstance(ref, bool) or got is None or ref is None:
             return [] if got == ref else [f"{where}: {got!r} != reference {ref!r}"]

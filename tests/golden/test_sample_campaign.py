@@ -13,7 +13,7 @@ from pathlib import Path
 
 from compare import folder_differences
 
-from pipeline.cli import main
+from pipeline.commands.cli import main
 
 HERE = Path(__file__).parent
 SAMPLE = HERE.parents[1] / "data" / "sample"

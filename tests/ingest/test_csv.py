@@ -8,9 +8,9 @@ from railvib_testkit import G0, channel_toml, write_config
 
 from pipeline.config import load_config
 from pipeline.errors import IngestError
-from pipeline.ingest import open_run
-from pipeline.wide import read_run
-from pipeline.writers import CsvFile, write_csv_run
+from pipeline.io.registry import open_run
+from pipeline.io.writers import CsvFile, write_csv_run
+from pipeline.wide.lane import read_run
 
 CH = channel_toml(
     "bf1_lat", "bf1_lat", "bogie_frame", "g", direction="lateral", bogie=1
@@ -78,7 +78,7 @@ def test_epoch_ns_column_beside_seconds_column(tmp_path):
 
 
 def test_time_unit_from_name_suffix():
-    from pipeline.ingest_csv import time_scale_ns
+    from pipeline.io.csv.reader import time_scale_ns
 
     assert time_scale_ns("t_ms", np.array([1.0, 2.0])) == 1_000_000
     assert time_scale_ns("time", np.array([1.7e18])) == 1
@@ -158,7 +158,7 @@ def test_column_in_two_files_is_ambiguous(tmp_path):
 
 
 def test_csv_is_streamed_in_blocks(tmp_path, monkeypatch):
-    import pipeline.ingest_csv as ic
+    import pipeline.io.csv.reader as ic
 
     monkeypatch.setattr(ic, "BLOCK_BYTES", 1 << 14)
     t = np.arange(20000) / 2000

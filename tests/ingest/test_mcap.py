@@ -9,9 +9,9 @@ from railvib_testkit import G0, channel_toml, write_config
 
 from pipeline.config import load_config
 from pipeline.errors import IngestError
-from pipeline.ingest import open_run
-from pipeline.wide import read_run
-from pipeline.writers import ArraySeries, ScalarSeries, write_mcap_run
+from pipeline.io.registry import open_run
+from pipeline.io.writers import ArraySeries, ScalarSeries, write_mcap_run
+from pipeline.wide.lane import read_run
 
 T0_NS = 1_765_000_000_123_000_000  # an epoch-ns logger clock
 DUR_S = 4.0
@@ -96,7 +96,7 @@ def test_every_writer_layout_reads_identically(tmp_path, cfg, rng, layout):
 
 def test_samples_are_si_and_exact_before_decimation(tmp_path, cfg, rng):
     """The grid holds exactly the logged samples, in SI (g -> m/s^2)."""
-    from pipeline.grid import Regridder
+    from pipeline.wide.grid import Regridder
 
     path = tmp_path / "run.mcap"
     bf, _ = _write(path, rng)

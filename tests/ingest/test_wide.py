@@ -8,9 +8,9 @@ from railvib_testkit import channel_toml, write_config
 from scipy import signal
 
 from pipeline.config import load_config
-from pipeline.ingest import open_run
-from pipeline.wide import read_run, to_common_grid
-from pipeline.writers import CsvFile, write_csv_run
+from pipeline.io.registry import open_run
+from pipeline.io.writers import CsvFile, write_csv_run
+from pipeline.wide.lane import read_run, to_common_grid
 
 
 @pytest.mark.parametrize("t0", [0.0015016, 0.0007762, 0.0013])

@@ -1,4 +1,4 @@
-"""The model commands through ``pipeline.cli.main``: outputs and one-line errors."""
+"""The model commands through ``pipeline.commands.cli.main``: outputs and one-line errors."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.cli import main
+from pipeline.commands.cli import main
 
 VEHICLE = """
 [vehicle]
@@ -248,7 +248,7 @@ def test_seed_figures(tmp_path):
 @pytest.mark.parametrize("encoding", ["json", "protobuf"])
 def test_simulate_mcap_and_truth(cfg, tmp_path, encoding):
     from pipeline.config import load_config
-    from pipeline.ingest import open_run
+    from pipeline.io.registry import open_run
 
     out = tmp_path / "run.mcap"
     assert (

@@ -19,10 +19,10 @@ from scipy import signal
 
 from pipeline.config import load_config
 from pipeline.context import RunContext
-from pipeline.quality import quality_table  # noqa: F401  (re-exported for the tests)
 from pipeline.tables import make_table
 from pipeline.types import Channel, QualityRow, Run
-from pipeline.wide import ENVELOPE_S, Envelope, WideResult, WideSpectrum
+from pipeline.wide.lane import ENVELOPE_S, Envelope, WideResult, WideSpectrum
+from pipeline.wide.quality import quality_table
 
 FS = 500.0
 DURATION_S = 60.0

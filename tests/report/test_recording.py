@@ -11,12 +11,12 @@ from railvib_testkit import channel_toml, write_config
 from report_kit import EPISODES, event_table, full_context
 from rerun.chunk import RrdReader
 
-from pipeline import recording
 from pipeline.config import load_config
 from pipeline.context import RunContext
-from pipeline.ingest import open_run
-from pipeline.wide import read_run
-from pipeline.writers import CsvFile, write_csv_run
+from pipeline.io.registry import open_run
+from pipeline.io.writers import CsvFile, write_csv_run
+from pipeline.outputs import recording
+from pipeline.wide.lane import read_run
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from report_kit import EPISODES, event_table, fit_dict, quality_table, synthetic_run
 
-from pipeline import report
-from pipeline import report_figures as rf
+from pipeline.outputs import figures as rf
+from pipeline.outputs import report
 from pipeline.tables import write_json_atomic, write_table
 
 EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from railvib_testkit import channel_toml, write_config
 
-from pipeline import demo, view
-from pipeline.cli import main
-from pipeline.writers import ArraySeries, ScalarSeries, write_mcap_run
+from pipeline.commands import demo, view
+from pipeline.commands.cli import main
+from pipeline.io.writers import ArraySeries, ScalarSeries, write_mcap_run
 
 
 def _err_line(capsys) -> str:

@@ -29,7 +29,7 @@ per-sample ``log``), and the viewer is never handed millions of points:
     view shows the spectrum of the event under the cursor.
 ``/transmissibility/<equipment>_<direction>/{magnitude,phase_deg,coherence}/{measured,model}``
     on the ``frequency_mhz`` sequence timeline (frequency in mHz): measured H1
-    and the fitted model (see :mod:`pipeline.report_figures`).
+    and the fitted model (see :mod:`pipeline.outputs.figures`).
 
 A default blueprint (tabs: run, raw around events, spectra, transmissibility)
 is saved with the recording.
@@ -47,9 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import report_figures as rf
-from .context import RunContext
-from .types import Channel
+from pipeline.context import RunContext
+from pipeline.outputs import figures as rf
+from pipeline.types import Channel
 
 MAX_POINTS = 100_000  # points per entity over the whole run
 RAW_EVENTS = 12  # events with raw-rate and full-rate windows
@@ -255,7 +255,7 @@ def raw_windows(
         window; raises :class:`~pipeline.errors.InputError` if the source cannot
         be read.
     """
-    from .ingest import open_run
+    from pipeline.io.registry import open_run
 
     if not windows:
         return {}
@@ -288,7 +288,7 @@ def raw_windows(
 
 
 def _log_raw(w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, float]]) -> None:
-    from .errors import InputError
+    from pipeline.errors import InputError
 
     try:
         raw = raw_windows(ctx, windows)
@@ -340,7 +340,7 @@ def _bar(w: _Writer, ent: str, t_s: float, sp: rf.AmplitudeSpectrum) -> None:
 
 
 def _log_transmissibility(w: _Writer, ctx: RunContext) -> list[str]:
-    from .report import transmissibilities
+    from pipeline.outputs.report import transmissibilities
 
     bases = []
     for tr in transmissibilities(ctx):

@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
-from .errors import InputError
+from pipeline.errors import InputError
 
 PROG = "railvib"
 
@@ -76,7 +76,7 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
     p.add_argument("--force", action="store_true", help="re-process runs even when unchanged")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
-    p.set_defaults(func=_handler("pipeline.process", "cmd_process"))
+    p.set_defaults(func=_handler("pipeline.commands.process", "cmd_process"))
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:
@@ -85,7 +85,7 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--config", "-c", required=True, metavar="C.toml")
     p.add_argument("--json", action="store_true", help="print the contract's JSON")
-    p.set_defaults(func=_handler("pipeline.model_commands", "cmd_design"))
+    p.set_defaults(func=_handler("pipeline.commands.model", "cmd_design"))
 
 
 def _add_model(sub: argparse._SubParsersAction) -> None:
@@ -99,10 +99,10 @@ def _add_model(sub: argparse._SubParsersAction) -> None:
     )
     f.add_argument("--freq", required=True, metavar="START:STOP:STEP", help="Hz, e.g. 0.5:20:0.01")
     f.add_argument("--out", "-o", required=True, metavar="F.csv")
-    f.set_defaults(func=_handler("pipeline.model_commands", "cmd_model_frf"))
+    f.set_defaults(func=_handler("pipeline.commands.model", "cmd_model_frf"))
     s = msub.add_parser("seed-figures", help="reproduce the seed paper's Figures 6 and 7")
     s.add_argument("--out", "-o", required=True, metavar="DIR")
-    s.set_defaults(func=_handler("pipeline.model_commands", "cmd_seed_figures"))
+    s.set_defaults(func=_handler("pipeline.commands.model", "cmd_seed_figures"))
 
 
 def _add_simulate(sub: argparse._SubParsersAction) -> None:
@@ -112,20 +112,20 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", required=True, metavar="RUN.mcap|RUN_DIR")
     p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (>= 0)")
     p.add_argument("--encoding", choices=("json", "protobuf"), default="json", help="MCAP encoding")
-    p.set_defaults(func=_handler("pipeline.model_commands", "cmd_simulate"))
+    p.set_defaults(func=_handler("pipeline.commands.model", "cmd_simulate"))
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="process the shipped sample campaign into reports/sample/")
     p.add_argument("--out", "-o", default="reports/sample", metavar="DIR")
     p.add_argument("--quiet", "-q", action="store_true")
-    p.set_defaults(func=_handler("pipeline.demo", "cmd_demo"))
+    p.set_defaults(func=_handler("pipeline.commands.demo", "cmd_demo"))
 
 
 def _add_view(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
     p.add_argument("run_dir", metavar="DIR/RUN")
-    p.set_defaults(func=_handler("pipeline.view", "cmd_view"))
+    p.set_defaults(func=_handler("pipeline.commands.view", "cmd_view"))
 
 
 def build_parser() -> argparse.ArgumentParser:

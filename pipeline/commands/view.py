@@ -17,7 +17,7 @@ import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
-from .errors import InputError
+from pipeline.errors import InputError
 
 RECORDING = "recording.rrd"
 STARTUP_GRACE_S = 2.0  # a viewer that has not exited by then is taken as running

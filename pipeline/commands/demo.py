@@ -14,8 +14,7 @@ import sys
 from pathlib import Path
 
 import pipeline
-
-from .errors import InputError
+from pipeline.errors import InputError
 
 SAMPLE_CONFIG = "campaign.toml"
 
@@ -54,8 +53,8 @@ def sample_runs(d: Path) -> list[Path]:
 
 def cmd_demo(args) -> int:
     """Handler of ``railvib demo``: process the sample campaign, then print where the report is."""
-    from .config import load_config
-    from .process import cmd_process, run_names
+    from pipeline.commands.process import cmd_process, run_names
+    from pipeline.config import load_config
 
     d = sample_dir()
     runs = sample_runs(d)

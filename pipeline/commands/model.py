@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, load_config
-from .errors import InputError
-from .tables import write_bytes_atomic, write_json_atomic
+from pipeline.config import Config, load_config
+from pipeline.errors import InputError
+from pipeline.tables import write_bytes_atomic, write_json_atomic
 
 #: Start of every simulated run, ns since the Unix epoch (2024-01-01T00:00:00Z).
 MAX_FREQUENCIES = 1_000_000
@@ -359,8 +359,8 @@ def sim_start_ns(cfg: Config) -> int:
 
 
 def mcap_series(cfg: Config, run) -> tuple[list, list]:
-    """Group simulated channels into :mod:`pipeline.writers` array and scalar series."""
-    from .writers import ArraySeries, ScalarSeries
+    """Group simulated channels into :mod:`pipeline.io.writers` array and scalar series."""
+    from pipeline.io.writers import ArraySeries, ScalarSeries
 
     arrays: dict[str, dict] = {}
     scalars = []
@@ -392,7 +392,7 @@ def mcap_series(cfg: Config, run) -> tuple[list, list]:
 
 def csv_files(cfg: Config, run) -> list:
     """One CSV file per sample rate; a channel's column is its source, or its name for a TOPIC:FIELD source."""
-    from .writers import CsvFile
+    from pipeline.io.writers import CsvFile
 
     groups: dict[float, dict[str, np.ndarray]] = {}
     for ch, sim in zip(cfg.channels, run.channels, strict=True):
@@ -430,12 +430,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     settings = simulation_settings(cfg, float(args.duration), int(args.seed))
     run = simulate_run(vehicle, equipment, sensor_specs(cfg), settings)
     if out.suffix.lower() == ".mcap":
-        from .writers import write_mcap_run
+        from pipeline.io.writers import write_mcap_run
 
         arrays, scalars = mcap_series(cfg, run)
         write_mcap_run(out, arrays, scalars, encoding=args.encoding)
     else:
-        from .writers import write_csv_run
+        from pipeline.io.writers import write_csv_run
 
         if out.exists() and not out.is_dir():
             raise InputError(f"--out={str(out)!r} exists and is not a directory")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from pipeline.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class CsvFile:
 
 
 def _tmp_beside(path: Path) -> Path:
-    from .tables import _atomic_target
+    from pipeline.tables import _atomic_target
 
     fd, tmp = _atomic_target(path)
     os.close(fd)

@@ -1,7 +1,7 @@
 """Per-channel data quality, accumulated in the wide lane block by block.
 
 A :class:`QualityAccumulator` sees a channel's grid samples (after
-:class:`~pipeline.grid.Regridder`) and, with the regridder's timestamp
+:class:`~pipeline.wide.grid.Regridder`) and, with the regridder's timestamp
 statistics, makes the channel's row of ``quality.parquet``: the rate measured
 from the timestamps, gaps (missing batches and timestamp jumps) with their
 count and total duration, NaN cells, the fraction of samples at or beyond the
@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from .grid import ON_GRID_TOL, Regridder
-from .tables import make_table
-from .types import QualityRow, Run
+from pipeline.tables import make_table
+from pipeline.types import QualityRow, Run
+from pipeline.wide.grid import ON_GRID_TOL, Regridder
 
 CLIP_MARGIN = 1e-6  # |x| >= range * (1 - margin) counts as clipped
 #: |x| beyond which a sample cannot be a measurement, by role (SI units): 10 000 g for

@@ -42,10 +42,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import optimize
 
-from .conditioning import bandpass, check_band, finite_runs
-from .config import HuntingConfig
-from .errors import InputError
-from .types import Channel, Run
+from pipeline.config import HuntingConfig
+from pipeline.dsp.conditioning import bandpass, check_band, finite_runs
+from pipeline.errors import InputError
+from pipeline.types import Channel, Run
 
 HYSTERESIS_FRACTION = 0.1
 MAX_WINDOW_FACTOR = 10.0
@@ -318,7 +318,7 @@ def _with_track(ev: HuntingEvent, speed: Channel | None, position: Channel | Non
 
 def psd_peak_frequency(x: np.ndarray, fs: float, band_hz: tuple[float, float]) -> float:
     """Frequency of the Welch PSD maximum of ``x`` in ``band_hz`` (0.1 Hz bins), Hz; NaN if none."""
-    from .conditioning import density_scale, segment_spectra
+    from pipeline.dsp.conditioning import density_scale, segment_spectra
 
     nseg = min(int(round(fs / 0.1)), x.size)
     if nseg < 16:

@@ -31,9 +31,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from .config import Config
-from .errors import IngestError
-from .ingest import Block, RunSource
+from pipeline.config import Config
+from pipeline.errors import IngestError
+from pipeline.io.base import Block, RunSource
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
 BLOCK_BYTES = 64 << 20  # bytes of CSV text parsed at a time (fewer, larger parses run faster)

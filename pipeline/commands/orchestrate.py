@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
-from .errors import InputError
+from pipeline.errors import InputError
 
 DASK_RETRIES = 2
 
@@ -100,7 +100,7 @@ def _run_pool(
 
 
 def _crashed(func: Callable, job: tuple, why: str):
-    from .process import RunOutcome
+    from pipeline.commands.process import RunOutcome
 
     return RunOutcome(
         path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"

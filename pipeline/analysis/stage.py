@@ -31,12 +31,12 @@ from types import MappingProxyType
 
 import pyarrow as pa
 
-from . import comfort, coupling, spectra
-from .config import Config
-from .errors import InputError
-from .hunting import HuntingEvent, detect_hunting, run_hunting_frequency
-from .tables import make_table
-from .types import Channel, Run
+from pipeline.analysis import comfort, coupling, spectra
+from pipeline.analysis.hunting import HuntingEvent, detect_hunting, run_hunting_frequency
+from pipeline.config import Config
+from pipeline.errors import InputError
+from pipeline.tables import make_table
+from pipeline.types import Channel, Run
 
 MIN_BLOCK_S = 60.0
 

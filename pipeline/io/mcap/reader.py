@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ChannelConfig, Config
-from .errors import IngestError
-from .ingest import Block, RunSource
+from pipeline.config import ChannelConfig, Config
+from pipeline.errors import IngestError
+from pipeline.io.base import Block, RunSource
 
 BLOCK_SAMPLES = 32768  # samples gathered per channel before a block is emitted
 

@@ -34,9 +34,9 @@ from pathlib import Path
 import pyarrow as pa
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from . import report_figures as rf
-from .context import RunContext
-from .tables import write_bytes_atomic
+from pipeline.context import RunContext
+from pipeline.outputs import figures as rf
+from pipeline.tables import write_bytes_atomic
 
 MAX_DETAIL_EVENTS = 10  # events drawn in detail; every event is in the events table
 FIG_DPI = 72  # PNG resolution of embedded figures
@@ -476,7 +476,7 @@ def _coupling(b: ReportBuilder, ctx: RunContext) -> None:
 
 def rf_cols(name: str) -> list[str]:
     """Column names of contract table ``name``."""
-    from .tables import SCHEMAS
+    from pipeline.tables import SCHEMAS
 
     return SCHEMAS[name].names
 
@@ -693,7 +693,7 @@ def _config(b: ReportBuilder, ctx: RunContext) -> None:
 
 
 def _provenance(b: ReportBuilder, ctx: RunContext) -> None:
-    from .types import Run
+    from pipeline.types import Run
 
     run = getattr(ctx.analysis, "run", None)
     run = run if isinstance(run, Run) else ctx.run
@@ -717,7 +717,7 @@ def write_report_stage(ctx: RunContext) -> RunContext:
 
 
 def _read_run_dir(d: Path) -> dict:
-    from .tables import read_table
+    from pipeline.tables import read_table
 
     out: dict = {"name": d.name, "tables": {}}
     for t in ("events", "quality", "comfort", "coupling", "peaks"):
@@ -736,12 +736,12 @@ def _read_run_dir(d: Path) -> dict:
 def campaign_trend_points(out_dir: Path, runs: Sequence[dict]) -> list[dict]:
     """Identified suspension frequencies per (equipment, direction) per run, for the trend figure.
 
-    From :func:`pipeline.fit.campaign_trend` (the fit stage's campaign table)
+    From :func:`pipeline.fit.stage.campaign_trend` (the fit stage's campaign table)
     where it reads, else straight from each run's ``fit.json``.
     """
     names = [r["name"] for r in runs if r.get("fit.json")]
     try:
-        from .fit import campaign_trend
+        from pipeline.fit.stage import campaign_trend
 
         rows = campaign_trend(out_dir, names).to_pylist()
     except Exception:  # noqa: BLE001 - an older or absent fit stage: read fit.json directly

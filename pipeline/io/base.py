@@ -1,13 +1,13 @@
-"""Ingest: a run on disk to a stream of per-channel blocks in SI units.
+"""What every reader yields: a :class:`RunSource` streaming :class:`Block` objects.
 
-A RUN is one ``.mcap`` file, one ``.csv`` file, or a directory of CSV files
-that together form one run. :func:`open_run` returns a :class:`RunSource`
-whose :meth:`~RunSource.blocks` yields :class:`Block` objects (a channel's
-next timestamps and samples) so later stages can stream: the whole file is
-never concatenated. Units are converted to SI here (g = 9.80665 m/s^2, km/h,
-km) using each channel's configured unit.
-
-The readers live in :mod:`pipeline.ingest_mcap` and :mod:`pipeline.ingest_csv`.
+A reader (one sub-package of :mod:`pipeline.io` per format) subclasses
+:class:`RunSource`; its :meth:`~RunSource.blocks` yields :class:`Block`
+objects (a channel's next timestamps and samples) so later stages can stream:
+the whole file is never concatenated. A reader's job ends at SI samples with
+times (g = 9.80665 m/s^2, km/h, km converted with each channel's configured
+unit); placing them on a grid and judging their quality is the wide lane's
+(:mod:`pipeline.wide`), shared by every format. :func:`pipeline.io.registry.open_run`
+picks the reader.
 """
 
 from __future__ import annotations
@@ -18,8 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config
-from .errors import IngestError
+from pipeline.config import Config
 
 
 @dataclass(frozen=True)
@@ -75,36 +74,3 @@ class RunSource:
 
     def blocks(self) -> Iterator[Block]:  # pragma: no cover - abstract
         raise NotImplementedError
-
-
-def run_name(path: str | Path) -> str:
-    """Run name from its path: the file stem or the directory name."""
-    p = Path(path)
-    return p.name if p.is_dir() else p.stem
-
-
-def open_run(path: str | Path, cfg: Config) -> RunSource:
-    """Open a run for block-by-block reading.
-
-    Raises
-    ------
-    IngestError
-        The path does not exist, is of an unknown kind, or the config has no
-        ``[[channels]]``.
-    """
-    from .ingest_csv import CsvRunSource
-    from .ingest_mcap import McapRunSource
-
-    p = Path(path)
-    if not cfg.channels:
-        raise IngestError(f"{p}: the config has no [[channels]] to read")
-    if not p.exists():
-        raise IngestError(f"{p}: no such file or directory")
-    if p.is_dir():
-        return CsvRunSource(p, cfg)
-    suffix = p.suffix.lower()
-    if suffix == ".mcap":
-        return McapRunSource(p, cfg)
-    if suffix in (".csv", ".txt"):
-        return CsvRunSource(p, cfg)
-    raise IngestError(f"{p}: unknown run kind {suffix!r} (expected .mcap, .csv or a CSV directory)")

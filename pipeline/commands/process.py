@@ -29,23 +29,23 @@ from pathlib import Path
 
 import numpy as np
 
-from . import tables
-from .config import Config, load_config
-from .context import RunContext
-from .errors import InputError
-from .ingest import open_run, run_name
-from .progress import Progress
-from .quality import quality_table
-from .wide import read_run
+from pipeline import tables
+from pipeline.commands.progress import Progress
+from pipeline.config import Config, load_config
+from pipeline.context import RunContext
+from pipeline.errors import InputError
+from pipeline.io.registry import open_run, run_name
+from pipeline.wide.lane import read_run
+from pipeline.wide.quality import quality_table
 
 MANIFEST = "run.json"
 #: imported before a local pool forks its workers (they share them)
 PRELOAD = (
-    "pipeline.wide",
-    "pipeline.ingest_mcap",
-    "pipeline.ingest_csv",
-    "pipeline.analysis",
-    "pipeline.fit",
+    "pipeline.wide.lane",
+    "pipeline.io.mcap.reader",
+    "pipeline.io.csv.reader",
+    "pipeline.analysis.stage",
+    "pipeline.fit.stage",
     "mcap.reader",
     "mcap_protobuf.decoder",
     "mcap_ros2.decoder",
@@ -196,7 +196,7 @@ def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
 
 def analysis_stage(ctx: RunContext) -> RunContext:
     """Hunting, spectra, coupling and comfort on the analysis lane (:mod:`pipeline.analysis`)."""
-    from .analysis import analyse_run
+    from pipeline.analysis.stage import analyse_run
 
     with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
         result = analyse_run(ctx.run, ctx.cfg)
@@ -219,15 +219,15 @@ def _problems_by_channel(problems: Sequence[str], run) -> dict[str, list[str]]:
 def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
     """The stages after ingest, in order; each returns a new context."""
     stages: list[tuple[str, Callable[[RunContext], RunContext]]] = [("analysis", analysis_stage)]
-    from .fit import fit_stage
+    from pipeline.fit.stage import fit_stage
 
     stages.append(("fit", fit_stage))
     if opts.report:
-        from .report import write_report_stage
+        from pipeline.outputs.report import write_report_stage
 
         stages.append(("report", write_report_stage))
     if opts.rerun:
-        from .recording import write_recording_stage
+        from pipeline.outputs.recording import write_recording_stage
 
         stages.append(("recording", write_recording_stage))
     return stages
@@ -292,7 +292,7 @@ def rebuild_campaign_tables(out: Path, exclude: Sequence[str] = ()) -> list[str]
 def _execute(
     jobs: list[tuple], workers: int, scheduler: str | None, report: Callable
 ) -> list[RunOutcome]:
-    from .orchestrate import run_jobs
+    from pipeline.commands.orchestrate import run_jobs
 
     return run_jobs(
         process_run,
@@ -336,7 +336,7 @@ def cmd_process(args) -> int:
     bad = [o for o in outcomes if o.status in ("failed", "crashed")]
     included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])
     if opts.report:
-        from .report import write_campaign_report
+        from pipeline.outputs.report import write_campaign_report
 
         write_campaign_report(out, included)
     for o in bad:

@@ -69,14 +69,13 @@ from model.identify import (
     with_mode,
 )
 from model.params import EquipmentParams, VehicleParams
-
-from .config import Config
-from .context import RunContext
-from .errors import InputError
-from .hunting import psd_peak_frequency
-from .model_commands import model_params
-from .tables import write_json_atomic
-from .types import Channel, Run
+from pipeline.analysis.hunting import psd_peak_frequency
+from pipeline.commands.model import model_params
+from pipeline.config import Config
+from pipeline.context import RunContext
+from pipeline.errors import InputError
+from pipeline.tables import write_json_atomic
+from pipeline.types import Channel, Run
 
 #: Shortest hunting event that gets its own suspension fit, s.
 MIN_EVENT_S = 8.0
@@ -109,7 +108,7 @@ def fit_run(run: Run, cfg: Config, analysis: Any = None) -> dict:
         Channels at the analysis rate (SI, NaN gaps).
     cfg : Config
         The parsed config.
-    analysis : pipeline.analysis.AnalysisResult, optional
+    analysis : pipeline.analysis.stage.AnalysisResult, optional
         Its ``events`` and ``hunting_frequency_hz``; without it the hunting
         frequency is the bogie frames' PSD peak in the hunting band.
     """

@@ -1,8 +1,8 @@
 """The streaming wide lane: raw blocks to quality, wide-band spectra, envelopes and the analysis lane.
 
-:func:`read_run` pulls a :class:`~pipeline.ingest.RunSource`'s blocks and, per
-channel, places them on the channel's grid (:class:`~pipeline.grid.Regridder`),
-counts quality (:class:`~pipeline.quality.QualityAccumulator`), accumulates a
+:func:`read_run` pulls a :class:`~pipeline.io.base.RunSource`'s blocks and, per
+channel, places them on the channel's grid (:class:`~pipeline.wide.grid.Regridder`),
+counts quality (:class:`~pipeline.wide.quality.QualityAccumulator`), accumulates a
 Welch PSD at the raw rate (lines such as 49 Hz electromagnetic excitation or
 the 5 kHz axle boxes), keeps min/max envelopes for viewing, and feeds a
 stateful anti-alias decimator down to the analysis rate. Raw-rate samples are
@@ -26,12 +26,12 @@ from fractions import Fraction
 
 import numpy as np
 
-from .config import ChannelConfig, Config
-from .errors import IngestError
-from .grid import MAX_BACKWARDS_FRACTION, Regridder
-from .ingest import RunSource
-from .quality import IMPLAUSIBLE_SI, QualityAccumulator
-from .types import Channel, Run
+from pipeline.config import ChannelConfig, Config
+from pipeline.errors import IngestError
+from pipeline.io.base import RunSource
+from pipeline.types import Channel, Run
+from pipeline.wide.grid import MAX_BACKWARDS_FRACTION, Regridder
+from pipeline.wide.quality import IMPLAUSIBLE_SI, QualityAccumulator
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
 
@@ -111,7 +111,7 @@ class _ChannelLane:
         self.steps: list[str] = []
 
     def _start(self, rate_hz: float) -> None:
-        from .conditioning import StreamDecimator, WelchAccumulator
+        from pipeline.dsp.conditioning import StreamDecimator, WelchAccumulator
 
         self.welch = WelchAccumulator(rate_hz, min(self.wide_bin_hz, rate_hz / 8))
         ratio = rate_hz / self.analysis_rate_hz
@@ -162,7 +162,7 @@ def read_run(
     Parameters
     ----------
     source : RunSource
-        From :func:`pipeline.ingest.open_run`.
+        From :func:`pipeline.io.registry.open_run`.
     cfg : Config
         The config (analysis rate, wide-band bin width, channels).
     progress : callable, optional

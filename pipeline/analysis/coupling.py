@@ -6,7 +6,7 @@ by name when there are several) and the equipment channel the ``equipment``
 channel with ``equipment == E`` and direction ``d``. With ``x`` the car body
 and ``y`` the equipment, Welch auto and cross spectra (Hann, 50 % overlap,
 segments with a gap in either channel skipped; grid and resolution as in
-:mod:`pipeline.spectra`) give, at a frequency ``f``:
+:mod:`pipeline.analysis.spectra`) give, at a frequency ``f``:
 
 * ``H1 = S_xy / S_xx`` (the transmissibility, car body to equipment), with
   scipy's ``csd`` convention ``S_xy = conj(X) * Y``;
@@ -16,7 +16,7 @@ segments with a gap in either channel skipped; grid and resolution as in
   gives ``-360 f tau``);
 * ``coherence = |S_xy|^2 / (S_xx S_yy)``;
 * ``cb_amplitude_ms2``, ``equipment_amplitude_ms2``: sine-equivalent amplitudes
-  of each channel's PSD around ``f`` (:func:`pipeline.spectra.band_amplitude`).
+  of each channel's PSD around ``f`` (:func:`pipeline.analysis.spectra.band_amplitude`).
 
 Values are read at the grid bin nearest ``f``. Frequencies evaluated: the
 hunting frequency (the event's, or for ``event`` 0 the run's) labelled
@@ -35,9 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from .conditioning import density_scale, segment_spectra
-from .spectra import band_amplitude, segment_plan
-from .types import Channel, Run
+from pipeline.analysis.spectra import band_amplitude, segment_plan
+from pipeline.dsp.conditioning import density_scale, segment_spectra
+from pipeline.types import Channel, Run
 
 
 @dataclass(frozen=True)

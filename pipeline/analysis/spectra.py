@@ -37,9 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from .conditioning import density_scale, segment_spectra, welch_segment_length
-from .config import Config, EquipmentConfig
-from .types import Channel
+from pipeline.config import Config, EquipmentConfig
+from pipeline.dsp.conditioning import density_scale, segment_spectra, welch_segment_length
+from pipeline.types import Channel
 
 ACCEL_ROLES = ("bogie_frame", "axle_box", "car_body", "equipment")
 MAIN_LOBE_RESOLUTIONS = 2.0  # Hann main lobe half-width in resolution units

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import signal
 
-from .errors import InputError
+from pipeline.errors import InputError
 
 #: Default analysis-lane sample rate, Hz (see the module docstring).
 DEFAULT_ANALYSIS_RATE_HZ = 500.0

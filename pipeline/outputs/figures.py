@@ -4,7 +4,7 @@ The first half of the module turns a :class:`~pipeline.context.RunContext`
 into plain arrays (the hunting events as rows of the contract's table, the
 car body / equipment channel pairs, per-event amplitude spectra, measured
 transmissibility and the fitted 1-DOF model), and is shared with
-:mod:`pipeline.recording`. The second half draws :class:`matplotlib.figure.Figure`
+:mod:`pipeline.outputs.recording`. The second half draws :class:`matplotlib.figure.Figure`
 objects without pyplot, so no global state or display is touched.
 
 Conventions shown in every figure:
@@ -34,8 +34,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator  # noqa: E402
 from scipy import signal  # noqa: E402
 
-from .types import Channel, Run  # noqa: E402
-from .wide import Envelope, WideSpectrum  # noqa: E402
+from pipeline.types import Channel, Run
+from pipeline.wide.lane import Envelope, WideSpectrum
 
 HANN_ENBW_BINS = 1.5  # equivalent noise bandwidth of the Hann window, in resolution bins
 OVERVIEW_BINS = 2000  # min/max bins per overview trace (about the figure's pixel width)
@@ -206,7 +206,7 @@ def analysis_spectrum(analysis: object, channel: str, event: int) -> AmplitudeSp
 
     Accepts ``analysis.spectra`` as a mapping keyed by ``(channel, event)`` or a
     sequence of objects with ``channel``, ``event``, ``freqs_hz``, ``psd`` and
-    ``resolution_hz`` (:class:`pipeline.spectra.Spectrum`).
+    ``resolution_hz`` (:class:`pipeline.analysis.spectra.Spectrum`).
     """
     spectra = getattr(analysis, "spectra", None)
     if spectra is None:
@@ -452,7 +452,7 @@ def _plot_trace(ax, ch: Channel, x: np.ndarray, label: str, color: str, t0=None,
 
 
 def _bandpassed(ch: Channel, band_hz: tuple[float, float]) -> np.ndarray:
-    from .conditioning import bandpass
+    from pipeline.dsp.conditioning import bandpass
 
     hi = min(band_hz[1], 0.45 * ch.rate_hz)
     if ch.n_samples < 64 or hi <= band_hz[0]:

@@ -1,0 +1,57 @@
+"""Which reader opens a run: a table from suffix (or directory) to reader class.
+
+A RUN is one ``.mcap`` file, one ``.csv`` file, or a directory of CSV files
+that together form one run. A new format adds a row to :data:`READERS` and a
+sub-package beside :mod:`pipeline.io.mcap` and :mod:`pipeline.io.csv`; the
+readers are imported only when a run of their kind is opened.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from pipeline.config import Config
+from pipeline.errors import IngestError
+from pipeline.io.base import RunSource
+
+#: file suffix (lower case) -> (module, class) of its reader
+READERS: dict[str, tuple[str, str]] = {
+    ".mcap": ("pipeline.io.mcap.reader", "McapRunSource"),
+    ".csv": ("pipeline.io.csv.reader", "CsvRunSource"),
+    ".txt": ("pipeline.io.csv.reader", "CsvRunSource"),
+}
+#: the reader of a directory (a CSV-directory run)
+DIRECTORY_READER = ("pipeline.io.csv.reader", "CsvRunSource")
+
+
+def run_name(path: str | Path) -> str:
+    """Run name from its path: the file stem or the directory name."""
+    p = Path(path)
+    return p.name if p.is_dir() else p.stem
+
+
+def _reader(module: str, cls: str) -> type[RunSource]:
+    return getattr(importlib.import_module(module), cls)
+
+
+def open_run(path: str | Path, cfg: Config) -> RunSource:
+    """Open a run for block-by-block reading.
+
+    Raises
+    ------
+    IngestError
+        The path does not exist, is of an unknown kind, or the config has no
+        ``[[channels]]``.
+    """
+    p = Path(path)
+    if not cfg.channels:
+        raise IngestError(f"{p}: the config has no [[channels]] to read")
+    if not p.exists():
+        raise IngestError(f"{p}: no such file or directory")
+    if p.is_dir():
+        return _reader(*DIRECTORY_READER)(p, cfg)
+    suffix = p.suffix.lower()
+    if suffix in READERS:
+        return _reader(*READERS[suffix])(p, cfg)
+    raise IngestError(f"{p}: unknown run kind {suffix!r} (expected .mcap, .csv or a CSV directory)")
