@@ -45,6 +45,7 @@ from .carbody import carbody_point, equipment_point
 from .excitation import HuntingSpec, Motion, broadband_motion, harmonic_force, hunting_motion
 from .lateral import lateral_model
 from .params import EquipmentParams, VehicleParams
+from .roles import TRACK_ROLES
 from .timeresp import Inputs, hertz_response, linear_response
 from .track import GERMAN_LOW_VERTICAL, irregularity_profile
 from .vertical import vertical_model
@@ -426,7 +427,7 @@ def simulate_run(
     if not settings.duration_s > 0:
         raise ValueError(f"duration_s={settings.duration_s} must be > 0")
     ctx = _Ctx(vehicle, tuple(equipment), settings, _rngs(settings.seed))
-    accel = [x for x in sensors if x.role not in ("speed", "position")]
+    accel = [x for x in sensors if x.role not in TRACK_ROLES]
     lat = [x for x in accel if x.direction == "lateral"]
     ver = [x for x in accel if x.direction == "vertical"]
     si, truth = {}, _run_header(settings)
@@ -455,7 +456,7 @@ def simulate_run(
     channels += [
         SimulatedChannel(x.name, x.role, x.rate_hz, _scalar(x, ctx))
         for x in sensors
-        if x.role in ("speed", "position")
+        if x.role in TRACK_ROLES
     ]
     order = {x.name: i for i, x in enumerate(sensors)}
     truth.update(model_truth(vehicle, equipment))

@@ -30,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from model.roles import ACCEL_ROLES, BOGIE_ROLES, Role, SensorDirection
 from pipeline.errors import ConfigError
 
 
@@ -190,8 +191,8 @@ class ChannelConfig(_Strict):
 
     name: str
     source: str
-    role: Literal["bogie_frame", "axle_box", "car_body", "equipment", "speed", "position"]
-    direction: Literal["lateral", "vertical", "longitudinal"] | None = None
+    role: Role
+    direction: SensorDirection | None = None
     unit: Literal["g", "m/s^2", "km/h", "m/s", "km", "m"]
     position_m: NonNegative | None = None
     at_equipment: str | None = None
@@ -206,12 +207,12 @@ class ChannelConfig(_Strict):
                 f"unit={self.unit!r} is not a unit of role {self.role!r} "
                 f"(expected one of {_UNITS_BY_ROLE[self.role]})"
             )
-        accel = self.role in ("bogie_frame", "axle_box", "car_body", "equipment")
+        accel = self.role in ACCEL_ROLES
         if accel and self.direction is None:
             raise ValueError(f"direction is required for a {self.role} channel")
         if not accel and self.direction is not None:
             raise ValueError(f"direction is for accelerations only, not role {self.role!r}")
-        if self.role in ("bogie_frame", "axle_box") and self.bogie is None:
+        if self.role in BOGIE_ROLES and self.bogie is None:
             raise ValueError(f"bogie (1 or 2) is required for a {self.role} channel")
         if self.role == "equipment" and not self.equipment:
             raise ValueError(

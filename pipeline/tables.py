@@ -20,6 +20,11 @@ import pyarrow.parquet as pq
 
 f64 = pa.float64()
 
+#: a run folder's manifest (``process`` writes it last; its presence marks a complete run)
+MANIFEST = "run.json"
+#: a run folder's identified parameters
+FIT_JSON = "fit.json"
+
 SCHEMAS: dict[str, pa.Schema] = {
     "events": pa.schema(
         [

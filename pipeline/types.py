@@ -20,20 +20,9 @@ from types import MappingProxyType
 
 import numpy as np
 
+from model.roles import ROLES, SI_UNIT
+
 EPOCH_2000_NS = 946_684_800_000_000_000  # 2000-01-01T00:00:00Z; earlier clocks are logger-relative
-
-ROLES = ("bogie_frame", "axle_box", "car_body", "equipment", "speed", "position")
-DIRECTIONS = ("lateral", "vertical", "longitudinal")
-
-#: SI unit of each role's samples.
-SI_UNIT = {
-    "bogie_frame": "m/s^2",
-    "axle_box": "m/s^2",
-    "car_body": "m/s^2",
-    "equipment": "m/s^2",
-    "speed": "m/s",
-    "position": "m",
-}
 
 
 @dataclass(frozen=True)

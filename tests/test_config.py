@@ -42,7 +42,7 @@ def test_valid_config_defaults_and_derived_values():
     assert e.nominal_frequency_hz == pytest.approx(math.sqrt(14 * 412e3 / 3155) / (2 * math.pi))
     assert round(e.nominal_frequency_hz, 1) == 6.8
     assert e.excitation_hz == 50.0
-    from pipeline.commands.model import model_params
+    from pipeline.params import model_params
 
     vehicle, (conv,) = model_params(c)  # the model owns the inertia defaults
     assert conv.pitch_inertia == pytest.approx(3155 * 9 / 12)

@@ -121,26 +121,68 @@ def coupling_at(
     )
 
 
-def equipment_pairs(run: Run) -> tuple[list[tuple[Channel, Channel]], list[str]]:
-    """``(car_body, equipment)`` channel pairs of ``run`` and problems (unpaired channels)."""
-    pairs, problems = [], []
+@dataclass(frozen=True)
+class EquipmentPair:
+    """An equipment channel and the car-body channel measured at its mounts, same direction."""
+
+    car_body: Channel
+    equipment: Channel
+
+    @property
+    def equipment_name(self) -> str:
+        """The equipment's name (``[[equipment]] name``)."""
+        return self.equipment.equipment or self.equipment.name
+
+    @property
+    def direction(self) -> str:
+        """The pair's direction (``lateral``, ``vertical`` or ``longitudinal``)."""
+        return self.equipment.direction or ""
+
+
+def equipment_pairs(run: Run) -> tuple[list[EquipmentPair], list[Channel]]:
+    """The pairing rule of the whole project: each equipment channel with its car body.
+
+    The car-body partner of an ``equipment`` channel is the ``car_body``
+    channel with the same ``direction`` and ``at_equipment`` equal to the
+    channel's ``equipment`` (the first by name when there are several). The
+    coupling table, the fit and the report's figures all pair by this rule.
+
+    Returns
+    -------
+    pairs : list of EquipmentPair
+        In equipment-channel name order.
+    unpaired : list of Channel
+        Equipment channels without a partner.
+    """
+    pairs, unpaired = [], []
     for eq in run.select(role="equipment"):
         cbs = run.select(role="car_body", direction=eq.direction, at_equipment=eq.equipment)
-        if not cbs:
-            problems.append(
-                f"equipment channel {eq.name!r}: no car_body channel with at_equipment="
-                f"{eq.equipment!r} and direction {eq.direction!r}; no coupling"
-            )
-            continue
-        cb = cbs[0]
+        if cbs:
+            pairs.append(EquipmentPair(cbs[0], eq))
+        else:
+            unpaired.append(eq)
+    return pairs, unpaired
+
+
+def coupling_pairs(run: Run) -> tuple[list[EquipmentPair], list[str]]:
+    """The pairs the coupling table can use (same rate), and a problem for each other channel."""
+    pairs, unpaired = equipment_pairs(run)
+    problems = {
+        eq.name: f"equipment channel {eq.name!r}: no car_body channel with at_equipment="
+        f"{eq.equipment!r} and direction {eq.direction!r}; no coupling"
+        for eq in unpaired
+    }
+    usable = []
+    for pair in pairs:
+        cb, eq = pair.car_body, pair.equipment
         if abs(cb.rate_hz - eq.rate_hz) > 1e-9 * cb.rate_hz:
-            problems.append(
+            problems[eq.name] = (
                 f"channels {cb.name!r} ({cb.rate_hz:g} Hz) and {eq.name!r} ({eq.rate_hz:g} Hz) "
                 "have different rates; no coupling"
             )
-            continue
-        pairs.append((cb, eq))
-    return pairs, problems
+        else:
+            usable.append(pair)
+    return usable, [problems[name] for name in sorted(problems)]
 
 
 def aligned(cb: Channel, eq: Channel, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:

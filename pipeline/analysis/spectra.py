@@ -41,7 +41,6 @@ from pipeline.config import Config, EquipmentConfig
 from pipeline.dsp.conditioning import density_scale, segment_spectra, welch_segment_length
 from pipeline.types import Channel
 
-ACCEL_ROLES = ("bogie_frame", "axle_box", "car_body", "equipment")
 MAIN_LOBE_RESOLUTIONS = 2.0  # Hann main lobe half-width in resolution units
 MIN_RELATIVE_AMPLITUDE = 0.1  # a dominant peak has at least this fraction of the largest one
 

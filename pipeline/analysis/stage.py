@@ -31,6 +31,7 @@ from types import MappingProxyType
 
 import pyarrow as pa
 
+from model.roles import ACCEL_ROLES
 from pipeline.analysis import comfort, coupling, spectra
 from pipeline.analysis.hunting import HuntingEvent, detect_hunting, run_hunting_frequency
 from pipeline.config import Config
@@ -100,7 +101,7 @@ def _windows(run: Run, events: list[HuntingEvent], hunting_hz: float | None) -> 
 
 
 def _accel_channels(run: Run) -> list[Channel]:
-    return [c for c in sorted(run, key=lambda c: c.name) if c.role in spectra.ACCEL_ROLES]
+    return [c for c in sorted(run, key=lambda c: c.name) if c.role in ACCEL_ROLES]
 
 
 def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: list[str]):
@@ -141,10 +142,10 @@ def _couplings(
     problems: list[str],
 ) -> list[coupling.Coupling]:
     an = cfg.analysis
-    pairs, issues = coupling.equipment_pairs(run)
+    pairs, issues = coupling.coupling_pairs(run)
     problems += issues
     rows: list[coupling.Coupling] = []
-    for cb, eq in pairs:
+    for cb, eq in ((p.car_body, p.equipment) for p in pairs):
         for w in windows:
             x, y = coupling.aligned(cb, eq, w.t_start_s, w.t_end_s)
             nmin = 1 if w.event == 0 else an.min_event_segments

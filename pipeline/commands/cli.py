@@ -15,6 +15,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from pipeline.errors import InputError
+from pipeline.versions import railvib_version
 
 PROG = "railvib"
 
@@ -130,12 +131,7 @@ def _add_view(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Railway vehicle on-track vibration analysis.")
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        ver = version("railvib")
-    except PackageNotFoundError:  # running from a source tree
-        ver = "unknown"
+    ver = railvib_version()
     parser.add_argument("--version", action="version", version=f"%(prog)s {ver}")
     sub = parser.add_subparsers(
         dest="command", metavar="COMMAND", required=True, parser_class=_Parser

@@ -94,17 +94,9 @@ def _run_pool(
         if not pending:
             break
     for i in pending:
-        results[i] = _crashed(func, jobs[i], "worker process died (killed or out of memory)")
+        results[i] = crashed(jobs[i], "worker process died (killed or out of memory)")
         note(results[i])
     return [results[i] for i in range(len(jobs))]
-
-
-def _crashed(func: Callable, job: tuple, why: str):
-    from pipeline.commands.process import RunOutcome
-
-    return RunOutcome(
-        path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"
-    )
 
 
 def _run_dask(

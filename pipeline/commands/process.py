@@ -30,15 +30,17 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import tables
+from pipeline.campaign import rebuild_campaign_tables
 from pipeline.commands.progress import Progress
 from pipeline.config import Config, load_config
 from pipeline.context import RunContext
 from pipeline.errors import InputError
 from pipeline.io.registry import open_run, run_name
+from pipeline.tables import MANIFEST
+from pipeline.versions import railvib_version
 from pipeline.wide.lane import read_run
 from pipeline.wide.quality import quality_table
 
-MANIFEST = "run.json"
 #: imported before a local pool forks its workers (they share them)
 PRELOAD = (
     "pipeline.wide.lane",
@@ -81,7 +83,7 @@ def input_hash(path: Path, cfg_text: str) -> str:
     """SHA-256 over the run's files (names, sizes, contents), the config text and railvib's version."""
     h = hashlib.sha256()
     h.update(HASH_VERSION.encode())
-    h.update(_version().encode())
+    h.update(railvib_version().encode())
     h.update(cfg_text.encode())
     files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
     for f in files:
@@ -91,15 +93,6 @@ def input_hash(path: Path, cfg_text: str) -> str:
             for chunk in iter(lambda: fh.read(1 << 20), b""):
                 h.update(chunk)
     return h.hexdigest()
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("railvib")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def _is_current(run_dir: Path, digest: str) -> bool:
@@ -187,7 +180,7 @@ def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
         "input_hash": digest,
         "status": "done",
         "stages": list(ctx.stages),
-        "railvib_version": _version(),
+        "railvib_version": railvib_version(),
         "python": sys.version.split()[0],
         "issues": list(ctx.run.issues),
         "problems": list(ctx.analysis.problems) if ctx.analysis is not None else [],
@@ -265,28 +258,6 @@ def run_names(paths: Sequence[str], cfg: Config) -> list[str]:
             raise InputError(f"{p}: run name {n!r} is also the name of {seen[n]}")
         seen[n] = p
     return names
-
-
-def rebuild_campaign_tables(out: Path, exclude: Sequence[str] = ()) -> list[str]:
-    """Campaign tables at ``out``: the union of the per-run tables of every complete run.
-
-    Runs named in ``exclude`` (those that failed in this call, whose folders
-    still hold an earlier result) are left out, so the campaign tables never mix
-    a stale result with this call's. Returns the names of the runs included.
-    """
-    run_dirs = sorted(
-        p.parent
-        for p in out.glob(f"*/{MANIFEST}")
-        if not p.parent.name.startswith(".") and p.parent.name not in set(exclude)
-    )
-    for tname in tables.TABLE_NAMES:
-        parts = [
-            tables.read_table(d / f"{tname}.parquet", tname)
-            for d in run_dirs
-            if (d / f"{tname}.parquet").exists()
-        ]
-        tables.write_table(tables.concat_tables(tname, parts), out / f"{tname}.parquet")
-    return [d.name for d in run_dirs]
 
 
 def _execute(

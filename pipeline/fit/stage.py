@@ -42,14 +42,12 @@ nominal (mounts) in %, and the seed's advice for the identified frequency.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
 
 from model.carbody import carbody_point
 from model.design import design_equipment
@@ -70,11 +68,11 @@ from model.identify import (
 )
 from model.params import EquipmentParams, VehicleParams
 from pipeline.analysis.hunting import psd_peak_frequency
-from pipeline.commands.model import model_params
 from pipeline.config import Config
 from pipeline.context import RunContext
 from pipeline.errors import InputError
-from pipeline.tables import write_json_atomic
+from pipeline.params import model_params
+from pipeline.tables import FIT_JSON, write_json_atomic
 from pipeline.types import Channel, Run
 
 #: Shortest hunting event that gets its own suspension fit, s.
@@ -84,7 +82,6 @@ EVENT_MAX_BIN_WIDTH_HZ = 0.5
 #: Most points of a curve written to fit.json.
 CURVE_POINTS = 400
 DIRECTIONS = ("lateral", "vertical")
-FIT_JSON = "fit.json"
 #: Welch segments of the cross-spectral matrices (model vs measurement, base-motion factor).
 MIN_CSD_SEGMENTS = 15
 
@@ -686,137 +683,3 @@ def _reference(ch: Channel, cbs: list[Channel]) -> int | None:
         if c.at_equipment == ch.equipment:
             return i
     return None
-
-
-# --------------------------------------------------------------------------- campaign
-
-TREND_SCHEMA = pa.schema(
-    [
-        ("run", pa.string()),
-        ("run_index", pa.int64()),
-        ("date", pa.string()),
-        ("mileage_km", pa.float64()),
-        ("position_km_start", pa.float64()),
-        ("position_km_end", pa.float64()),
-        ("equipment", pa.string()),
-        ("direction", pa.string()),
-        ("event", pa.int64()),
-        ("suspension_frequency_hz", pa.float64()),
-        ("ci95_low_hz", pa.float64()),
-        ("ci95_high_hz", pa.float64()),
-        ("damping_ratio", pa.float64()),
-        ("nominal_frequency_hz", pa.float64()),
-        ("drift_from_nominal_pct", pa.float64()),
-        ("design_low_hz", pa.float64()),
-        ("design_high_hz", pa.float64()),
-        ("within_design", pa.bool_()),
-        ("flagged", pa.bool_()),
-        ("status", pa.string()),
-    ]
-)
-
-
-def read_fit(path: str | Path) -> dict:
-    """A run's ``fit.json``.
-
-    Raises
-    ------
-    InputError
-        The file is missing or is not a JSON object.
-    """
-    p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{p}: no such file (was the run processed?)") from None
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{p}: not a readable fit.json ({exc})") from None
-    if not isinstance(doc, dict):
-        raise InputError(f"{p}: fit.json must hold a JSON object")
-    return doc
-
-
-def campaign_trend(
-    out_dir: str | Path,
-    run_names: list[str] | None = None,
-    run_info: dict[str, dict] | None = None,
-    *,
-    events: bool = False,
-) -> pa.Table:
-    """Identified suspension frequency per equipment, direction and run, in campaign order.
-
-    Parameters
-    ----------
-    out_dir : path
-        The ``process`` output root (``out_dir/<run>/fit.json``).
-    run_names : list of str, optional
-        Runs in campaign order; default every run folder with a ``fit.json``, by name.
-    run_info : dict, optional
-        Per run, ``date`` (ISO string) and ``mileage_km`` to put on the rows (the
-        run files carry neither); ``position_km_*`` come from each ``fit.json``.
-    events : bool
-        Also one row per hunting-event fit (``event`` >= 1); ``event`` 0 is the whole run.
-
-    Returns
-    -------
-    pyarrow.Table
-        :data:`TREND_SCHEMA`; ``flagged`` is true where the identified frequency
-        is outside its design range (``within_design`` false), or its 95 % lower
-        bound is above the range for a stiff mount.
-    """
-    root = Path(out_dir)
-    if run_names is None:
-        run_names = sorted(
-            p.parent.name for p in root.glob(f"*/{FIT_JSON}") if not p.parent.name.startswith(".")
-        )
-    rows: list[dict] = []
-    for i, name in enumerate(run_names):
-        doc = read_fit(root / name / FIT_JSON)
-        info = {**(doc.get("run_info") or {}), **((run_info or {}).get(name) or {})}
-        for eq in doc.get("equipment", []):
-            base = _trend_base(name, i, info, eq)
-            rows.append({**base, **_trend_values(eq, 0, base)})
-            if events:
-                rows += [
-                    {**base, **_trend_values(ev, ev.get("event", 0), base)}
-                    for ev in eq.get("events", [])
-                ]
-    return pa.Table.from_pylist(rows, schema=TREND_SCHEMA)
-
-
-def _trend_base(name: str, index: int, info: dict, eq: dict) -> dict:
-    rng = list(eq.get("design_range_hz") or []) + [None, None]
-    lo, hi = rng[0], rng[1]
-    return {
-        "run": name,
-        "run_index": index,
-        "date": info.get("date"),
-        "mileage_km": info.get("mileage_km"),
-        "position_km_start": info.get("position_km_start"),
-        "position_km_end": info.get("position_km_end"),
-        "equipment": eq.get("name"),
-        "direction": eq.get("direction"),
-        "nominal_frequency_hz": eq.get("nominal_frequency_hz"),
-        "design_low_hz": lo,
-        "design_high_hz": hi,
-    }
-
-
-def _trend_values(entry: dict, event: int, base: dict) -> dict:
-    ci = entry.get("suspension_frequency_ci95_hz") or [None, None]
-    f, nominal = entry.get("suspension_frequency_hz"), base.get("nominal_frequency_hz")
-    lo, hi = base.get("design_low_hz"), base.get("design_high_hz")
-    within = entry.get("within_design")
-    if event != 0:
-        within = None if (f is None or lo is None) else bool(lo <= f and (hi is None or f <= hi))
-    return {
-        "event": int(event),
-        "suspension_frequency_hz": f,
-        "ci95_low_hz": ci[0],
-        "ci95_high_hz": ci[1],
-        "damping_ratio": entry.get("damping_ratio"),
-        "drift_from_nominal_pct": (100 * (f / nominal - 1)) if (f and nominal) else None,
-        "within_design": within,
-        "flagged": within is False,
-        "status": entry.get("status"),
-    }

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import matplotlib
 
+from model.roles import ACCEL_ROLES
+
 matplotlib.use("Agg", force=False)
 
 import numpy as np  # noqa: E402
@@ -863,9 +865,7 @@ def comfort_figure(rows: Sequence[dict]) -> Figure:
 def wide_spectra_figure(spectra: Mapping[str, WideSpectrum], run: Run) -> Figure:
     """Raw-rate Welch PSDs (log-log) per role: lines such as 49-50 Hz and the axle boxes' band."""
     roles = [
-        r
-        for r in ("bogie_frame", "axle_box", "car_body", "equipment")
-        if any(n in spectra for n in (c.name for c in run.select(role=r)))
+        r for r in ACCEL_ROLES if any(n in spectra for n in (c.name for c in run.select(role=r)))
     ]
     n = max(1, len(roles))
     fig = Figure(figsize=(11, 1.0 + 2.2 * n), dpi=100, layout="constrained")

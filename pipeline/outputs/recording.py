@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from model.roles import BOGIE_ROLES, TRACK_ROLES
 from pipeline.context import RunContext
 from pipeline.outputs import figures as rf
 from pipeline.types import Channel
@@ -75,7 +76,7 @@ def _safe(name: str) -> str:
 
 def entity_of(ch: Channel) -> str:
     """The entity path of a channel's analysis lane."""
-    if ch.role in ("bogie_frame", "axle_box"):
+    if ch.role in BOGIE_ROLES:
         return f"/bogie/{_safe(ch.name)}"
     if ch.role == "car_body":
         return f"/carbody/{_safe(ch.name)}"
@@ -178,7 +179,7 @@ def _log_channels(w: _Writer, ctx: RunContext) -> None:
         t, x = rf.minmax_downsample(ch.times_s, _view_values(ch), MAX_POINTS)
         w.scalars(entity, t, x)
         env = ctx.wide.envelopes.get(ch.name)
-        if env is not None and env.t_s.size and ch.role not in ("speed", "position"):
+        if env is not None and env.t_s.size and ch.role not in TRACK_ROLES:
             ent = f"/raw/{_safe(ch.name)}/envelope"
             w.style(ent, [(150, 150, 150), (150, 150, 150)], ["lo", "hi"], 0.5)
             t_env, lo, hi = _thin_envelope(env.t_s, env.lo, env.hi, MAX_POINTS // 2)
@@ -233,7 +234,7 @@ def _log_full_rate(
     w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, float]]
 ) -> None:
     for ch in ctx.run:
-        if ch.role in ("speed", "position"):
+        if ch.role in TRACK_ROLES:
             continue
         for k, t0, t1 in windows:
             part = ch.slice_time(t0, t1)
@@ -259,7 +260,7 @@ def raw_windows(
 
     if not windows:
         return {}
-    accel = {c.name for c in ctx.run if c.role not in ("speed", "position")}
+    accel = {c.name for c in ctx.run if c.role not in TRACK_ROLES}
     src = open_run(Path(ctx.run.source), ctx.cfg)
     parts: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray]]] = {}
     t_last_window = max(w[2] for w in windows)
@@ -306,7 +307,7 @@ def _log_raw(w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, fl
 
 def _log_spectra(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
     for ch in ctx.run:
-        if ch.role in ("speed", "position"):
+        if ch.role in TRACK_ROLES:
             continue
         ent = f"/spectra/{_safe(ch.name)}"
         ws = ctx.wide.spectra.get(ch.name)
@@ -390,7 +391,7 @@ def blueprint(ctx: RunContext, transmissibility_bases: Iterable[str] = ()):
     spectra = [
         rrb.BarChartView(origin=f"/spectra/{_safe(c.name)}", name=c.name)
         for c in ctx.run
-        if c.role not in ("speed", "position")
+        if c.role not in TRACK_ROLES
     ]
     tabs = [run_tab, raw_tab]
     if spectra:

@@ -34,25 +34,17 @@ from pathlib import Path
 import pyarrow as pa
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
+from model.roles import TRACK_ROLES
+from pipeline.campaign import campaign_trend, complete_run_dirs, read_run_dir
 from pipeline.context import RunContext
 from pipeline.outputs import figures as rf
 from pipeline.tables import write_bytes_atomic
+from pipeline.versions import package_versions, railvib_version
 
 MAX_DETAIL_EVENTS = 10  # events drawn in detail; every event is in the events table
 FIG_DPI = 72  # PNG resolution of embedded figures
 MAX_TABLE_ROWS = 2000  # rows shown per table (the Parquet tables have them all)
 TEMPLATES = Path(__file__).parent / "templates"
-PACKAGES = (
-    "railvib",
-    "numpy",
-    "scipy",
-    "pyarrow",
-    "pydantic",
-    "matplotlib",
-    "jinja2",
-    "rerun-sdk",
-    "mcap",
-)
 NOT_COMPUTED = "not computed"
 
 
@@ -206,31 +198,13 @@ class ReportBuilder:
             title=self.title,
             subtitle=self.subtitle,
             sections=list(self._sections.values()),
-            version=_version("railvib"),
+            version=railvib_version(),
             created=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         )
 
 
 def _numeric(v: object) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
-
-
-def _version(dist: str) -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version(dist)
-    except PackageNotFoundError:
-        return "not installed"
-
-
-def package_versions() -> dict[str, str]:
-    """Versions of railvib and the packages its results depend on (``importlib.metadata``)."""
-    import platform
-
-    out = {"python": platform.python_version()}
-    out.update({p: _version(p) for p in PACKAGES})
-    return out
 
 
 # --- the run report ------------------------------------------------------------------------
@@ -307,7 +281,7 @@ def _summary(b: ReportBuilder, ctx: RunContext, events: list[dict] | None) -> No
     ]
     if ctx.fit and ctx.fit.get("hunting_frequency_hz") is not None:
         rows.append({"item": "hunting frequency (Hz)", "value": ctx.fit["hunting_frequency_hz"]})
-    for track in ("speed", "position"):
+    for track in TRACK_ROLES:
         chs = rf.channels_of(run, track)
         if chs:
             x = chs[0].samples
@@ -409,7 +383,7 @@ def _events(b: ReportBuilder, ctx: RunContext, events: list[dict] | None, n_deta
 def _event_spectra(ctx: RunContext, ev: Mapping) -> dict[str, rf.AmplitudeSpectrum]:
     out = {}
     for ch in ctx.run:
-        if ch.role in ("speed", "position"):
+        if ch.role in TRACK_ROLES:
             continue
         sp = rf.event_spectrum(
             ctx.analysis,
@@ -716,51 +690,13 @@ def write_report_stage(ctx: RunContext) -> RunContext:
 # --- the campaign report -------------------------------------------------------------------
 
 
-def _read_run_dir(d: Path) -> dict:
-    from pipeline.tables import read_table
-
-    out: dict = {"name": d.name, "tables": {}}
-    for t in ("events", "quality", "comfort", "coupling", "peaks"):
-        p = d / f"{t}.parquet"
-        if p.exists():
-            out["tables"][t] = read_table(p, t)
-    for f in ("fit.json", "run.json"):
-        p = d / f
-        try:
-            out[f] = json.loads(p.read_text()) if p.exists() else None
-        except (OSError, ValueError):
-            out[f] = None
-    return out
-
-
 def campaign_trend_points(out_dir: Path, runs: Sequence[dict]) -> list[dict]:
     """Identified suspension frequencies per (equipment, direction) per run, for the trend figure.
 
-    From :func:`pipeline.fit.stage.campaign_trend` (the fit stage's campaign table)
-    where it reads, else straight from each run's ``fit.json``.
+    From :func:`pipeline.campaign.campaign_trend`, the table the campaign layer builds.
     """
     names = [r["name"] for r in runs if r.get("fit.json")]
-    try:
-        from pipeline.fit.stage import campaign_trend
-
-        rows = campaign_trend(out_dir, names).to_pylist()
-    except Exception:  # noqa: BLE001 - an older or absent fit stage: read fit.json directly
-        rows = [
-            {
-                "run": r["name"],
-                "equipment": e.get("name"),
-                "direction": e.get("direction"),
-                "suspension_frequency_hz": e.get("suspension_frequency_hz"),
-                "ci95_low_hz": (e.get("suspension_frequency_ci95_hz") or [None, None])[0],
-                "ci95_high_hz": (e.get("suspension_frequency_ci95_hz") or [None, None])[1],
-                "design_low_hz": (e.get("design_range_hz") or [None, None])[0],
-                "design_high_hz": (e.get("design_range_hz") or [None, None])[1],
-                "within_design": e.get("within_design"),
-                "status": e.get("status"),
-            }
-            for r in runs
-            for e in (r.get("fit.json") or {}).get("equipment") or []
-        ]
+    rows = campaign_trend(out_dir, names).to_pylist()
     return [_trend_point(row) for row in rows]
 
 
@@ -808,10 +744,10 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
         Runs in the order to show; other complete runs follow in name order.
     """
     out_dir = Path(out_dir)
-    dirs = sorted(p.parent for p in out_dir.glob("*/run.json") if not p.parent.name.startswith("."))
+    dirs = complete_run_dirs(out_dir)
     order = list(run_names or [])
     dirs.sort(key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name))
-    runs = [_read_run_dir(d) for d in dirs]
+    runs = [read_run_dir(d) for d in dirs]
     b = ReportBuilder("railvib campaign report", f"{out_dir.resolve()}; {len(runs)} run(s)")
     sec = "Runs"
     b.add_table(

@@ -26,6 +26,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from model.roles import TRACK_ROLES
 from pipeline.config import ChannelConfig, Config
 from pipeline.errors import IngestError
 from pipeline.io.base import RunSource
@@ -115,7 +116,7 @@ class _ChannelLane:
 
         self.welch = WelchAccumulator(rate_hz, min(self.wide_bin_hz, rate_hz / 8))
         ratio = rate_hz / self.analysis_rate_hz
-        if self.cfg.role in ("speed", "position") or ratio < 1.5:
+        if self.cfg.role in TRACK_ROLES or ratio < 1.5:
             self.out_rate_hz = rate_hz
             return
         q = int(round(ratio)) if abs(ratio - round(ratio)) < 1e-6 else int(np.floor(ratio))
@@ -138,7 +139,7 @@ class _ChannelLane:
             self._start(self.grid.rate_hz)
         self.quality.update(grid)
         self.envelope.update(grid, self.grid.rate_hz)
-        if self.cfg.role not in ("speed", "position"):
+        if self.cfg.role not in TRACK_ROLES:
             self.welch.update(grid)
         self.out.append(self.decimator.process(grid) if self.decimator else grid)
 
@@ -203,7 +204,7 @@ def _assemble(
         quality.append(ln.quality.row(name, ln.grid, t0_run, source.notes.channel_issues.get(name)))
         channels[name] = _analysis_channel(ln, t0_s, rate_an)
         envelopes[name] = ln.envelope.result(t0_s, rate)
-        if ln.welch is not None and ln.cfg.role not in ("speed", "position"):
+        if ln.welch is not None and ln.cfg.role not in TRACK_ROLES:
             f, p, n = ln.welch.result()
             spectra[name] = WideSpectrum(f, p, n, float(rate))
     run = Run(

@@ -8,10 +8,11 @@ import pytest
 
 from model.simulate import simulate_run
 from pipeline.analysis.stage import analyse_run
-from pipeline.commands.model import model_params, sensor_specs, simulation_settings
+from pipeline.commands.model import sensor_specs, simulation_settings
 from pipeline.config import load_config
 from pipeline.dsp.conditioning import decimate
 from pipeline.fit.stage import fit_run
+from pipeline.params import model_params
 from pipeline.types import Channel, Run
 
 CONFIG = Path(__file__).resolve().parents[2] / "data" / "sample" / "campaign.toml"

@@ -12,11 +12,12 @@ from fit_synth import FS, broadband, mode_record
 from railvib_testkit import channel_toml, write_config
 
 from model.identify import with_mode
-from pipeline.commands.model import model_params
+from pipeline.campaign import campaign_trend, read_fit
 from pipeline.config import load_config
 from pipeline.context import RunContext
 from pipeline.errors import InputError
-from pipeline.fit.stage import campaign_trend, fit_run, fit_stage, read_fit
+from pipeline.fit.stage import fit_run, fit_stage
+from pipeline.params import model_params
 from pipeline.types import Channel, Run
 from pipeline.wide.lane import WideResult
 

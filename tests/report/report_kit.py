@@ -17,6 +17,7 @@ import numpy as np
 from railvib_testkit import channel_toml
 from scipy import signal
 
+from model.roles import TRACK_ROLES
 from pipeline.config import load_config
 from pipeline.context import RunContext
 from pipeline.tables import make_table
@@ -133,7 +134,7 @@ def _wide(run: Run) -> WideResult:
     spectra, envelopes = {}, {}
     for ch in run:
         envelopes[ch.name] = _envelope(ch.samples, ch.t0_s, ch.rate_hz)
-        if ch.role in ("speed", "position"):
+        if ch.role in TRACK_ROLES:
             continue
         f, p = signal.welch(ch.samples, fs=ch.rate_hz, nperseg=int(ch.rate_hz / 0.25))
         spectra[ch.name] = WideSpectrum(f, p, 29, ch.rate_hz)

@@ -1,0 +1,32 @@
+"""The sensor vocabulary shared by the simulator and the pipeline: roles, directions, SI units.
+
+A channel's ``role`` says what it measures; accelerations also have a
+``direction`` in the car body's axes (``longitudinal`` x along the track,
+``lateral`` y, ``vertical`` z). Defined once here so the config's checks, the
+simulator, the analysis and the figures cannot disagree.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, get_args
+
+Role = Literal["bogie_frame", "axle_box", "car_body", "equipment", "speed", "position"]
+SensorDirection = Literal["lateral", "vertical", "longitudinal"]
+
+#: every channel role
+ROLES: tuple[str, ...] = get_args(Role)
+#: roles whose samples are accelerations (m/s^2 in SI) and have a direction
+ACCEL_ROLES: tuple[str, ...] = ("bogie_frame", "axle_box", "car_body", "equipment")
+#: roles that locate the vehicle on the line: speed (m/s) and position (m)
+TRACK_ROLES: tuple[str, ...] = ("speed", "position")
+#: roles that belong to one bogie (a ``bogie`` number is required)
+BOGIE_ROLES: tuple[str, ...] = ("bogie_frame", "axle_box")
+#: acceleration directions in the car body's axes
+DIRECTIONS: tuple[str, ...] = get_args(SensorDirection)
+
+#: SI unit of each role's samples
+SI_UNIT: dict[str, str] = {
+    **{r: "m/s^2" for r in ACCEL_ROLES},
+    "speed": "m/s",
+    "position": "m",
+}
