@@ -20,7 +20,7 @@ from scipy import signal
 
 from pipeline.analysis.stage import analyse_run
 from pipeline.config import Config, parse_config
-from pipeline.dsp.conditioning import bandpass_sos
+from pipeline.dsp.filters import bandpass_sos
 from pipeline.types import Channel, Run
 
 FS = 500.0

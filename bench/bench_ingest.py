@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import parse_config
+from pipeline.io.csv.writer import CsvFile, write_csv_run
+from pipeline.io.mcap.writer import ArraySeries, ScalarSeries, write_mcap_run
 from pipeline.io.registry import open_run
-from pipeline.io.writers import ArraySeries, CsvFile, ScalarSeries, write_csv_run, write_mcap_run
 from pipeline.wide.lane import read_run
 
 CHANNELS = [

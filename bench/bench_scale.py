@@ -63,7 +63,7 @@ def peak_mb():
 _CHILD = r"""
 import json, resource, sys, time
 from pipeline.commands.process import RunOptions, process_run
-import pipeline.analysis.stage, pipeline.io.mcap.reader, pipeline.io.csv.reader, pipeline.dsp.conditioning  # noqa: F401
+import pipeline.analysis.stage, pipeline.io.mcap.reader, pipeline.io.csv.reader, pipeline.dsp.decimate  # noqa: F401
 import mcap.reader, mcap_protobuf.decoder, mcap_ros2.decoder, pyarrow.parquet, pyarrow.csv  # noqa: F401
 t0 = time.perf_counter()  # imports are outside the timing, as in the floor
 o = process_run(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], RunOptions(report=False, rerun=False, force=True))

@@ -250,7 +250,7 @@ class HuntingConfig(_Strict):
 
 class AnalysisConfig(_Strict):
     band_hz: tuple[Positive, Positive] = (0.5, 15.0)
-    rate_hz: Positive = 500.0  # divides 1/2/2.5/5/10 kHz; see pipeline.dsp.conditioning
+    rate_hz: Positive = 500.0  # divides 1/2/2.5/5/10 kHz; see pipeline.dsp.decimate
     bin_width_hz: Positive = 0.1
     wide_bin_width_hz: Positive = 0.25  # raw-rate (wide-band) Welch PSD bin width
     peak_count: Annotated[Integer, Field(ge=1, le=50)] = 5  # peaks per channel in peaks.parquet

@@ -135,7 +135,7 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
-def _atomic_target(path: Path) -> tuple[int, str]:
+def atomic_target(path: Path) -> tuple[int, str]:
     """A temporary file beside ``path`` with the mode a plain ``open`` would give."""
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a directory, expected a file path", str(path))
@@ -145,10 +145,17 @@ def _atomic_target(path: Path) -> tuple[int, str]:
     return fd, tmp
 
 
+def temp_path_beside(path: Path) -> Path:
+    """A new, closed temporary file beside ``path`` (to write and then rename onto ``path``)."""
+    fd, tmp = atomic_target(path)
+    os.close(fd)
+    return Path(tmp)
+
+
 def write_table(table: pa.Table, path: str | Path) -> Path:
     """Write a Parquet table atomically (temporary file, then rename)."""
     path = Path(path)
-    fd, tmp = _atomic_target(path)
+    fd, tmp = atomic_target(path)
     os.close(fd)
     try:
         pq.write_table(table, tmp)
@@ -162,7 +169,7 @@ def write_table(table: pa.Table, path: str | Path) -> Path:
 def write_bytes_atomic(data: bytes, path: str | Path) -> Path:
     """Write bytes atomically (temporary file, then rename)."""
     path = Path(path)
-    fd, tmp = _atomic_target(path)
+    fd, tmp = atomic_target(path)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

@@ -8,7 +8,7 @@ from mcap.writer import CompressionType
 from railvib_testkit import channel_toml, write_config
 
 from pipeline.commands.cli import main
-from pipeline.io.writers import ArraySeries, write_mcap_run
+from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 
 CH = channel_toml(
     "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1

@@ -12,7 +12,8 @@ import pytest
 from railvib_testkit import channel_toml, write_config
 
 from pipeline.commands.cli import main
-from pipeline.io.writers import ArraySeries, CsvFile, write_csv_run, write_mcap_run
+from pipeline.io.csv.writer import CsvFile, write_csv_run
+from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 from pipeline.tables import SCHEMAS
 
 CH = channel_toml(

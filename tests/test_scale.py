@@ -16,7 +16,7 @@ from railvib_testkit import channel_toml, write_config
 
 from pipeline.commands.cli import main
 from pipeline.commands.orchestrate import run_jobs
-from pipeline.io.writers import ArraySeries, write_mcap_run
+from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 from pipeline.tables import SCHEMAS
 
 CH = channel_toml(

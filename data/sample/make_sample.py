@@ -40,7 +40,8 @@ from pipeline.commands.model import (
     truth_path,
 )
 from pipeline.config import parse_config
-from pipeline.io.writers import write_csv_run, write_mcap_run
+from pipeline.io.csv.writer import write_csv_run
+from pipeline.io.mcap.writer import write_mcap_run
 
 HERE = Path(__file__).resolve().parent
 DECIMALS = 4  # storage resolution: 1e-4 of the channel's unit (1 mm/s^2 in g)

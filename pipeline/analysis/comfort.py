@@ -67,7 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from pipeline.dsp.conditioning import finite_runs
+from pipeline.dsp.gaps import finite_runs
 from pipeline.errors import InputError, check_option
 
 Q_BAND = 1 / math.sqrt(2)

@@ -33,10 +33,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
-from pipeline.analysis.spectra import band_amplitude, segment_plan
-from pipeline.dsp.conditioning import density_scale, segment_spectra
+from pipeline.analysis.spectra import band_amplitude
+from pipeline.dsp.welch import welch
 from pipeline.types import Channel, Run
 
 
@@ -72,19 +71,8 @@ def cross_spectrum(
     x: np.ndarray, y: np.ndarray, fs: float, bin_width_hz: float, min_segments: int = 1
 ) -> CrossSpectrum:
     """Welch ``S_xx``, ``S_yy``, ``S_xy = conj(X) Y`` (densities per Hz) of equal-length arrays."""
-    if x.size != y.size:
-        raise ValueError(f"x has {x.size} samples but y has {y.size}")
-    nseg, nfft = segment_plan(x.size, fs, bin_width_hz, min_segments)
-    freqs = np.fft.rfftfreq(nfft, 1.0 / fs)
-    nan = np.full(freqs.size, np.nan)
-    if nseg < 8:
-        return CrossSpectrum(freqs, nan, nan, nan.astype(complex), 0, math.nan)
-    win = signal.get_window("hann", nseg)
-    sxx, syy, sxy, used, _ = segment_spectra(x, y, win, nseg - nseg // 2, nfft)
-    if used == 0:
-        return CrossSpectrum(freqs, nan, nan, nan.astype(complex), 0, fs / nseg)
-    scale = density_scale(win, fs, nfft) / used
-    return CrossSpectrum(freqs, sxx * scale, syy * scale, sxy * scale, used, fs / nseg)  # type: ignore[operator]
+    est = welch(x, y, fs=fs, bin_width_hz=bin_width_hz, min_segments=min_segments)
+    return CrossSpectrum(est.freqs_hz, est.sxx, est.syy, est.sxy, est.n_segments, est.resolution_hz)  # type: ignore[arg-type]
 
 
 def wrap_phase_deg(phase_deg: float) -> float:

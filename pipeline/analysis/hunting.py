@@ -42,8 +42,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import optimize
 
+from model import spectral
 from pipeline.config import HuntingConfig
-from pipeline.dsp.conditioning import bandpass, check_band, finite_runs
+from pipeline.dsp.filters import bandpass, check_band
+from pipeline.dsp.gaps import finite_runs
 from pipeline.errors import InputError
 from pipeline.types import Channel, Run
 
@@ -318,17 +320,15 @@ def _with_track(ev: HuntingEvent, speed: Channel | None, position: Channel | Non
 
 def psd_peak_frequency(x: np.ndarray, fs: float, band_hz: tuple[float, float]) -> float:
     """Frequency of the Welch PSD maximum of ``x`` in ``band_hz`` (0.1 Hz bins), Hz; NaN if none."""
-    from pipeline.dsp.conditioning import density_scale, segment_spectra
-
     nseg = min(int(round(fs / 0.1)), x.size)
     if nseg < 16:
         return math.nan
-    win = np.hanning(nseg + 1)[:-1]
-    sxx, _, _, used, _ = segment_spectra(x, None, win, nseg - nseg // 2, nseg)
-    if used == 0:
+    win = spectral.window(nseg)
+    sums = spectral.spectral_sums(x, None, win, nseg - nseg // 2, nseg)
+    if sums.n_used == 0:
         return math.nan
     f = np.fft.rfftfreq(nseg, 1.0 / fs)
-    p = sxx * density_scale(win, fs, nseg)
+    p = sums.sxx * spectral.density_scale(win, fs, nseg)
     band = (f >= band_hz[0]) & (f <= band_hz[1])
     return float(f[band][np.argmax(p[band])]) if band.any() else math.nan
 

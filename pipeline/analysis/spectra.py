@@ -38,7 +38,7 @@ import numpy as np
 from scipy import signal
 
 from pipeline.config import Config, EquipmentConfig
-from pipeline.dsp.conditioning import density_scale, segment_spectra, welch_segment_length
+from pipeline.dsp.welch import welch
 from pipeline.types import Channel
 
 MAIN_LOBE_RESOLUTIONS = 2.0  # Hann main lobe half-width in resolution units
@@ -72,17 +72,10 @@ class Peak:
     label: str | None
 
 
-def segment_plan(n: int, fs: float, bin_width_hz: float, min_segments: int) -> tuple[int, int]:
-    """``(nperseg, nfft)`` for ``n`` samples: grid ``fs / bin_width``, >= ``min_segments`` segments."""
-    nfft = welch_segment_length(fs, bin_width_hz)
-    fit = int(2 * n // (min_segments + 1)) if min_segments > 1 else n
-    return min(nfft, fit), nfft
-
-
 def welch_psd(
     x: np.ndarray, fs: float, bin_width_hz: float, min_segments: int = 1
 ) -> tuple[np.ndarray, np.ndarray, int, float]:
-    """Welch PSD of ``x`` with gap segments skipped (see the module docstring).
+    """Welch PSD of ``x`` with gap segments skipped (:func:`model.spectral.welch`).
 
     Returns
     -------
@@ -93,15 +86,8 @@ def welch_psd(
     resolution_hz : float
         ``fs / nperseg``.
     """
-    nseg, nfft = segment_plan(x.size, fs, bin_width_hz, min_segments)
-    freqs = np.fft.rfftfreq(nfft, 1.0 / fs)
-    if nseg < 8:
-        return freqs, np.full(freqs.size, np.nan), 0, math.nan
-    win = signal.get_window("hann", nseg)
-    sxx, _, _, used, _ = segment_spectra(x, None, win, nseg - nseg // 2, nfft)
-    if used == 0:
-        return freqs, np.full(freqs.size, np.nan), 0, fs / nseg
-    return freqs, sxx * density_scale(win, fs, nfft) / used, used, fs / nseg
+    est = welch(x, fs=fs, bin_width_hz=bin_width_hz, min_segments=min_segments)
+    return est.freqs_hz, est.sxx, est.n_segments, est.resolution_hz
 
 
 def channel_spectrum(

@@ -299,8 +299,8 @@ def sim_start_ns(cfg: Config) -> int:
 
 
 def mcap_series(cfg: Config, run) -> tuple[list, list]:
-    """Group simulated channels into :mod:`pipeline.io.writers` array and scalar series."""
-    from pipeline.io.writers import ArraySeries, ScalarSeries
+    """Group simulated channels into :mod:`pipeline.io.mcap.writer` array and scalar series."""
+    from pipeline.io.mcap.writer import ArraySeries, ScalarSeries
 
     arrays: dict[str, dict] = {}
     scalars = []
@@ -332,7 +332,7 @@ def mcap_series(cfg: Config, run) -> tuple[list, list]:
 
 def csv_files(cfg: Config, run) -> list:
     """One CSV file per sample rate; a channel's column is its source, or its name for a TOPIC:FIELD source."""
-    from pipeline.io.writers import CsvFile
+    from pipeline.io.csv.writer import CsvFile
 
     groups: dict[float, dict[str, np.ndarray]] = {}
     for ch, sim in zip(cfg.channels, run.channels, strict=True):
@@ -370,12 +370,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     settings = simulation_settings(cfg, float(args.duration), int(args.seed))
     run = simulate_run(vehicle, equipment, sensor_specs(cfg), settings)
     if out.suffix.lower() == ".mcap":
-        from pipeline.io.writers import write_mcap_run
+        from pipeline.io.mcap.writer import write_mcap_run
 
         arrays, scalars = mcap_series(cfg, run)
         write_mcap_run(out, arrays, scalars, encoding=args.encoding)
     else:
-        from pipeline.io.writers import write_csv_run
+        from pipeline.io.csv.writer import write_csv_run
 
         if out.exists() and not out.is_dir():
             raise InputError(f"--out={str(out)!r} exists and is not a directory")

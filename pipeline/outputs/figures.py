@@ -454,7 +454,7 @@ def _plot_trace(ax, ch: Channel, x: np.ndarray, label: str, color: str, t0=None,
 
 
 def _bandpassed(ch: Channel, band_hz: tuple[float, float]) -> np.ndarray:
-    from pipeline.dsp.conditioning import bandpass
+    from pipeline.dsp.filters import bandpass
 
     hi = min(band_hz[1], 0.45 * ch.rate_hz)
     if ch.n_samples < 64 or hi <= band_hz[0]:

@@ -112,7 +112,8 @@ class _ChannelLane:
         self.steps: list[str] = []
 
     def _start(self, rate_hz: float) -> None:
-        from pipeline.dsp.conditioning import StreamDecimator, WelchAccumulator
+        from pipeline.dsp.decimate import StreamDecimator
+        from pipeline.dsp.welch import WelchAccumulator
 
         self.welch = WelchAccumulator(rate_hz, min(self.wide_bin_hz, rate_hz / 8))
         ratio = rate_hz / self.analysis_rate_hz

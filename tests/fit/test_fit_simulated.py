@@ -10,7 +10,7 @@ from model.simulate import simulate_run
 from pipeline.analysis.stage import analyse_run
 from pipeline.commands.model import sensor_specs, simulation_settings
 from pipeline.config import load_config
-from pipeline.dsp.conditioning import decimate
+from pipeline.dsp.decimate import decimate
 from pipeline.fit.stage import fit_run
 from pipeline.params import model_params
 from pipeline.types import Channel, Run

@@ -8,8 +8,8 @@ from railvib_testkit import G0, channel_toml, write_config
 
 from pipeline.config import load_config
 from pipeline.errors import IngestError
+from pipeline.io.csv.writer import CsvFile, write_csv_run
 from pipeline.io.registry import open_run
-from pipeline.io.writers import CsvFile, write_csv_run
 from pipeline.wide.lane import read_run
 
 CH = channel_toml(

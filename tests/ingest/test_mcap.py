@@ -9,8 +9,8 @@ from railvib_testkit import G0, channel_toml, write_config
 
 from pipeline.config import load_config
 from pipeline.errors import IngestError
+from pipeline.io.mcap.writer import ArraySeries, ScalarSeries, write_mcap_run
 from pipeline.io.registry import open_run
-from pipeline.io.writers import ArraySeries, ScalarSeries, write_mcap_run
 from pipeline.wide.lane import read_run
 
 T0_NS = 1_765_000_000_123_000_000  # an epoch-ns logger clock

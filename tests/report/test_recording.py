@@ -13,8 +13,8 @@ from rerun.chunk import RrdReader
 
 from pipeline.config import load_config
 from pipeline.context import RunContext
+from pipeline.io.csv.writer import CsvFile, write_csv_run
 from pipeline.io.registry import open_run
-from pipeline.io.writers import CsvFile, write_csv_run
 from pipeline.outputs import recording
 from pipeline.wide.lane import read_run
 

@@ -11,7 +11,7 @@ from railvib_testkit import channel_toml, write_config
 
 from pipeline.commands import demo, view
 from pipeline.commands.cli import main
-from pipeline.io.writers import ArraySeries, ScalarSeries, write_mcap_run
+from pipeline.io.mcap.writer import ArraySeries, ScalarSeries, write_mcap_run
 
 
 def _err_line(capsys) -> str:

@@ -6,17 +6,15 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from pipeline.dsp.conditioning import (
+from pipeline.dsp.decimate import (
     DEFAULT_ANALYSIS_RATE_HZ,
-    CrossWelchAccumulator,
     StreamDecimator,
-    WelchAccumulator,
-    bandpass,
-    check_band,
     choose_analysis_rate,
     decimate,
-    finite_runs,
 )
+from pipeline.dsp.filters import bandpass, check_band
+from pipeline.dsp.gaps import finite_runs
+from pipeline.dsp.welch import CrossWelchAccumulator, WelchAccumulator
 from pipeline.errors import InputError
 
 
@@ -180,7 +178,7 @@ def test_band_above_nyquist_is_an_error() -> None:
 
 
 def test_zero_phase_bandpass_is_minus_3_db_at_its_edges() -> None:
-    from pipeline.dsp.conditioning import bandpass_sos
+    from pipeline.dsp.filters import bandpass_sos
 
     for band in ((0.5, 10.0), (5.6, 9.6), (0.5, 15.0)):
         _, h = signal.sosfreqz(bandpass_sos(band, 500.0), worN=list(band), fs=500.0)

@@ -1,12 +1,11 @@
-"""Writers of on-track runs in the formats railvib reads: MCAP and CSV directories.
+"""Writer of on-track runs as MCAP, in the layout the MCAP reader reads.
 
-Used by ``railvib simulate``, the sample-data script and the tests. The MCAP
-layout is the one the contract describes: array fields in batch messages that
-carry ``t0_ns`` (time of the first sample, ns) and ``rate_hz``; scalar fields in
-messages with a ROS-style ``header.stamp``. Encodings: ``json`` (schema
-encoding ``jsonschema``) and ``protobuf`` (messages ``railvib.AccelBatch`` /
-``railvib.Scalar``, built from :data:`PROTO_FILE`). Files are written to a
-temporary name and renamed into place.
+Used by ``railvib simulate``, the sample-data script and the tests: array
+fields in batch messages that carry ``t0_ns`` (time of the first sample, ns)
+and ``rate_hz``; scalar fields in messages with a ROS-style ``header.stamp``.
+Encodings: ``json`` (schema encoding ``jsonschema``) and ``protobuf``
+(messages ``railvib.AccelBatch`` / ``railvib.Scalar``, built in code). Files
+are written to a temporary name and renamed into place.
 """
 
 from __future__ import annotations
@@ -14,12 +13,13 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.tables import temp_path_beside
 
 
 @dataclass(frozen=True)
@@ -44,23 +44,6 @@ class ScalarSeries:
     field: str
     times_ns: np.ndarray
     values: np.ndarray
-
-
-@dataclass(frozen=True)
-class CsvFile:
-    """One CSV file of a CSV-directory run: a time column plus channel columns."""
-
-    name: str
-    time_s: np.ndarray
-    columns: dict[str, np.ndarray] = field(default_factory=dict)
-
-
-def _tmp_beside(path: Path) -> Path:
-    from pipeline.tables import _atomic_target
-
-    fd, tmp = _atomic_target(path)
-    os.close(fd)
-    return Path(tmp)
 
 
 # --- protobuf messages --------------------------------------------------------------------
@@ -199,7 +182,7 @@ def write_mcap_run(
     if encoding not in ("json", "protobuf"):
         raise InputError(f"encoding={encoding!r} must be 'json' or 'protobuf'")
     path = Path(path)
-    tmp = _tmp_beside(path)
+    tmp = temp_path_beside(path)
     try:
         with open(tmp, "wb") as fh:
             if encoding == "json":
@@ -270,38 +253,3 @@ def _write_proto_mcap(fh, arrays, scalars, batch_s, options) -> None:
             topic = scalars[i].topic
         w.write_message(topic, msg, log_time=t, publish_time=t, sequence=seq)
     w.finish()
-
-
-# --- CSV ----------------------------------------------------------------------------------
-
-
-def write_csv_run(
-    directory: str | Path,
-    files: Sequence[CsvFile],
-    time_column: str = "time_s",
-    delimiter: str = ",",
-) -> Path:
-    """Write a CSV-directory run: one file per :class:`CsvFile`, each with its own time column.
-
-    NaN values are written as empty cells. Each file is written atomically.
-    """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    for f in files:
-        cols = {time_column: pa.array(np.asarray(f.time_s, dtype=np.float64))}
-        for k, v in f.columns.items():
-            # NaN becomes null, which pyarrow writes as an empty cell (a gap)
-            cols[k] = pa.array(np.asarray(v, dtype=np.float64), from_pandas=True)
-        target = directory / (f.name if f.name.endswith(".csv") else f"{f.name}.csv")
-        tmp = _tmp_beside(target)
-        try:
-            opts = pacsv.WriteOptions(delimiter=delimiter, quoting_style="none")
-            pacsv.write_csv(pa.table(cols), tmp, write_options=opts)
-            os.replace(tmp, target)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-    return directory

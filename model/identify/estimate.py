@@ -1,0 +1,214 @@
+"""Frequency-response and cross-spectral estimates from time histories (H1, its error covariance).
+
+Part of :mod:`model.identify` (its docstring states the conventions).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..spectral import multichannel_ffts, segment_length
+
+#: Floor of a bin's error standard deviation relative to its |H|: caps the weight of bins
+#: where a line (hunting) dominates the input and the coherence is nearly 1.
+SIGMA_FLOOR = 5e-3
+
+
+#: Condition number of the input matrix above which a bin is dropped (inputs too coherent).
+MAX_INPUT_CONDITION = 1e4
+
+
+#: Bins with a (multiple) coherence below this are left out of a fit.
+MIN_COHERENCE = 0.1
+
+
+#: A fit whose median coherence is below this is flagged ``low_coherence``.
+LOW_COHERENCE = 0.5
+
+
+@dataclass(frozen=True)
+class FrfEstimate:
+    """A multiple-input H1 estimate on the bins of a band.
+
+    Attributes
+    ----------
+    freqs_hz : numpy.ndarray
+        ``(nf,)`` bin frequencies, Hz.
+    h : numpy.ndarray
+        ``(nf, q)`` complex output-over-input responses (see the module docstring).
+    coherence : numpy.ndarray
+        ``(nf,)`` ordinary (``q = 1``) or multiple coherence, in [0, 1].
+    cov : numpy.ndarray
+        ``(nf, q, q)`` complex error covariance of ``h`` per bin.
+    s_in : numpy.ndarray
+        ``(nf, q, q)`` input cross-spectral density matrix ``mean(conj(X_a) X_b)``, unit^2/Hz.
+    s_out : numpy.ndarray
+        ``(nf,)`` output PSD, unit^2/Hz.
+    s_in_out : numpy.ndarray
+        ``(nf, q)`` cross spectra ``mean(conj(X_a) Y)``, unit^2/Hz.
+    n_segments : int
+        Welch segments averaged.
+    bin_width_hz : float
+        Frequency resolution, Hz.
+    bin_correlation : tuple of float
+        Correlation of the estimate's errors between bins at lags 0, 1, 2, ...
+    """
+
+    freqs_hz: np.ndarray
+    h: np.ndarray
+    coherence: np.ndarray
+    cov: np.ndarray
+    s_in: np.ndarray
+    s_out: np.ndarray
+    s_in_out: np.ndarray
+    n_segments: int
+    bin_width_hz: float
+    bin_correlation: tuple[float, ...] = (1.0,)
+
+    def select(self, mask: np.ndarray) -> FrfEstimate:
+        """The estimate on the bins where ``mask`` is true."""
+        return replace(
+            self,
+            freqs_hz=self.freqs_hz[mask],
+            h=self.h[mask],
+            coherence=self.coherence[mask],
+            cov=self.cov[mask],
+            s_in=self.s_in[mask],
+            s_out=self.s_out[mask],
+            s_in_out=self.s_in_out[mask],
+        )
+
+    @property
+    def bin_index(self) -> np.ndarray:
+        """Integer bin numbers (frequency / bin width), for the inter-bin correlation."""
+        return np.rint(self.freqs_hz / self.bin_width_hz).astype(int)
+
+
+def finest_bin_width(n_samples: int, fs: float, min_segments: int) -> float:
+    """Finest bin width (Hz) that still gives ``min_segments`` 50 %-overlap segments."""
+    nperseg = max(8, (2 * n_samples) // (min_segments + 1))
+    return fs / nperseg
+
+
+def window_bin_correlation(window: np.ndarray, max_lag: int = 4) -> tuple[float, ...]:
+    """Correlation of H1 errors between bins at lags ``0..max_lag`` for a data window.
+
+    ``|sum w^2 exp(2 pi i l n / N)|^2 / (sum w^2)^2``: for white input and
+    noise, the windowed DFTs of adjacent bins correlate with ``rho(l)`` each,
+    their product (the H1 error) with ``|rho(l)|^2``. Hann: 1, 4/9, 1/36, 0.
+    """
+    w2 = np.asarray(window, dtype=float) ** 2
+    n = np.arange(w2.size)
+    rho = [
+        abs(np.sum(w2 * np.exp(2j * np.pi * lag * n / w2.size))) / w2.sum()
+        for lag in range(max_lag + 1)
+    ]
+    out = [float(r**2) for r in rho]
+    while len(out) > 1 and out[-1] < 1e-6:
+        out.pop()
+    return tuple(out)
+
+
+def welch_frf(
+    inputs: Sequence[np.ndarray],
+    output: np.ndarray,
+    fs: float,
+    bin_width_hz: float,
+    band_hz: tuple[float, float],
+) -> FrfEstimate:
+    """Multiple-input H1 estimate of ``output`` over ``inputs`` in ``band_hz``.
+
+    Parameters
+    ----------
+    inputs : sequence of numpy.ndarray
+        ``q >= 1`` input time histories (same length and rate as ``output``; NaN = gap).
+    output : numpy.ndarray
+        Output time history.
+    fs : float
+        Sample rate, Hz.
+    bin_width_hz : float
+        Frequency resolution, Hz (segment ``round(fs / bin_width_hz)`` samples).
+    band_hz : (float, float)
+        Bins kept, Hz.
+
+    Returns
+    -------
+    FrfEstimate
+        With the error covariance of the module docstring. Bins whose input
+        matrix is singular have NaN responses and zero coherence.
+    """
+    nperseg = segment_length(fs, bin_width_hz)
+    spec, freqs, window, scale = multichannel_ffts([*inputs, output], fs, nperseg, band_hz)
+    n, q = spec.shape[0], len(inputs)
+    if n <= q:
+        raise ValueError(f"only {n} gap-free Welch segments of {nperseg} samples; need > {q}")
+    x, y = spec[:, :q, :], spec[:, q, :]
+    s_in = np.einsum("iaf,ibf->fab", np.conj(x), x) / n * scale[:, None, None]
+    s_io = np.einsum("iaf,if->fa", np.conj(x), y) / n * scale[:, None]
+    s_out = np.mean(np.abs(y) ** 2, axis=0) * scale
+    good = np.linalg.cond(s_in) < MAX_INPUT_CONDITION
+    eye = np.broadcast_to(np.eye(q), s_in.shape)
+    s_inv = np.linalg.inv(np.where(good[:, None, None], s_in, eye))
+    h = np.einsum("fab,fb->fa", s_inv, s_io)
+    explained = np.real(np.einsum("fa,fa->f", np.conj(s_io), h))
+    coh = np.clip(explained / np.maximum(s_out, 1e-300), 0.0, 1.0)
+    s_nn = np.maximum(s_out - explained, 0.0) * n / (n - q)
+    floor = (SIGMA_FLOOR * np.nan_to_num(np.abs(h)).max(axis=1, initial=0.0)) ** 2
+    cov = (s_nn / n)[:, None, None] * s_inv + floor[:, None, None] * np.eye(q)
+    h = np.where(good[:, None], h, np.nan)
+    coh = np.where(good, coh, 0.0)
+    return FrfEstimate(
+        freqs, h, coh, cov, s_in, s_out, s_io, n, fs / nperseg, window_bin_correlation(window)
+    )
+
+
+def csd_matrix(
+    channels: Sequence[np.ndarray], fs: float, bin_width_hz: float, band_hz: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Welch cross-spectral density matrix of several channels.
+
+    Returns
+    -------
+    freqs_hz : numpy.ndarray
+        ``(nf,)`` Hz.
+    s : numpy.ndarray
+        ``(nf, n, n)`` one-sided densities ``S_ab = mean(conj(X_a) X_b)``, unit^2/Hz
+        (segments with a gap in any channel skipped).
+    n_segments : int
+    """
+    nperseg = segment_length(fs, bin_width_hz)
+    spec, freqs, _, scale = multichannel_ffts(channels, fs, nperseg, band_hz)
+    if spec.shape[0] == 0:
+        raise ValueError("no gap-free Welch segment in the channels")
+    s = np.einsum("iaf,ibf->fab", np.conj(spec), spec) / spec.shape[0] * scale[:, None, None]
+    return freqs, s, int(spec.shape[0])
+
+
+def predicted_csd(h: np.ndarray, s_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Output spectra of a linear model driven by inputs with cross-spectral matrix ``s_in``.
+
+    Parameters
+    ----------
+    h : numpy.ndarray
+        ``(nf, n_out, q)`` model responses (outputs over inputs).
+    s_in : numpy.ndarray
+        ``(nf, q, q)`` input cross-spectral matrix ``mean(conj(X_a) X_b)``.
+
+    Returns
+    -------
+    s_out : numpy.ndarray
+        ``(nf, n_out, n_out)``: ``S_ab = sum_cd conj(h_ac) h_bd S_in,cd``.
+    s_in_out : numpy.ndarray
+        ``(nf, q, n_out)``: ``S_{x_c y_a} = sum_d S_in,cd h_ad``.
+    """
+    s_out = np.einsum("fac,fbd,fcd->fab", np.conj(h), h, s_in)
+    s_io = np.einsum("fcd,fad->fca", s_in, h)
+    return s_out, s_io
+
+
+def usable_bins(est: FrfEstimate) -> np.ndarray:
+    """Bins of ``est`` a fit may use: coherence at least :data:`MIN_COHERENCE`, finite H1."""
+    return (est.coherence >= MIN_COHERENCE) & np.isfinite(est.h).all(axis=1)

@@ -1,0 +1,235 @@
+"""The generic bounded least-squares fit of a frequency and a damping ratio, and its intervals.
+
+Part of :mod:`model.identify` (its docstring states the conventions).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import linalg, optimize, stats
+
+from .estimate import FrfEstimate, finest_bin_width
+
+#: Damping ratio bounds of every fit.
+ZETA_BOUNDS = (0.002, 0.6)
+
+
+#: Segments a Welch estimate must average (whole-run suspension fits).
+MIN_SEGMENTS = 15
+
+
+#: Target half-power bandwidth ``2 zeta f`` in bins when the resolution is refined.
+BINS_PER_BANDWIDTH = 16.0
+
+
+#: Coarsest bin width used by the suspension fit, Hz.
+MAX_BIN_WIDTH_HZ = 0.25
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A frequency and damping ratio identified from a measured response.
+
+    Attributes
+    ----------
+    frequency_hz, damping_ratio : float
+        Identified values (NaN when the fit failed).
+    frequency_ci95_hz, damping_ratio_ci95 : (float, float)
+        95 % confidence intervals (module docstring).
+    nrmse : float
+        Coherence-weighted normalised rms error of the fit.
+    chi2_reduced : float
+        Residual variance of the whitened residuals (about 1 when the error model holds).
+    status : str
+        ``ok``, ``above_band`` (no resonance below the band's top: a rigid or stiff
+        mount; ``frequency_hz`` is then a weak estimate and
+        ``frequency_ci95_hz[0]`` a lower bound), ``below_band``,
+        ``low_coherence``, ``damping_at_bound``, ``failed``.
+    band_hz : (float, float)
+        Band of the bins fitted, Hz.
+    n_bins, n_segments : int
+        Bins fitted and Welch segments averaged.
+    bin_width_hz : float
+        Resolution of the estimate fitted, Hz.
+    freqs_hz, measured, model, coherence : numpy.ndarray
+        The fitted curves: ``(nf,)`` or ``(nf, k)`` complex responses.
+    """
+
+    frequency_hz: float
+    damping_ratio: float
+    frequency_ci95_hz: tuple[float, float]
+    damping_ratio_ci95: tuple[float, float]
+    nrmse: float
+    chi2_reduced: float
+    status: str
+    band_hz: tuple[float, float]
+    n_bins: int
+    n_segments: int
+    bin_width_hz: float
+    freqs_hz: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    measured: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    model: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    coherence: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+
+
+def _frequency_whitener(bins: np.ndarray, rho: Sequence[float]) -> np.ndarray:
+    """Banded lower Cholesky factor (``scipy.linalg.solve_banded`` layout) of the inter-bin correlation.
+
+    The correlation of bins ``i, j`` is ``rho[|bin_i - bin_j|]`` (zero beyond
+    ``len(rho)``), a banded matrix whose factor has the same band.
+    """
+    width = max(1, len(rho))
+    table = np.zeros(width + 1)
+    table[: len(rho)] = rho
+    n = bins.size
+    ab = np.zeros((width, n))
+    band = np.zeros((width, n))  # upper band form: band[width - 1 + i - j, j] = R[i, j]
+    for d in range(width):
+        lags = np.abs(bins[d:] - bins[: n - d]) if d else np.zeros(n, dtype=int)
+        band[width - 1 - d, d:] = table[np.minimum(lags, width)]
+    upper = linalg.cholesky_banded(band, lower=False)
+    for d in range(width):  # lower factor L = U^T in the solve_banded (d, 0) layout
+        ab[d, : n - d] = upper[width - 1 - d, d:]
+    return ab
+
+
+def _bin_whiteners(cov: np.ndarray) -> np.ndarray:
+    """Inverse Cholesky factors ``(nf, q, q)`` of per-bin error covariances (scaled to unit variance)."""
+    chol = np.linalg.cholesky(cov / 2.0)  # real and imaginary parts each carry half
+    return np.linalg.inv(chol)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Whitened complex residuals of a model ``h(theta) (nf, k, q)`` against estimates."""
+
+    estimates: tuple[FrfEstimate, ...]
+    predict: Callable[[np.ndarray], np.ndarray]  # theta -> (nf_total, q) stacked over estimates
+    w_bin: np.ndarray  # (nf_total, q, q)
+    w_freq: tuple[np.ndarray, ...]  # Cholesky factors per estimate
+    measured: np.ndarray  # (nf_total, q)
+
+    def residuals(self, theta: np.ndarray) -> np.ndarray:
+        err = self.predict(theta) - self.measured
+        e = np.einsum("fab,fb->fa", self.w_bin, err)
+        out, start = [], 0
+        for ab in self.w_freq:
+            stop = start + ab.shape[1]
+            block = linalg.solve_banded((ab.shape[0] - 1, 0), ab, e[start:stop])
+            out += [block.real.ravel(), block.imag.ravel()]
+            start = stop
+        return np.concatenate(out)
+
+
+def make_problem(estimates: Sequence[FrfEstimate], predict: Callable) -> Problem:
+    return Problem(
+        estimates=tuple(estimates),
+        predict=predict,
+        w_bin=np.concatenate([_bin_whiteners(e.cov) for e in estimates]),
+        w_freq=tuple(_frequency_whitener(e.bin_index, e.bin_correlation) for e in estimates),
+        measured=np.concatenate([e.h for e in estimates]),
+    )
+
+
+def solve(
+    prob: Problem, starts: Sequence[np.ndarray], lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """Best of several bounded least-squares starts: ``(theta, cov, s2, dof)`` in log parameters."""
+    best = None
+    for x0 in starts:
+        x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
+        sol = optimize.least_squares(prob.residuals, x0, bounds=(lower, upper), x_scale=0.1)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    m, p = best.fun.size, best.x.size
+    dof = max(m - p, 1)
+    s2 = 2.0 * best.cost / dof
+    jtj = best.jac.T @ best.jac
+    cov = s2 * np.linalg.pinv(jtj)
+    return best.x, cov, s2, dof
+
+
+def make_result(
+    prob: Problem,
+    theta: np.ndarray,
+    cov: np.ndarray,
+    s2: float,
+    dof: int,
+    status: str,
+) -> FitResult:
+    t = float(stats.t.ppf(0.975, dof))
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    lo, hi = np.exp(np.clip(theta - t * se, -700, 700)), np.exp(np.clip(theta + t * se, -700, 700))
+    model = prob.predict(theta)
+    coh = np.concatenate([e.coherence for e in prob.estimates])
+    freqs = np.concatenate([e.freqs_hz for e in prob.estimates])
+    num = np.sum(coh[:, None] * np.abs(model - prob.measured) ** 2)
+    den = np.sum(coh[:, None] * np.abs(prob.measured) ** 2)
+    return FitResult(
+        frequency_hz=float(np.exp(theta[0])),
+        damping_ratio=float(np.exp(theta[1])),
+        frequency_ci95_hz=(float(lo[0]), float(hi[0])),
+        damping_ratio_ci95=(float(lo[1]), float(hi[1])),
+        nrmse=float(math.sqrt(num / den)) if den > 0 else math.nan,
+        chi2_reduced=float(s2),
+        status=status,
+        band_hz=(float(freqs.min()), float(freqs.max())),
+        n_bins=int(freqs.size),
+        n_segments=int(min(e.n_segments for e in prob.estimates)),
+        bin_width_hz=float(prob.estimates[0].bin_width_hz),
+        freqs_hz=freqs,
+        measured=prob.measured,
+        model=model,
+        coherence=coh,
+    )
+
+
+def failed_fit(
+    reason: str = "failed", band_hz: tuple[float, float] = (math.nan, math.nan)
+) -> FitResult:
+    """A :class:`FitResult` of NaNs with ``status`` set to ``reason``."""
+    nan2 = (math.nan, math.nan)
+    return FitResult(
+        math.nan, math.nan, nan2, nan2, math.nan, math.nan, reason, band_hz, 0, 0, math.nan
+    )
+
+
+def refine_resolution(
+    fit_at: Callable[[float], FitResult],
+    n_samples: int,
+    fs: float,
+    *,
+    min_segments: int = MIN_SEGMENTS,
+    max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
+    start_bin_width_hz: float = 0.1,
+) -> FitResult:
+    """Fit at a resolution matched to the identified damping (at most four passes).
+
+    ``fit_at(bin_width_hz)`` estimates and fits; the next bin width is
+    ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what ``n_samples``
+    allow with ``min_segments`` segments and to ``max_bin_width_hz``, until it
+    changes by less than 10 %. ``status`` becomes ``resolution_limited`` when
+    the record is too short for the target resolution, ``too_short`` when not
+    even ``max_bin_width_hz`` gives ``min_segments`` segments.
+    """
+    bw_min = finest_bin_width(n_samples, fs, min_segments)
+    if bw_min > max_bin_width_hz:
+        return failed_fit("too_short")
+    bw = float(np.clip(start_bin_width_hz, bw_min, max_bin_width_hz))
+    fit, target = failed_fit(), bw
+    for _ in range(4):
+        fit = fit_at(bw)
+        if fit.status not in ("ok", "damping_at_bound"):
+            return fit
+        target = 2 * fit.damping_ratio * fit.frequency_hz / BINS_PER_BANDWIDTH
+        new = float(np.clip(target, bw_min, max_bin_width_hz))
+        if abs(math.log(new / bw)) < math.log(1.1):
+            break
+        bw = new
+    if fit.status == "ok" and target < 0.8 * bw_min:
+        fit = replace(fit, status="resolution_limited")
+    return fit

@@ -1,0 +1,196 @@
+"""Equipment suspension: the base-excited 1-DOF transmissibility fitted to the measured H1.
+
+Part of :mod:`model.identify` (its docstring states the conventions).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..assembly import LinearModel, Point
+from ..carbody import carbody_point
+from ..params import Direction, EquipmentParams, VehicleParams
+from .estimate import LOW_COHERENCE, FrfEstimate, usable_bins, welch_frf
+from .fitting import (
+    MAX_BIN_WIDTH_HZ,
+    MIN_SEGMENTS,
+    ZETA_BOUNDS,
+    FitResult,
+    failed_fit,
+    make_problem,
+    make_result,
+    refine_resolution,
+    solve,
+)
+from .modes import frame_responses
+
+#: |H1| must exceed this somewhere in the band for a suspension resonance to be sought there.
+MIN_AMPLIFICATION = 1.3
+
+
+def base_transmissibility(
+    freqs_hz: np.ndarray | float, frequency_hz: float, damping_ratio: float
+) -> np.ndarray:
+    """Complex transmissibility of a mass on its mounts from a moving base.
+
+    ``T = (k + i w c) / (k - w^2 m + i w c) = (1 + 2 i zeta r) / (1 - r^2 + 2 i zeta r)``,
+    ``r = f / frequency_hz``: the equipment's centre-of-gravity motion over the
+    base (car body) motion at the mounts, displacement or acceleration alike.
+    This is the contract's two-mount-line equipment on a locally rigid car body:
+    with the mount lines symmetric about the centre of gravity the lateral
+    (vertical) translation decouples from yaw (pitch), so the translation at the
+    centre of gravity sees exactly this 1-DOF ratio (checked against
+    :func:`model.lateral.lateral_model` in the tests). Phase positive = leads.
+    """
+    r = np.asarray(freqs_hz, dtype=float) / frequency_hz
+    num = 1.0 + 2j * damping_ratio * r
+    return num / (1.0 - r**2 + 2j * damping_ratio * r)
+
+
+def _peak_guess(est: FrfEstimate, usable: np.ndarray) -> tuple[float, float]:
+    """``(frequency, |H|)`` of the largest 3-bin-smoothed ``|H1|`` among usable bins."""
+    mag = np.where(usable, np.abs(np.nan_to_num(est.h[:, 0])), 0.0)
+    smooth = np.convolve(mag, np.ones(3) / 3, mode="same")
+    k = int(np.argmax(smooth))
+    return float(est.freqs_hz[k]), float(smooth[k])
+
+
+def fit_transmissibility(
+    est: FrfEstimate, correction: Callable[[np.ndarray], np.ndarray] | None = None
+) -> FitResult:
+    """Fit :func:`base_transmissibility` to a single-input H1 estimate (car body to equipment).
+
+    The fit band is ``[f0 / 2, 2 f0]`` about the peak ``f0`` of ``|H1|``; when
+    ``|H1|`` never exceeds :data:`MIN_AMPLIFICATION` (no resonance in the
+    estimate's band: a rigid or stiff mount) every usable bin is fitted with
+    the frequency free up to 10x the band's top, and the result is flagged
+    ``above_band`` when it lands above it. Bins with coherence under
+    :data:`~model.identify.estimate.MIN_COHERENCE` are left out.
+    """
+    usable = usable_bins(est)
+    if usable.sum() < 6:
+        return failed_fit("low_coherence")
+    f_top = float(est.freqs_hz[usable].max())
+    f0, peak = _peak_guess(est, usable)
+    rigid = peak < MIN_AMPLIFICATION
+    if rigid:
+        sel, f0, f_max = usable, 2.0 * f_top, 10.0 * f_top
+    else:
+        sel = usable & (est.freqs_hz >= f0 / 2) & (est.freqs_hz <= 2 * f0)
+        f_max = 2.0 * f_top
+    if sel.sum() < 6:
+        return failed_fit("low_coherence")
+    sub = est.select(sel)
+    corr = np.ones(sub.freqs_hz.size) if correction is None else correction(sub.freqs_hz)
+    prob = make_problem(
+        [sub], lambda th: (corr * base_transmissibility(sub.freqs_hz, *np.exp(th)))[:, None]
+    )
+    lower = np.log([0.25 * float(sub.freqs_hz.min()), ZETA_BOUNDS[0]])
+    upper = np.log([f_max, ZETA_BOUNDS[1]])
+    starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)]
+    theta, cov, s2, dof = solve(prob, starts, lower, upper)
+    status = _status(theta, lower, upper, sub, f_top)
+    return make_result(prob, theta, cov, s2, dof, status)
+
+
+def _status(
+    theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, sub: FrfEstimate, f_top: float
+) -> str:
+    f, zeta = np.exp(theta)
+    if f > f_top:
+        return "above_band"
+    if f < float(sub.freqs_hz.min()):
+        return "below_band"
+    if np.median(sub.coherence) < LOW_COHERENCE:
+        return "low_coherence"
+    if theta[1] <= lower[1] + 1e-3 or theta[1] >= upper[1] - 1e-3:
+        return "damping_at_bound"
+    return "ok"
+
+
+def identify_suspension(
+    base: np.ndarray,
+    equipment: np.ndarray,
+    fs: float,
+    band_hz: tuple[float, float],
+    *,
+    min_segments: int = MIN_SEGMENTS,
+    max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
+    correction: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> FitResult:
+    """Suspension frequency and damping of an equipment from time histories.
+
+    Parameters
+    ----------
+    base : numpy.ndarray
+        Car-body acceleration at the equipment's mounts (input), m/s^2; NaN = gap.
+    equipment : numpy.ndarray
+        Equipment acceleration in the same direction (output), m/s^2.
+    fs : float
+        Sample rate of both, Hz.
+    band_hz : (float, float)
+        Analysis band, Hz (e.g. 0.5-15).
+    min_segments : int
+        Welch segments the estimate must average; fixes the finest resolution.
+    max_bin_width_hz : float
+        Coarsest resolution, Hz.
+    correction : callable, optional
+        ``correction(freqs_hz)``: complex factor on the model, e.g. the
+        :func:`base_motion_ratio` of a flexible car body.
+
+    Returns
+    -------
+    FitResult
+        See :func:`fit_transmissibility`. The resolution is refined (at most three
+        passes) until the half-power bandwidth ``2 zeta f`` spans about
+        :data:`BINS_PER_BANDWIDTH` bins, so the Hann window's smoothing does not
+        bias the damping; when the record is too short for that, ``status`` is
+        ``resolution_limited`` (the damping is then overestimated). ``failed``
+        with ``status="too_short"`` when not even ``max_bin_width_hz`` gives
+        ``min_segments`` segments.
+    """
+    n = min(np.size(base), np.size(equipment))
+    return refine_resolution(
+        lambda bw: fit_transmissibility(
+            welch_frf([base[:n]], equipment[:n], fs, bw, band_hz), correction
+        ),
+        n,
+        fs,
+        min_segments=min_segments,
+        max_bin_width_hz=max_bin_width_hz,
+    )
+
+
+def mount_line_point(vehicle: VehicleParams, eq: EquipmentParams, direction: Direction) -> Point:
+    """The mean car-body displacement over an equipment's two mount lines (``x +- length/2``)."""
+    half = eq.length_m / 2
+    front = carbody_point(vehicle, eq.position_m - half, direction)
+    back = carbody_point(vehicle, eq.position_m + half, direction)
+    return (front + back) * 0.5
+
+
+def base_motion_ratio(
+    model: LinearModel,
+    freqs_hz: np.ndarray,
+    s_in: np.ndarray,
+    inputs: Sequence[str],
+    sensor: str | Point,
+    mounts: Point,
+) -> np.ndarray:
+    """Factor between the equipment's true base motion and the car-body sensor, as H1 sees it.
+
+    The equipment's translation follows the *mean* car-body motion over its
+    mount lines, ``g``; the car-body sensor (at the centre of gravity) reads
+    ``c``. A flexible car body makes them differ (a free-free mode's
+    curvature: a few % for a 3 m equipment on a 25 m car body). With the
+    bogie-frame inputs' cross-spectral matrix ``s_in`` (``(nf, q, q)``), the
+    measured H1 (car body -> equipment) is ``T(f)`` times
+    ``sum conj(c_a) g_b S_ab / sum conj(c_a) c_b S_ab``, returned ``(nf,)``.
+    """
+    c = frame_responses(model, freqs_hz, inputs, [sensor])[:, 0, :]
+    g = frame_responses(model, freqs_hz, inputs, [mounts])[:, 0, :]
+    num = np.einsum("fa,fb,fab->f", np.conj(c), g, s_in)
+    den = np.einsum("fa,fb,fab->f", np.conj(c), c, s_in)
+    return np.where(np.abs(den) > 0, num / np.where(den == 0, 1, den), 1.0)

@@ -1,0 +1,291 @@
+"""The one Welch / cross-spectral kernel of railvib, shared by ``pipeline`` and ``model``.
+
+Every spectrum railvib reports (the wide lane's raw-rate PSD, the analysis
+lane's event spectra and peaks, the coupling table, the figures, the
+identification) comes from the functions here, so every number on a page was
+made by the same estimator.
+
+Conventions
+-----------
+- Segments of ``nperseg`` samples start every ``step`` samples (50 % overlap:
+  ``step = nperseg - nperseg // 2``); each is mean-removed, multiplied by the
+  window (periodic Hann by default, :func:`window`) and transformed with
+  ``rfft`` of length ``nfft >= nperseg`` (zero padding refines the grid, not
+  the resolution ``fs / nperseg``).
+- A segment holding a non-finite sample (a gap, NaN) in any channel is
+  skipped and counted; nothing is interpolated.
+- Densities are one-sided, in unit^2/Hz: ``S_xy = 2 mean(conj(X) Y) / (fs sum w^2)``
+  (DC and Nyquist bins not doubled). This is scipy.signal's ``csd``
+  convention, so if ``y(t) = x(t - tau)`` then ``angle(S_xy) = -2 pi f tau``:
+  a negative phase means ``y`` lags ``x``.
+- On gap-free data the PSD equals ``scipy.signal.welch(x, fs, "hann", nperseg,
+  noverlap=nperseg // 2, nfft=nfft)``.
+
+Arrays in, arrays or small frozen results out; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+#: Welch segments transformed at a time: all at once would hold ~4x the record (overlap, complex)
+SEGMENT_BATCH = 64
+#: shortest segment the estimators accept, samples
+MIN_SEGMENT = 8
+
+
+def window(nperseg: int, name: str = "hann") -> np.ndarray:
+    """The periodic (DFT-even) window of ``nperseg`` samples (scipy.signal ``get_window``).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a scipy.signal window.
+    """
+    from scipy import signal
+
+    return signal.get_window(name, nperseg)
+
+
+def segment_length(rate_hz: float, bin_width_hz: float) -> int:
+    """Segment length ``round(rate_hz / bin_width_hz)`` for a wanted resolution, samples.
+
+    Raises
+    ------
+    ValueError
+        A rate or bin width that is not positive and finite, or a segment of
+        fewer than :data:`MIN_SEGMENT` samples (the message names both values).
+    """
+    fs, bw = float(rate_hz), float(bin_width_hz)
+    if not (math.isfinite(fs) and fs > 0):
+        raise ValueError(f"rate_hz={rate_hz!r} must be a positive finite rate in Hz")
+    if not (math.isfinite(bw) and bw > 0):
+        raise ValueError(f"bin_width_hz={bin_width_hz!r} must be a positive frequency in Hz")
+    n = round(fs / bw)
+    if n < MIN_SEGMENT:
+        raise ValueError(
+            f"bin_width_hz={bw:g} Hz is too coarse for rate_hz={fs:g} Hz "
+            f"(segment of {n} samples; need at least {MIN_SEGMENT})"
+        )
+    return int(n)
+
+
+def segment_plan(n: int, fs: float, bin_width_hz: float, min_segments: int) -> tuple[int, int]:
+    """``(nperseg, nfft)`` for a record of ``n`` samples.
+
+    ``nfft`` is :func:`segment_length` of the wanted bin width (the grid);
+    ``nperseg`` is the same, shortened when needed so the record holds
+    ``min_segments`` half-overlapping segments (a short event): the resolution
+    ``fs / nperseg`` is then coarser than the grid spacing ``fs / nfft``.
+    """
+    nfft = segment_length(fs, bin_width_hz)
+    fit = int(2 * n // (min_segments + 1)) if min_segments > 1 else n
+    return min(nfft, fit), nfft
+
+
+def density_scale(win: np.ndarray, rate_hz: float, nfft: int) -> np.ndarray:
+    """Per-bin factor from a summed ``|X|^2`` of one segment to a one-sided density, per Hz."""
+    scale = np.full(nfft // 2 + 1, 2.0 / (rate_hz * float(np.sum(win**2))))
+    scale[0] /= 2
+    if nfft % 2 == 0:
+        scale[-1] /= 2
+    return scale
+
+
+def enbw_hz(win: np.ndarray, rate_hz: float) -> float:
+    """Equivalent noise bandwidth of the window, Hz: ``fs sum w^2 / (sum w)^2`` (Hann: 1.5 fs/N)."""
+    return float(rate_hz * np.sum(win**2) / np.sum(win) ** 2)
+
+
+def segment_ffts(
+    data: np.ndarray, win: np.ndarray, step: int, nfft: int, bins: np.ndarray | None = None
+) -> Iterator[tuple[np.ndarray, int]]:
+    """Windowed, mean-removed ``rfft`` of the gap-free segments of every channel, in batches.
+
+    Parameters
+    ----------
+    data : numpy.ndarray
+        ``(n_channels, n_samples)``; a non-finite sample marks a gap.
+    win : numpy.ndarray
+        The window; its length is the segment length.
+    step : int
+        Samples between segment starts.
+    nfft : int
+        FFT length (>= the segment length).
+    bins : numpy.ndarray, optional
+        Boolean mask or indices of the frequency bins to keep (default all).
+
+    Yields
+    ------
+    (spec, n_skipped) : (numpy.ndarray, int)
+        ``spec`` is ``(n_batch, n_channels, n_bins)`` complex for the batch's
+        gap-free segments (in time order); ``n_skipped`` counts the batch's
+        segments dropped for a gap in any channel.
+    """
+    nseg = win.size
+    if data.shape[1] < nseg:
+        return
+    segs = sliding_window_view(data, nseg, axis=1)[:, ::step]  # (n_ch, n_seg, nseg)
+    total = segs.shape[1]
+    for i0 in range(0, total, SEGMENT_BATCH):
+        part = segs[:, i0 : i0 + SEGMENT_BATCH]
+        ok = np.isfinite(part).all(axis=(0, 2))
+        sel = part[:, ok]
+        centred = sel - sel.mean(axis=2, keepdims=True)
+        spec = np.fft.rfft(centred * win, n=nfft, axis=2)
+        if bins is not None:
+            spec = spec[..., bins]
+        yield np.transpose(spec, (1, 0, 2)), int((~ok).sum())
+
+
+@dataclass(frozen=True)
+class SpectralSums:
+    """Sums over the used segments of ``|X|^2``, ``|Y|^2`` and ``conj(X) Y`` (not yet scaled)."""
+
+    sxx: np.ndarray
+    syy: np.ndarray | None
+    sxy: np.ndarray | None
+    n_used: int
+    n_skipped: int
+
+
+def spectral_sums(
+    x: np.ndarray, y: np.ndarray | None, win: np.ndarray, step: int, nfft: int
+) -> SpectralSums:
+    """Segment sums of the auto spectra of ``x`` (and ``y``) and their cross spectrum.
+
+    Segments start at ``0, step, 2 step, ...``; those with a non-finite sample
+    in ``x`` or ``y`` are skipped. Multiply by :func:`density_scale` and divide
+    by ``n_used`` for densities.
+    """
+    nf = nfft // 2 + 1
+    data = np.vstack([x, y]) if y is not None else np.asarray(x)[None, :]
+    sxx = np.zeros(nf)
+    syy = np.zeros(nf) if y is not None else None
+    sxy = np.zeros(nf, dtype=complex) if y is not None else None
+    used = skipped = 0
+    for spec, n_skip in segment_ffts(data, win, step, nfft):
+        fx = spec[:, 0]
+        sxx += (fx.real**2 + fx.imag**2).sum(axis=0)
+        if y is not None:
+            fy = spec[:, 1]
+            syy += (fy.real**2 + fy.imag**2).sum(axis=0)  # type: ignore[operator]
+            sxy += (np.conj(fx) * fy).sum(axis=0)  # type: ignore[operator]
+        used += spec.shape[0]
+        skipped += n_skip
+    return SpectralSums(sxx, syy, sxy, used, skipped)
+
+
+@dataclass(frozen=True)
+class WelchEstimate:
+    """Welch auto (and cross) spectral densities of one or two equal-length records.
+
+    ``sxx`` (and ``syy``) in unit^2/Hz, ``sxy = conj(X) Y`` (module conventions)
+    at ``freqs_hz``; all NaN when no segment was usable. ``resolution_hz`` is
+    ``fs / nperseg`` (NaN when the record is too short for any segment).
+    """
+
+    freqs_hz: np.ndarray
+    sxx: np.ndarray
+    syy: np.ndarray | None
+    sxy: np.ndarray | None
+    n_segments: int
+    resolution_hz: float
+
+
+def welch(
+    x: np.ndarray,
+    y: np.ndarray | None = None,
+    *,
+    fs: float,
+    bin_width_hz: float,
+    min_segments: int = 1,
+) -> WelchEstimate:
+    """Welch PSD of ``x``, and with ``y`` also ``y``'s PSD and the CSD ``conj(X) Y``.
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray
+        Records at ``fs`` (equal lengths); NaN marks a gap.
+    fs : float
+        Sample rate, Hz.
+    bin_width_hz : float
+        Grid spacing, Hz (:func:`segment_plan`: a short record gets shorter,
+        zero-padded segments so it holds ``min_segments`` of them).
+    min_segments : int
+        Segments the record must hold.
+
+    Raises
+    ------
+    ValueError
+        ``x`` and ``y`` differ in length, or the bin width is too coarse for ``fs``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if y is not None:
+        y = np.asarray(y, dtype=np.float64)
+        if y.size != x.size:
+            raise ValueError(f"x has {x.size} samples but y has {y.size}")
+    nseg, nfft = segment_plan(x.size, fs, bin_width_hz, min_segments)
+    freqs = np.fft.rfftfreq(nfft, 1.0 / fs)
+    if nseg < MIN_SEGMENT:
+        return _empty(freqs, y is not None, math.nan)
+    win = window(nseg)
+    sums = spectral_sums(x, y, win, nseg - nseg // 2, nfft)
+    if sums.n_used == 0:
+        return _empty(freqs, y is not None, fs / nseg)
+    scale = density_scale(win, fs, nfft) / sums.n_used
+    return WelchEstimate(
+        freqs,
+        sums.sxx * scale,
+        None if sums.syy is None else sums.syy * scale,
+        None if sums.sxy is None else sums.sxy * scale,
+        sums.n_used,
+        fs / nseg,
+    )
+
+
+def _empty(freqs: np.ndarray, cross: bool, resolution_hz: float) -> WelchEstimate:
+    nan = np.full(freqs.size, np.nan)
+    if not cross:
+        return WelchEstimate(freqs, nan, None, None, 0, resolution_hz)
+    return WelchEstimate(freqs, nan, nan.copy(), nan.astype(complex), 0, resolution_hz)
+
+
+def multichannel_ffts(
+    channels: Sequence[np.ndarray], fs: float, nperseg: int, band_hz: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Segment spectra of several channels in a band, for cross-spectral matrices.
+
+    Returns
+    -------
+    spec : numpy.ndarray
+        ``(n_segments, n_channels, n_bins)`` windowed, mean-removed rFFTs of
+        the segments gap-free in every channel, bins in ``band_hz``.
+    freqs_hz : numpy.ndarray
+        The bins' frequencies, Hz.
+    win : numpy.ndarray
+        The window (Hann, ``nperseg``).
+    scale : numpy.ndarray
+        Per-bin factor from ``conj(X_a) X_b`` of one segment to a one-sided density.
+
+    Raises
+    ------
+    ValueError
+        The channels are shorter than one segment.
+    """
+    data = np.vstack([np.asarray(c, dtype=float) for c in channels])
+    if data.shape[1] < nperseg:
+        raise ValueError(f"need at least nperseg={nperseg} samples, got {data.shape[1]}")
+    win = window(nperseg)
+    freqs = np.fft.rfftfreq(nperseg, 1.0 / fs)
+    keep = (freqs >= band_hz[0]) & (freqs <= band_hz[1])
+    parts = [s for s, _ in segment_ffts(data, win, nperseg - nperseg // 2, nperseg, keep)]
+    spec = (
+        np.concatenate(parts) if parts else np.zeros((0, data.shape[0], int(keep.sum())), complex)
+    )
+    return spec, freqs[keep], win, density_scale(win, fs, nperseg)[keep]

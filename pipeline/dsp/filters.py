@@ -1,0 +1,105 @@
+"""Zero-phase band-pass filters of the analysis lane, gap by gap."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import signal
+
+from pipeline.dsp.gaps import finite_runs
+from pipeline.errors import InputError, as_1d
+
+
+def check_band(
+    band_hz: Sequence[float], rate_hz: float, what: str = "band_hz"
+) -> tuple[float, float]:
+    """``(low, high)`` of a band, checked against the Nyquist frequency of ``rate_hz``.
+
+    Raises
+    ------
+    InputError
+        Not two increasing positive edges, or the upper edge at or above ``rate_hz / 2``.
+    """
+    try:
+        lo, hi = (float(v) for v in band_hz)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}={band_hz!r} must be [low, high] in Hz") from None
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise InputError(f"{what}={[lo, hi]} must be [low, high] with 0 < low < high, Hz")
+    if hi >= rate_hz / 2:
+        raise InputError(
+            f"{what} upper edge {hi:g} Hz is at or above the Nyquist frequency "
+            f"{rate_hz / 2:g} Hz of rate_hz={rate_hz:g}"
+        )
+    return lo, hi
+
+
+def bandpass_sos(
+    band_hz: Sequence[float], rate_hz: float, order: int = 4, zero_phase: bool = True
+) -> np.ndarray:
+    """Butterworth band-pass SOS of ``order`` (per edge) for ``band_hz`` at ``rate_hz``.
+
+    With ``zero_phase`` (for :func:`sosfiltfilt`, which squares the magnitude)
+    the band is widened about its geometric centre so that the forward-backward
+    response is -3 dB at the nominal edges, like the single-pass Butterworth a
+    recording instrument would apply, instead of -6 dB.
+    """
+    lo, hi = check_band(band_hz, rate_hz)
+    if zero_phase:
+        k = (math.sqrt(2.0) - 1.0) ** (-1.0 / (2 * order))  # prototype cut-off scale
+        fc2, bw = lo * hi, k * (hi - lo)
+        hi = (bw + math.sqrt(bw * bw + 4 * fc2)) / 2
+        lo = fc2 / hi
+        if hi >= rate_hz / 2:
+            hi = min(hi, 0.499 * rate_hz)
+    return signal.butter(order, [lo, hi], btype="bandpass", fs=rate_hz, output="sos")
+
+
+def bandpass(x: np.ndarray, rate_hz: float, band_hz: Sequence[float], order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth band-pass of ``x``, each finite stretch on its own.
+
+    Forward-backward ``sosfiltfilt``: zero phase, and -3 dB at the band edges
+    (the design widens the band to compensate the squared magnitude, see
+    :func:`bandpass_sos`). A finite stretch too
+    short for the filter (``3 * (2 * len(sos) + 1)`` samples) is returned as
+    NaN rather than filtered badly; gaps stay NaN. Each stretch is padded by odd
+    extension over ``3 / low`` seconds (capped at its length) so the edges'
+    transients stay short.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        1-D samples, NaN marks a gap.
+    rate_hz : float
+        Sample rate, Hz.
+    band_hz : sequence of 2 float
+        ``[low, high]`` edges, Hz; ``high`` must be below ``rate_hz / 2``.
+    order : int
+        Butterworth order per edge (default 4).
+
+    Raises
+    ------
+    InputError
+        The band is malformed or reaches the Nyquist frequency.
+    """
+    arr = as_1d("x", x)
+    sos = bandpass_sos(band_hz, rate_hz, order)
+    return filtfilt_runs(arr, sos, padlen=int(math.ceil(3 * rate_hz / float(band_hz[0]))))
+
+
+def filtfilt_runs(x: np.ndarray, sos: np.ndarray, padlen: int | None = None) -> np.ndarray:
+    """``sosfiltfilt`` applied to each finite stretch of ``x`` separately (NaN elsewhere).
+
+    Each stretch is padded by odd extension of ``padlen`` samples (default
+    scipy's ``3 * (2 * len(sos) + 1)``; capped at the stretch length - 1). A
+    stretch of at most ``3 * (2 * len(sos) + 1)`` samples is left NaN.
+    """
+    out = np.full(x.shape, np.nan)
+    min_len = 3 * (2 * len(sos) + 1)
+    pad = min_len if padlen is None else max(int(padlen), min_len)
+    for a, b in finite_runs(x):
+        if b - a > min_len:
+            out[a:b] = signal.sosfiltfilt(sos, x[a:b], padlen=min(pad, b - a - 1))
+    return out

@@ -1,0 +1,59 @@
+"""Gaps: stretches of finite samples in arrays where NaN marks a gap.
+
+Gaps are NaN samples on a regular grid. Nothing in railvib interpolates across
+a gap: a decimator restarts after it, a Welch segment touching it is skipped
+and counted, a band-pass filters each finite stretch separately.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def finite_runs(x: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open index ranges ``[start, stop)`` of the finite stretches of ``x``.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        1-D samples; NaN or inf marks a gap.
+
+    Returns
+    -------
+    list of (int, int)
+        The stretches in order; empty when ``x`` has no finite sample.
+    """
+    ok = np.isfinite(np.asarray(x, dtype=np.float64))
+    if ok.size == 0:
+        return []
+    edges = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
+    bounds = np.concatenate(([0], edges, [ok.size]))
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if ok[a]]
+
+
+def runs_with_flag(ok: np.ndarray) -> list[tuple[int, int, bool]]:
+    """All stretches of equal ``ok`` value as ``(start, stop, value)``."""
+    if ok.size == 0:
+        return []
+    edges = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
+    bounds = np.concatenate(([0], edges, [ok.size]))
+    return [(int(a), int(b), bool(ok[a])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def longest_run(ok: np.ndarray) -> tuple[int, int]:
+    """``(start, stop)`` of the longest run of True in ``ok`` (``ok`` has at least one True)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.view(np.int8), [0]])))
+    starts, ends = edges[::2], edges[1::2]
+    k = int(np.argmax(ends - starts))
+    return int(starts[k]), int(ends[k])
+
+
+def finite_stretch(x: np.ndarray) -> np.ndarray:
+    """The longest run of finite samples of ``x`` (empty when none)."""
+    ok = np.isfinite(x)
+    if ok.all():
+        return x
+    if not ok.any():
+        return x[:0]
+    i0, i1 = longest_run(ok)
+    return x[i0:i1]
