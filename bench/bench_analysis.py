@@ -13,58 +13,30 @@ filter pass. Best of ``--repeat`` runs for both.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from scipy import signal
 
-from pipeline.analysis.stage import analyse_run
-from pipeline.config import Config, parse_config
-from pipeline.dsp.conditioning import bandpass_sos
-from pipeline.types import Channel, Run
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from railvib_testkit import DIAMOND, config_tables  # noqa: E402
+
+from model.seed import example_converter, example_vehicle  # noqa: E402
+from pipeline.analysis.stage import analyse_run  # noqa: E402
+from pipeline.config import Config, parse_config  # noqa: E402
+from pipeline.dsp.conditioning import bandpass_sos  # noqa: E402
+from pipeline.types import Channel, Run  # noqa: E402
 
 FS = 500.0
 
 
-def _vehicle() -> dict:
-    return {
-        "carbody_mass_kg": 30000.0,
-        "carbody_length_m": 25.5,
-        "bogie_centre_distance_m": 19.0,
-        "wheelbase_m": 2.7,
-        "bogie_mass_kg": 2600.0,
-        "bogie_pitch_inertia_kg_m2": 1800.0,
-        "wheelset_mass_kg": 1900.0,
-        "primary_vertical_stiffness_n_per_m": 2.4e6,
-        "primary_vertical_damping_ns_per_m": 3.0e4,
-        "secondary_vertical_stiffness_n_per_m": 0.7e6,
-        "secondary_vertical_damping_ns_per_m": 4.0e4,
-        "secondary_lateral_stiffness_n_per_m": 0.36e6,
-        "secondary_lateral_damping_ns_per_m": 4.0e4,
-        "modes": [
-            {
-                "name": "diamond",
-                "direction": "lateral",
-                "order": 1,
-                "frequency_hz": 8.5,
-                "damping_ratio": 0.05,
-            }
-        ],
-    }
-
-
 def make_config() -> Config:
-    eq = {
-        "name": "converter",
-        "mass_kg": 3155.0,
-        "position_m": 12.0,
-        "length_m": 3.0,
-        "mount_count": 14,
-        "mount_stiffness_n_per_mm": 412.0,
-    }
-    return parse_config(
-        {"vehicle": _vehicle(), "equipment": [eq], "analysis": {"hunting": {"criterion": "both"}}}
-    )
+    diamond = replace(DIAMOND, damping_ratio=0.05)
+    tables = config_tables(example_vehicle(modes=(diamond,)), (example_converter(),))
+    return parse_config({**tables, "analysis": {"hunting": {"criterion": "both"}}})
 
 
 def make_run(minutes: float, seed: int = 0) -> Run:

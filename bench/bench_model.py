@@ -30,6 +30,7 @@ from model.excitation import HuntingSpec, broadband_motion, hunting_motion  # no
 from model.frf import frf  # noqa: E402
 from model.lateral import lateral_model  # noqa: E402
 from model.params import EquipmentParams, ModeParams, VehicleParams  # noqa: E402
+from model.seed import example_converter, example_vehicle  # noqa: E402
 from model.timeresp import Inputs, discretize, hertz_response, linear_response  # noqa: E402
 from model.track import irregularity_profile  # noqa: E402
 from model.vertical import vertical_model  # noqa: E402
@@ -42,28 +43,12 @@ def vehicle() -> VehicleParams:
         ModeParams("b3", "vertical", 3, 27.0, 0.02),
         ModeParams("diamond", "lateral", 1, 8.5, 0.03),
     )
-    return VehicleParams(
-        30000.0,
-        25.5,
-        19.0,
-        2.7,
-        2600.0,
-        1800.0,
-        1900.0,
-        2.4e6,
-        3e4,
-        0.7e6,
-        4e4,
-        0.36e6,
-        4e4,
-        modes=modes,
-    )
+    return example_vehicle(modes=modes)
 
 
 def equipment() -> list[EquipmentParams]:
-    k = 14 * 412e3
     return [
-        EquipmentParams(n, m, x, 2.5, k, k, 0.1)
+        example_converter(name=n, mass_kg=m, position_m=x, length_m=2.5)
         for n, m, x in (
             ("converter", 3155.0, 9.0),
             ("trafo", 4000.0, 13.0),

@@ -23,12 +23,41 @@ from .vertical import vertical_model
 FIG6_HUNTING_ACCEL_MS2 = 1.0
 
 
-def seed_vehicle(
-    carbody_mass_kg: float = 28800.0, modes: tuple[ModeParams, ...] = ()
+#: Mount count of the contract's example converter (the seed's field-test converter).
+EXAMPLE_CONVERTER_MOUNT_COUNT = 14
+#: Vertical (and lateral) stiffness of one of its mounts, N/mm.
+EXAMPLE_CONVERTER_MOUNT_STIFFNESS_N_PER_MM = 412.0
+
+
+def example_vehicle(
+    carbody_mass_kg: float = 30000.0,
+    modes: tuple[ModeParams, ...] = (),
+    **overrides: float,
 ) -> VehicleParams:
-    """The example vehicle with the seed's 28.8 t car body (other values: the contract's example)."""
-    return VehicleParams(
-        carbody_mass_kg=carbody_mass_kg,
+    """The contract's example vehicle: 25.5 m car body, 19 m bogie centres, 2.7 m wheelbase.
+
+    Parameters
+    ----------
+    carbody_mass_kg : float
+        Car-body mass without the equipment, kg (the contract's 30 t; the seed's
+        examples use 28.8 t, see :func:`seed_vehicle`).
+    modes : tuple of ModeParams
+        Flexible car-body modes; none by default (a rigid car body).
+    **overrides : float
+        Any other :class:`~model.params.VehicleParams` field, replacing the
+        example's value (e.g. ``secondary_lateral_damping_ns_per_m``).
+
+    Returns
+    -------
+    VehicleParams
+        Car body 25.5 m long with bogie centres 19.0 m apart and a 2.7 m
+        wheelbase; bogie 2600 kg and 1800 kg m^2 in pitch; wheelset 1900 kg;
+        primary suspension 2.4e6 N/m and 3.0e4 N s/m per wheelset; secondary
+        suspension per bogie 0.7e6 N/m and 4.0e4 N s/m vertically, 0.36e6 N/m
+        and 4.0e4 N s/m laterally. Car-body inertias and wheel radius are the
+        model's defaults unless overridden.
+    """
+    params: dict = dict(
         carbody_length_m=25.5,
         bogie_centre_distance_m=19.0,
         wheelbase_m=2.7,
@@ -41,12 +70,71 @@ def seed_vehicle(
         secondary_vertical_damping_ns_per_m=4.0e4,
         secondary_lateral_stiffness_n_per_m=0.36e6,
         secondary_lateral_damping_ns_per_m=4.0e4,
-        modes=modes,
     )
+    params.update(overrides)
+    return VehicleParams(carbody_mass_kg=carbody_mass_kg, modes=tuple(modes), **params)
+
+
+def example_converter(
+    frequency_hz: float | None = None,
+    *,
+    name: str = "converter",
+    mass_kg: float = 3155.0,
+    position_m: float = 12.0,
+    length_m: float = 3.0,
+    mount_count: int = EXAMPLE_CONVERTER_MOUNT_COUNT,
+    mount_stiffness_n_per_mm: float = EXAMPLE_CONVERTER_MOUNT_STIFFNESS_N_PER_MM,
+    damping_ratio: float = 0.1,
+    **overrides,
+) -> EquipmentParams:
+    """The contract's example converter (the seed's field test): 3155 kg on 14 mounts of 412 N/mm.
+
+    Parameters
+    ----------
+    frequency_hz : float or None
+        Retune the mounts (both directions) to this suspension frequency, Hz;
+        ``None`` keeps the mounts' own ``sqrt(n k / m) / (2 pi)`` (6.8 Hz).
+    name : str
+        Equipment name.
+    mass_kg : float
+        Mass, kg.
+    position_m : float
+        Centre of gravity from the car body's front end, m.
+    length_m : float
+        Distance between the front and back mount lines, m.
+    mount_count : int
+        Number of mounts.
+    mount_stiffness_n_per_mm : float
+        Stiffness of one mount, vertical and lateral, N/mm; the total is
+        ``mount_count * mount_stiffness_n_per_mm * 1e3`` N/m.
+    damping_ratio : float
+        Mount damping ratio.
+    **overrides
+        Any other :class:`~model.params.EquipmentParams` field (e.g.
+        ``excitation``, ``rigid``, ``inner``). The excitation defaults to
+        ``"none"``; the contract's config gives the converter
+        ``excitation = "electromagnetic"``.
+
+    Returns
+    -------
+    EquipmentParams
+    """
+    k = mount_count * mount_stiffness_n_per_mm * 1e3
+    eq = EquipmentParams(name, mass_kg, position_m, length_m, k, k, damping_ratio, **overrides)
+    return eq.with_frequency(frequency_hz) if frequency_hz is not None else eq
+
+
+def seed_vehicle(
+    carbody_mass_kg: float = 28800.0, modes: tuple[ModeParams, ...] = ()
+) -> VehicleParams:
+    """The example vehicle with the seed's 28.8 t car body (other values: the contract's example)."""
+    return example_vehicle(carbody_mass_kg, modes)
 
 
 def field_converter_frequency_hz(
-    mounts: int = 14, stiffness_n_per_mm: float = 412.0, mass_kg: float = 3155.0
+    mounts: int = EXAMPLE_CONVERTER_MOUNT_COUNT,
+    stiffness_n_per_mm: float = EXAMPLE_CONVERTER_MOUNT_STIFFNESS_N_PER_MM,
+    mass_kg: float = 3155.0,
 ) -> float:
     """The field-test converter's suspension frequency ``sqrt(n k / m) / (2 pi)`` (6.8 Hz)."""
     return math.sqrt(mounts * stiffness_n_per_mm * 1e3 / mass_kg) / (2 * math.pi)

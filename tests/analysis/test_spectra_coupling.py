@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from railsynth_helpers import FS, base_excited_response, transmissibility
+from railvib_testkit import DIAMOND, config_tables
 from scipy import signal
 
+from model.seed import example_converter, example_vehicle
 from pipeline.analysis.coupling import coupling_at, cross_spectrum, frequency_list, wrap_phase_deg
 from pipeline.analysis.spectra import (
     Spectrum,
@@ -111,39 +114,5 @@ def test_phase_wrap_and_frequency_list() -> None:
 
 
 def _cfg_dict() -> dict:
-    return {
-        "vehicle": {
-            "carbody_mass_kg": 30000.0,
-            "carbody_length_m": 25.5,
-            "bogie_centre_distance_m": 19.0,
-            "wheelbase_m": 2.7,
-            "bogie_mass_kg": 2600.0,
-            "bogie_pitch_inertia_kg_m2": 1800.0,
-            "wheelset_mass_kg": 1900.0,
-            "primary_vertical_stiffness_n_per_m": 2.4e6,
-            "primary_vertical_damping_ns_per_m": 3.0e4,
-            "secondary_vertical_stiffness_n_per_m": 0.7e6,
-            "secondary_vertical_damping_ns_per_m": 4.0e4,
-            "secondary_lateral_stiffness_n_per_m": 0.36e6,
-            "secondary_lateral_damping_ns_per_m": 4.0e4,
-            "modes": [
-                {
-                    "name": "diamond",
-                    "direction": "lateral",
-                    "order": 1,
-                    "frequency_hz": 8.5,
-                    "damping_ratio": 0.05,
-                }
-            ],
-        },
-        "equipment": [
-            {
-                "name": "converter",
-                "mass_kg": 3155.0,
-                "position_m": 12.0,
-                "length_m": 3.0,
-                "mount_count": 14,
-                "mount_stiffness_n_per_mm": 412.0,
-            }
-        ],
-    }
+    diamond = replace(DIAMOND, damping_ratio=0.05)
+    return config_tables(example_vehicle(modes=(diamond,)), (example_converter(),))

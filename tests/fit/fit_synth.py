@@ -13,6 +13,7 @@ from scipy import signal
 
 from model.identify import base_transmissibility, frame_input_model, frame_responses
 from model.params import EquipmentParams, ModeParams, VehicleParams
+from model.seed import example_converter, example_vehicle
 
 FS = 100.0
 
@@ -53,28 +54,12 @@ def equipment_record(
 
 def vehicle_with_mode(mode_hz: float = 8.5, mode_zeta: float = 0.03) -> VehicleParams:
     """The contract's example vehicle with a lateral diamond mode."""
-    return VehicleParams(
-        carbody_mass_kg=30000.0,
-        carbody_length_m=25.5,
-        bogie_centre_distance_m=19.0,
-        wheelbase_m=2.7,
-        bogie_mass_kg=2600.0,
-        bogie_pitch_inertia_kg_m2=1800.0,
-        wheelset_mass_kg=1900.0,
-        primary_vertical_stiffness_n_per_m=2.4e6,
-        primary_vertical_damping_ns_per_m=3.0e4,
-        secondary_vertical_stiffness_n_per_m=0.7e6,
-        secondary_vertical_damping_ns_per_m=4.0e4,
-        secondary_lateral_stiffness_n_per_m=0.36e6,
-        secondary_lateral_damping_ns_per_m=4.0e4,
-        modes=(ModeParams("diamond", "lateral", 1, mode_hz, mode_zeta),),
-    )
+    return example_vehicle(modes=(ModeParams("diamond", "lateral", 1, mode_hz, mode_zeta),))
 
 
 def converter(f_hz: float = 6.8, zeta: float = 0.1) -> EquipmentParams:
     """The seed's converter: 3155 kg at 12 m on 14 mounts, tuned to ``f_hz``."""
-    k = 14 * 412e3
-    return EquipmentParams("converter", 3155.0, 12.0, 3.0, k, k, zeta).with_frequency(f_hz)
+    return example_converter(f_hz, damping_ratio=zeta)
 
 
 def mode_record(

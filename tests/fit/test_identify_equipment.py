@@ -13,16 +13,11 @@ from model.identify import (
     welch_frf,
 )
 from model.lateral import lateral_model
-from model.params import EquipmentParams, VehicleParams
+from model.params import EquipmentParams
+from model.seed import example_vehicle
 
 BAND = (0.5, 15.0)
 SEEDS = range(20)
-
-
-def _rigid_vehicle() -> VehicleParams:
-    return VehicleParams(
-        30000.0, 25.5, 19.0, 2.7, 2600.0, 1800.0, 1900.0, 2.4e6, 3e4, 0.7e6, 4e4, 0.36e6, 4e4
-    )
 
 
 def test_transmissibility_is_the_two_mount_line_model_on_a_rigid_car_body():
@@ -30,7 +25,10 @@ def test_transmissibility_is_the_two_mount_line_model_on_a_rigid_car_body():
     eq = EquipmentParams("e", 3155.0, 7.0, 3.0, 5.77e6, 5.77e6, 0.12)
     f = np.linspace(0.5, 20, 60)
     h = frf(
-        lateral_model(_rigid_vehicle(), [eq]), f, {"bogie1.y": 1.0}, ["carbody_at_e", "equipment_e"]
+        lateral_model(example_vehicle(), [eq]),
+        f,
+        {"bogie1.y": 1.0},
+        ["carbody_at_e", "equipment_e"],
     )
     t = base_transmissibility(f, eq.nominal_frequency_hz("lateral"), 0.12)
     np.testing.assert_allclose(h[:, 1] / h[:, 0], t, rtol=1e-9)

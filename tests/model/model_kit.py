@@ -1,31 +1,19 @@
 """Vehicle parameters shared by the model tests (the contract's example vehicle).
 
+Thin wrappers of :func:`model.seed.example_vehicle` and
+:func:`model.seed.example_converter` with the short names the model tests use.
 A module of its own (not conftest) so its import name is unique in the suite.
 """
 
 from __future__ import annotations
 
 from model.params import EquipmentParams, ModeParams, VehicleParams
+from model.seed import example_converter, example_vehicle
 
 
 def make_vehicle(modes: tuple[ModeParams, ...] = (), **over: float) -> VehicleParams:
-    base = dict(
-        carbody_mass_kg=30000.0,
-        carbody_length_m=25.5,
-        bogie_centre_distance_m=19.0,
-        wheelbase_m=2.7,
-        bogie_mass_kg=2600.0,
-        bogie_pitch_inertia_kg_m2=1800.0,
-        wheelset_mass_kg=1900.0,
-        primary_vertical_stiffness_n_per_m=2.4e6,
-        primary_vertical_damping_ns_per_m=3.0e4,
-        secondary_vertical_stiffness_n_per_m=0.7e6,
-        secondary_vertical_damping_ns_per_m=4.0e4,
-        secondary_lateral_stiffness_n_per_m=0.36e6,
-        secondary_lateral_damping_ns_per_m=4.0e4,
-    )
-    base.update(over)
-    return VehicleParams(modes=modes, **base)
+    """The example vehicle with ``modes``; ``over`` replaces any of its values."""
+    return example_vehicle(modes=modes, **over)
 
 
 def make_equipment(
@@ -35,6 +23,5 @@ def make_equipment(
     f_hz: float | None = None,
     **over,
 ) -> EquipmentParams:
-    k = 14 * 412e3
-    eq = EquipmentParams(name, mass, x, 3.0, k, k, over.pop("damping_ratio", 0.1), **over)
-    return eq.with_frequency(f_hz) if f_hz is not None else eq
+    """The example converter's mounts under ``mass`` at ``x``, retuned to ``f_hz`` if given."""
+    return example_converter(f_hz, name=name, mass_kg=mass, position_m=x, **over)

@@ -7,43 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from railvib_testkit import DIAMOND, config_toml
 
+from model.seed import example_converter, seed_vehicle
 from pipeline.commands.cli import main
 
-VEHICLE = """
-[vehicle]
-carbody_mass_kg = 28800.0
-carbody_length_m = 25.5
-bogie_centre_distance_m = 19.0
-wheelbase_m = 2.7
-bogie_mass_kg = 2600.0
-bogie_pitch_inertia_kg_m2 = 1800.0
-wheelset_mass_kg = 1900.0
-primary_vertical_stiffness_n_per_m = 2.4e6
-primary_vertical_damping_ns_per_m = 3.0e4
-secondary_vertical_stiffness_n_per_m = 0.7e6
-secondary_vertical_damping_ns_per_m = 4.0e4
-secondary_lateral_stiffness_n_per_m = 0.36e6
-secondary_lateral_damping_ns_per_m = 4.0e4
+VEHICLE = config_toml(seed_vehicle(modes=(DIAMOND,)))
 
-[[vehicle.modes]]
-name = "diamond"
-direction = "lateral"
-order = 1
-frequency_hz = 8.5
-damping_ratio = 0.03
-"""
-
-EQUIPMENT = """
-[[equipment]]
-name = "converter"
-mass_kg = 3155.0
-position_m = 12.0
-length_m = 3.0
-mount_count = 14
-mount_stiffness_n_per_mm = 412.0
-excitation = "electromagnetic"
-
+EQUIPMENT = (
+    config_toml(equipment=(example_converter(excitation="electromagnetic"),))
+    + """
 [[equipment]]
 name = "trafo"
 mass_kg = 4000.0
@@ -52,6 +25,7 @@ length_m = 2.0
 mount_count = 8
 mount_stiffness_n_per_mm = 1000.0
 """
+)
 
 CHANNELS = """
 [simulate]
