@@ -23,7 +23,9 @@ from .vertical import vertical_model
 FIG6_HUNTING_ACCEL_MS2 = 1.0
 
 
-#: Mount count of the contract's example converter (the seed's field-test converter).
+#: Mass of the contract's example converter (the seed's field-test converter), kg.
+EXAMPLE_CONVERTER_MASS_KG = 3155.0
+#: Its mount count.
 EXAMPLE_CONVERTER_MOUNT_COUNT = 14
 #: Vertical (and lateral) stiffness of one of its mounts, N/mm.
 EXAMPLE_CONVERTER_MOUNT_STIFFNESS_N_PER_MM = 412.0
@@ -79,7 +81,7 @@ def example_converter(
     frequency_hz: float | None = None,
     *,
     name: str = "converter",
-    mass_kg: float = 3155.0,
+    mass_kg: float = EXAMPLE_CONVERTER_MASS_KG,
     position_m: float = 12.0,
     length_m: float = 3.0,
     mount_count: int = EXAMPLE_CONVERTER_MOUNT_COUNT,
@@ -134,7 +136,7 @@ def seed_vehicle(
 def field_converter_frequency_hz(
     mounts: int = EXAMPLE_CONVERTER_MOUNT_COUNT,
     stiffness_n_per_mm: float = EXAMPLE_CONVERTER_MOUNT_STIFFNESS_N_PER_MM,
-    mass_kg: float = 3155.0,
+    mass_kg: float = EXAMPLE_CONVERTER_MASS_KG,
 ) -> float:
     """The field-test converter's suspension frequency ``sqrt(n k / m) / (2 pi)`` (6.8 Hz)."""
     return math.sqrt(mounts * stiffness_n_per_mm * 1e3 / mass_kg) / (2 * math.pi)

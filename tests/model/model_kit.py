@@ -18,10 +18,18 @@ def make_vehicle(modes: tuple[ModeParams, ...] = (), **over: float) -> VehiclePa
 
 def make_equipment(
     name: str = "converter",
-    mass: float = 3155.0,
-    x: float = 12.0,
+    mass: float | None = None,
+    x: float | None = None,
     f_hz: float | None = None,
     **over,
 ) -> EquipmentParams:
-    """The example converter's mounts under ``mass`` at ``x``, retuned to ``f_hz`` if given."""
-    return example_converter(f_hz, name=name, mass_kg=mass, position_m=x, **over)
+    """The example converter named ``name``, with ``mass`` (kg) at ``x`` (m) when given.
+
+    ``f_hz`` retunes its mounts; ``over`` sets any other :func:`model.seed.example_converter`
+    argument or :class:`~model.params.EquipmentParams` field.
+    """
+    if mass is not None:
+        over["mass_kg"] = mass
+    if x is not None:
+        over["position_m"] = x
+    return example_converter(f_hz, name=name, **over)
