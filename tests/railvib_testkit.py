@@ -132,3 +132,16 @@ def channel_toml(name, source, role, unit, **kw) -> str:
 def write_config(path: Path, channels: str, extra: str = "") -> Path:
     path.write_text(textwrap.dedent(VEHICLE) + extra + "\n" + channels)
     return path
+
+
+def process_argv(runs, cfg: Path, out: Path, *flags: str) -> list[str]:
+    """``main``'s argv for ``railvib process RUN... --config CFG --out OUT FLAGS...``."""
+    runs = [runs] if isinstance(runs, str | Path) else runs
+    return ["process", *map(str, runs), "--config", str(cfg), "--out", str(out), *flags]
+
+
+def one_error_line(capsys) -> str:
+    """The captured stderr, asserted to be one ``railvib: error: ...`` line."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("railvib: error: "), err
+    return err[0]

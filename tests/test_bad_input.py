@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mcap.writer import CompressionType
-from railvib_testkit import channel_toml, write_config
+from railvib_testkit import channel_toml, one_error_line, process_argv, write_config
 
 from pipeline.commands.cli import main
 from pipeline.io.writers import ArraySeries, write_mcap_run
@@ -186,8 +186,7 @@ def test_usage_errors_exit_2(tmp_path, capsys, argv, expect):
     (tmp_path / "afile").write_text("x")
     argv = [a.format(cfg=cfg, tmp=tmp_path, run=run) for a in argv]
     assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("railvib: error: ") and expect in err[0]
+    assert expect in one_error_line(capsys)
 
 
 def test_absurd_values_are_a_quality_issue_not_warnings(tmp_path, capsys):
@@ -198,21 +197,7 @@ def test_absurd_values_are_a_quality_issue_not_warnings(tmp_path, capsys):
         + "".join(f"{a},{b}\n" for a, b in zip(t, 1e300 * np.sin(2 * np.pi * 7 * t), strict=True))
     )
     cfg = write_config(tmp_path / "c.toml", CSV_CH)
-    assert (
-        main(
-            [
-                "process",
-                str(f),
-                "--config",
-                str(cfg),
-                "--out",
-                str(tmp_path / "o"),
-                "--no-report",
-                "--no-rerun",
-            ]
-        )
-        == 0
-    )
+    assert main(process_argv(f, cfg, tmp_path / "o", "--no-report", "--no-rerun")) == 0
     assert capsys.readouterr().err.strip() == ""
     import pyarrow.parquet as pq
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from railvib_testkit import channel_toml, write_config
+from railvib_testkit import channel_toml, process_argv, write_config
 
 from pipeline.commands.cli import main
 from pipeline.io.writers import ArraySeries, CsvFile, write_csv_run, write_mcap_run
@@ -41,21 +41,7 @@ def test_process_writes_per_run_and_campaign_tables(tmp_path, capsys):
     cfg = write_config(tmp_path / "c.toml", CH)
     runs = [_mcap(tmp_path / "a.mcap"), _mcap(tmp_path / "b.mcap")]
     out = tmp_path / "out"
-    rc = main(
-        [
-            "process",
-            *map(str, runs),
-            "--config",
-            str(cfg),
-            "--out",
-            str(out),
-            "--workers",
-            "1",
-            "-q",
-            "--no-report",
-            "--no-rerun",
-        ]
-    )
+    rc = main(process_argv(runs, cfg, out, "--workers", "1", "-q", "--no-report", "--no-rerun"))
     assert rc == 0, capsys.readouterr().err
     for name in SCHEMAS:
         t = pq.read_table(out / f"{name}.parquet")
@@ -73,20 +59,7 @@ def test_bad_run_among_good_ones(tmp_path, capsys):
     good = _mcap(tmp_path / "good.mcap")
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"junk" * 100)
-    rc = main(
-        [
-            "process",
-            str(good),
-            str(bad),
-            "--config",
-            str(cfg),
-            "--out",
-            str(tmp_path / "o"),
-            "--workers",
-            "1",
-            "-q",
-        ]
-    )
+    rc = main(process_argv([good, bad], cfg, tmp_path / "o", "--workers", "1", "-q"))
     assert rc == 2
     line = _one_error_line(capsys.readouterr().err)
     assert "bad.mcap" in line
@@ -97,17 +70,7 @@ def test_bad_run_among_good_ones(tmp_path, capsys):
 def test_unchanged_run_is_skipped_and_changed_one_reprocessed(tmp_path, capsys):
     cfg = write_config(tmp_path / "c.toml", CH)
     run = _mcap(tmp_path / "a.mcap")
-    args = [
-        "process",
-        str(run),
-        "--config",
-        str(cfg),
-        "--out",
-        str(tmp_path / "o"),
-        "--workers",
-        "1",
-        "-q",
-    ]
+    args = process_argv(run, cfg, tmp_path / "o", "--workers", "1", "-q")
     assert main(args) == 0
     first = (tmp_path / "o" / "a" / "run.json").stat().st_mtime_ns
     assert main(args) == 0
@@ -162,17 +125,7 @@ def test_console_script_never_prints_a_traceback(tmp_path):
     f = tmp_path / "r.csv"
     f.write_text("time_s,x\n0,1\n0.001,oops\n")
     p = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline.commands.cli",
-            "process",
-            str(f),
-            "--config",
-            str(cfg),
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        [sys.executable, "-m", "pipeline.commands.cli", *process_argv(f, cfg, tmp_path / "o")],
         capture_output=True,
         text=True,
     )
@@ -188,20 +141,7 @@ def test_csv_directory_run(tmp_path, capsys):
         tmp_path / "c.toml",
         channel_toml("bf1", "bf1", "bogie_frame", "g", direction="lateral", bogie=1),
     )
-    assert (
-        main(
-            [
-                "process",
-                str(tmp_path / "dirrun"),
-                "--config",
-                str(cfg),
-                "--out",
-                str(tmp_path / "o"),
-                "-q",
-            ]
-        )
-        == 0
-    )
+    assert main(process_argv(tmp_path / "dirrun", cfg, tmp_path / "o", "-q")) == 0
     assert pq.read_table(tmp_path / "o" / "dirrun" / "quality.parquet").num_rows == 1
 
 
@@ -251,22 +191,7 @@ def test_what_could_not_be_evaluated_is_in_quality_and_manifest(tmp_path, capsys
         channel_toml("bf1", "bf1", "bogie_frame", "g", direction="lateral", bogie=1),
     )
     out = tmp_path / "o"
-    assert (
-        main(
-            [
-                "process",
-                str(tmp_path / "slow"),
-                "--config",
-                str(cfg),
-                "--out",
-                str(out),
-                "-q",
-                "--no-report",
-                "--no-rerun",
-            ]
-        )
-        == 0
-    )
+    assert main(process_argv(tmp_path / "slow", cfg, out, "-q", "--no-report", "--no-rerun")) == 0
     q = pq.read_table(out / "slow" / "quality.parquet").to_pylist()[0]
     assert "Nyquist" in q["issues"]
     man = json.loads((out / "slow" / "run.json").read_text())

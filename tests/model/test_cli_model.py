@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from railvib_testkit import DIAMOND, config_toml
+from railvib_testkit import DIAMOND, config_toml, one_error_line
 
 from model.seed import example_converter, seed_vehicle
 from pipeline.commands.cli import main
@@ -78,10 +78,12 @@ def cfg(tmp_path: Path) -> Path:
     return p
 
 
-def one_error_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("railvib: error: ")
-    return err[0]
+def frf_argv(cfg: Path, direction: str, excitation: str, freq: str, out: Path) -> list[str]:
+    """``main``'s argv for ``railvib model frf``."""
+    return [
+        *("model", "frf", "--config", str(cfg), "--direction", direction),
+        *("--excitation", excitation, "--freq", freq, "--out", str(out)),
+    ]
 
 
 def test_design_json_contract(cfg, capsys):
@@ -113,17 +115,7 @@ def test_design_config_error_names_key(cfg, tmp_path, capsys):
 
 def test_frf_csv_columns_and_values(cfg, tmp_path):
     out = tmp_path / "frf.csv"
-    args = [
-        "model",
-        "frf",
-        "--config",
-        str(cfg),
-        "--direction",
-        "lateral",
-        "--excitation",
-        "bogie1",
-    ]
-    assert main([*args, "--freq", "0:20:0.5", "--out", str(out)]) == 0
+    assert main(frf_argv(cfg, "lateral", "bogie1", "0:20:0.5", out)) == 0
     lines = out.read_text().splitlines()
     header = lines[0].split(",")
     outs = [
@@ -140,25 +132,7 @@ def test_frf_csv_columns_and_values(cfg, tmp_path):
     assert data[0, 1] == pytest.approx(0.5, abs=1e-6)
     assert np.all((data[:, 2::2] > -180) & (data[:, 2::2] <= 180))
     vout = tmp_path / "v.csv"
-    assert (
-        main(
-            [
-                "model",
-                "frf",
-                "--config",
-                str(cfg),
-                "--direction",
-                "vertical",
-                "--excitation",
-                "wheelsets-in-phase",
-                "--freq",
-                "0:20:0.5",
-                "--out",
-                str(vout),
-            ]
-        )
-        == 0
-    )
+    assert main(frf_argv(cfg, "vertical", "wheelsets-in-phase", "0:20:0.5", vout)) == 0
     assert np.loadtxt(vout, delimiter=",", skiprows=1)[0, 1] == pytest.approx(1.0, abs=0.01)
 
 
@@ -166,44 +140,14 @@ def test_frf_csv_columns_and_values(cfg, tmp_path):
     "freq", ["0.5:20", "a:b:c", "5:1:0.1", "0:10:0", "0:1e9:1e-3", "-1:2:1", "nan:2:1"]
 )
 def test_frf_bad_freq_is_one_line(cfg, tmp_path, capsys, freq):
-    rc = main(
-        [
-            "model",
-            "frf",
-            "--config",
-            str(cfg),
-            "--direction",
-            "lateral",
-            "--excitation",
-            "bogie1",
-            "--freq",
-            freq,
-            "--out",
-            str(tmp_path / "f.csv"),
-        ]
-    )
+    rc = main(frf_argv(cfg, "lateral", "bogie1", freq, tmp_path / "f.csv"))
     assert rc == 2
     assert "--freq" in one_error_line(capsys)
     assert not (tmp_path / "f.csv").exists()
 
 
 def test_frf_excitation_direction_mismatch(cfg, tmp_path, capsys):
-    rc = main(
-        [
-            "model",
-            "frf",
-            "--config",
-            str(cfg),
-            "--direction",
-            "vertical",
-            "--excitation",
-            "bogie2",
-            "--freq",
-            "1:2:1",
-            "--out",
-            str(tmp_path / "f.csv"),
-        ]
-    )
+    rc = main(frf_argv(cfg, "vertical", "bogie2", "1:2:1", tmp_path / "f.csv"))
     assert rc == 2 and "--excitation='bogie2'" in one_error_line(capsys)
 
 

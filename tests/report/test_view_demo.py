@@ -7,25 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from railvib_testkit import channel_toml, write_config
+from railvib_testkit import channel_toml, one_error_line, write_config
 
 from pipeline.commands import demo, view
 from pipeline.commands.cli import main
 from pipeline.io.writers import ArraySeries, ScalarSeries, write_mcap_run
 
 
-def _err_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("railvib: error: "), err
-    return err[0]
-
-
 def test_view_missing_run_or_recording_is_one_clear_line(tmp_path, capsys):
     assert main(["view", str(tmp_path / "nope")]) == 2
-    assert "no such run folder" in _err_line(capsys)
+    assert "no such run folder" in one_error_line(capsys)
     (tmp_path / "run1").mkdir()
     assert main(["view", str(tmp_path / "run1")]) == 2
-    line = _err_line(capsys)
+    line = one_error_line(capsys)
     assert "recording.rrd" in line and "--no-rerun" in line
 
 
@@ -36,7 +30,7 @@ def test_view_without_display_says_so(tmp_path, capsys, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr(sys, "platform", "linux")
     assert main(["view", str(tmp_path / "run1")]) == 2
-    line = _err_line(capsys)
+    line = one_error_line(capsys)
     assert "no display" in line and "--web-viewer" in line
 
 
@@ -110,7 +104,7 @@ def test_demo_processes_every_sample_run(tmp_path, capsys, monkeypatch):
 def test_demo_without_sample_data_is_a_clear_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(demo.pipeline, "__file__", str(tmp_path / "pkg" / "pipeline" / "x.py"))
     assert main(["demo", "--out", str(tmp_path / "o")]) == 2
-    assert "sample campaign is not here" in _err_line(capsys)
+    assert "sample campaign is not here" in one_error_line(capsys)
 
 
 @pytest.mark.slow
