@@ -63,19 +63,17 @@ def json_differences(got: object, ref: object, where: str = "") -> list[str]:
 
 def folder_differences(got_dir: Path, ref_dir: Path) -> list[str]:
     """Differences of every reference table and ``fit.json`` under ``ref_dir`` (recursively)."""
+    kinds = (
+        ("*.parquet", pq.read_table, table_differences),
+        ("fit.json", lambda p: json.loads(p.read_text()), json_differences),
+    )
     out = []
-    for ref in sorted(ref_dir.rglob("*.parquet")):
-        rel = ref.relative_to(ref_dir)
-        got = got_dir / rel
-        if not got.exists():
-            out.append(f"{rel}: missing")
-            continue
-        out += table_differences(pq.read_table(got), pq.read_table(ref), str(rel))
-    for ref in sorted(ref_dir.rglob("fit.json")):
-        rel = ref.relative_to(ref_dir)
-        got = got_dir / rel
-        if not got.exists():
-            out.append(f"{rel}: missing")
-            continue
-        out += json_differences(json.loads(got.read_text()), json.loads(ref.read_text()), str(rel))
+    for pattern, read, differences in kinds:
+        for ref in sorted(ref_dir.rglob(pattern)):
+            rel = ref.relative_to(ref_dir)
+            got = got_dir / rel
+            if not got.exists():
+                out.append(f"{rel}: missing")
+                continue
+            out += differences(read(got), read(ref), str(rel))
     return out
