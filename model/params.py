@@ -1,7 +1,7 @@
 """Physical parameters of the vehicle model, SI units, as frozen dataclasses.
 
 ``model`` never imports ``pipeline``: the command layer converts a config file
-into these objects. Distances are *full* distances (DESIGN.md errata 3):
+into these objects. Distances are *full* distances (docs/model.md, "Geometry"):
 ``wheelbase_m`` is the distance between a bogie's two wheelsets and
 ``bogie_centre_distance_m`` the distance between the two bogie centres, which
 sit symmetrically at ``x = L/2 -+ bogie_centre_distance_m/2``. Positions ``x``

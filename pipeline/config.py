@@ -87,7 +87,7 @@ class ModeConfig(_Strict):
 
 
 class VehicleConfig(_Strict):
-    """Vehicle parameters; distances are full distances (see DESIGN.md errata 3)."""
+    """Vehicle parameters; distances are full distances (see docs/model.md, "Geometry")."""
 
     carbody_mass_kg: Positive
     carbody_length_m: Positive

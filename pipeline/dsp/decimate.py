@@ -9,15 +9,14 @@ decimator's pass band ends at 0.4 x the output rate (200 Hz at 500 Hz), so the
 lowest usable rate is :data:`MIN_ANALYSIS_RATE_HZ` = 250 Hz. 500 Hz is an integer
 divisor of the usual raw rates (1, 2, 2.5, 5, 10 kHz: the seed's bogie frames at
 2 kHz and axle boxes at 5 kHz), which 400 Hz is not (5000/400 = 12.5). One hour of
-ten channels at 500 Hz is 144 MB of float64. :func:`choose_analysis_rate` picks
-another common divisor when the raw rates need one.
+ten channels at 500 Hz is 144 MB of float64.
+A channel whose rate is not a multiple of the analysis rate is resampled by
+the wide lane (:mod:`pipeline.wide.lane`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
-from fractions import Fraction
 
 import numpy as np
 from scipy import signal
@@ -37,64 +36,6 @@ PASSBAND_RIPPLE_DB = 0.01
 STOPBAND_ATTENUATION_DB = 100.0
 #: Relative impulse-response level below which a stage counts as settled.
 SETTLE_LEVEL = 1e-3
-
-
-def _fraction(rate_hz: float) -> Fraction:
-    return Fraction(rate_hz).limit_denominator(1000)
-
-
-def choose_analysis_rate(
-    raw_rates_hz: Iterable[float],
-    preferred_hz: float = DEFAULT_ANALYSIS_RATE_HZ,
-    min_rate_hz: float = MIN_ANALYSIS_RATE_HZ,
-) -> float:
-    """The analysis rate: a common integer divisor of every raw rate, near ``preferred_hz``.
-
-    Parameters
-    ----------
-    raw_rates_hz : iterable of float
-        Raw sample rates of the acceleration channels, Hz.
-    preferred_hz : float
-        Wanted rate (``[analysis] rate_hz``), Hz; returned when it divides every raw rate.
-    min_rate_hz : float
-        Lowest acceptable rate, Hz (250 Hz keeps the weightings' 100 Hz band limit).
-
-    Returns
-    -------
-    float
-        Among the rates ``g / k`` (``g`` the greatest common divisor of the raw
-        rates, ``k`` a positive integer) at or above ``min_rate_hz``: the lowest
-        one at or above ``preferred_hz``, else the highest one below it.
-
-    Raises
-    ------
-    InputError
-        No raw rate given, or no common divisor at or above ``min_rate_hz``.
-    """
-    rates = [check_rate("raw_rates_hz", r) for r in raw_rates_hz]
-    preferred = check_rate("preferred_hz", preferred_hz)
-    lowest = check_rate("min_rate_hz", min_rate_hz)
-    if not rates:
-        raise InputError("raw_rates_hz is empty: no acceleration channel to set the analysis rate")
-    fr = [_fraction(r) for r in rates]
-    num = math.gcd(*(f.numerator for f in fr))
-    den = math.lcm(*(f.denominator for f in fr))
-    g = Fraction(num, den)
-    if all((f / _fraction(preferred)).denominator == 1 for f in fr) and preferred >= lowest:
-        return preferred
-    divisors = []
-    k = 1
-    while float(g / k) >= lowest:
-        divisors.append(float(g / k))
-        k += 1
-    above = [d for d in divisors if d >= preferred]
-    best = min(above) if above else (max(divisors) if divisors else None)
-    if best is None:
-        raise InputError(
-            f"raw rates {sorted(set(rates))} Hz have no common integer divisor at or above "
-            f"min_rate_hz={lowest:g} Hz (their greatest common divisor is {float(g):g} Hz)"
-        )
-    return best
 
 
 def decimation_ratio(rate_in_hz: float, rate_out_hz: float) -> int:

@@ -44,90 +44,7 @@ def welch(
         raise InputError(str(exc)) from None
 
 
-class _WelchSegments:
-    """Segmenting shared by the Welch accumulators: 50 % overlap, a window, counters."""
-
-    def __init__(self, rate_hz: float, bin_width_hz: float, window_name: str = "hann") -> None:
-        self.rate_hz = check_rate("rate_hz", rate_hz)
-        self.nperseg = welch_segment_length(rate_hz, bin_width_hz)
-        self.bin_width_hz = self.rate_hz / self.nperseg
-        try:
-            self.window = window(self.nperseg, window_name)
-        except ValueError as exc:
-            raise InputError(
-                f"window={window_name!r} is not a scipy.signal window: {exc}"
-            ) from None
-        self.step = self.nperseg - self.nperseg // 2
-        self.n_segments = 0
-        self.n_skipped = 0
-
-    @property
-    def freqs_hz(self) -> np.ndarray:
-        return np.fft.rfftfreq(self.nperseg, 1.0 / self.rate_hz)
-
-    def _scale(self) -> np.ndarray:
-        """Summed ``|X|^2`` to a one-sided mean density per Hz."""
-        return density_scale(self.window, self.rate_hz, self.nperseg) / self.n_segments
-
-
-class CrossWelchAccumulator(_WelchSegments):
-    """Welch auto and cross spectra of two channels, accumulated block by block.
-
-    Same segmenting as :class:`WelchAccumulator`; a segment is skipped when
-    either channel has a gap in it. The cross spectrum follows scipy's
-    ``csd`` convention, ``S_xy = conj(X) * Y``: if ``y`` lags ``x`` by ``tau``
-    seconds, ``angle(S_xy) = -2 pi f tau`` (negative).
-
-    Parameters
-    ----------
-    rate_hz : float
-        Sample rate of both channels, Hz.
-    bin_width_hz : float
-        Frequency resolution, Hz; the segment is ``round(rate_hz / bin_width_hz)`` samples.
-    window_name : str
-        A scipy.signal window name (default ``"hann"``).
-    """
-
-    def __init__(self, rate_hz: float, bin_width_hz: float, window_name: str = "hann") -> None:
-        super().__init__(rate_hz, bin_width_hz, window_name)
-        self._bx = np.empty(0)
-        self._by = np.empty(0)
-        nf = self.nperseg // 2 + 1
-        self._sxx, self._syy, self._sxy = np.zeros(nf), np.zeros(nf), np.zeros(nf, complex)
-
-    def update(self, x_block: np.ndarray, y_block: np.ndarray) -> None:
-        """Add the next contiguous blocks of both channels (equal lengths)."""
-        x = as_1d("x_block", x_block)
-        y = as_1d("y_block", y_block)
-        if x.size != y.size:
-            raise InputError(f"x_block has {x.size} samples but y_block has {y.size}")
-        self._bx, self._by = np.concatenate((self._bx, x)), np.concatenate((self._by, y))
-        sums = spectral_sums(self._bx, self._by, self.window, self.step, self.nperseg)
-        self._sxx += sums.sxx
-        self._syy += sums.syy  # type: ignore[operator]
-        self._sxy += sums.sxy  # type: ignore[operator]
-        self.n_segments += sums.n_used
-        self.n_skipped += sums.n_skipped
-        keep = (sums.n_used + sums.n_skipped) * self.step
-        self._bx, self._by = self._bx[keep:], self._by[keep:]
-
-    def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-        """``(freqs_hz, S_xx, S_yy, S_xy, n_segments)``, densities per Hz (NaN before any segment)."""
-        freqs = self.freqs_hz
-        if self.n_segments == 0:
-            nan = np.full(freqs.size, np.nan)
-            return freqs, nan, nan.copy(), nan.astype(complex), 0
-        scale = self._scale()
-        return (
-            freqs,
-            self._sxx * scale,
-            self._syy * scale,
-            self._sxy * scale,
-            self.n_segments,
-        )
-
-
-class WelchAccumulator(_WelchSegments):
+class WelchAccumulator:
     """Welch PSD of one channel, accumulated block by block at its (raw) rate.
 
     One-sided power spectral density in (unit)^2/Hz ((m/s^2)^2/Hz for an
@@ -149,9 +66,25 @@ class WelchAccumulator(_WelchSegments):
     """
 
     def __init__(self, rate_hz: float, bin_width_hz: float, window_name: str = "hann") -> None:
-        super().__init__(rate_hz, bin_width_hz, window_name)
+        self.rate_hz = check_rate("rate_hz", rate_hz)
+        self.nperseg = welch_segment_length(rate_hz, bin_width_hz)
+        self.bin_width_hz = self.rate_hz / self.nperseg
+        try:
+            self.window = window(self.nperseg, window_name)
+        except ValueError as exc:
+            raise InputError(
+                f"window={window_name!r} is not a scipy.signal window: {exc}"
+            ) from None
+        self.step = self.nperseg - self.nperseg // 2
+        self.n_segments = 0
+        self.n_skipped = 0
         self._buf = np.empty(0)
         self._sxx = np.zeros(self.nperseg // 2 + 1)
+
+    @property
+    def freqs_hz(self) -> np.ndarray:
+        """The bins' frequencies, Hz."""
+        return np.fft.rfftfreq(self.nperseg, 1.0 / self.rate_hz)
 
     def update(self, block: np.ndarray) -> None:
         """Add the next contiguous block of samples (NaN marks a gap)."""
@@ -167,5 +100,5 @@ class WelchAccumulator(_WelchSegments):
         freqs = self.freqs_hz
         if self.n_segments == 0:
             return freqs, np.full(freqs.size, np.nan), 0
-        scale = self._scale()
+        scale = density_scale(self.window, self.rate_hz, self.nperseg) / self.n_segments
         return freqs, self._sxx * scale, self.n_segments

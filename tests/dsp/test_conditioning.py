@@ -7,14 +7,12 @@ import pytest
 from scipy import signal
 
 from pipeline.dsp.decimate import (
-    DEFAULT_ANALYSIS_RATE_HZ,
     StreamDecimator,
-    choose_analysis_rate,
     decimate,
 )
 from pipeline.dsp.filters import bandpass, check_band
 from pipeline.dsp.gaps import finite_runs
-from pipeline.dsp.welch import CrossWelchAccumulator, WelchAccumulator
+from pipeline.dsp.welch import WelchAccumulator
 from pipeline.errors import InputError
 
 
@@ -83,18 +81,6 @@ def test_identity_ratio_passes_samples_through() -> None:
     np.testing.assert_array_equal(StreamDecimator(500.0, 500.0).process(x), x)
 
 
-def test_choose_analysis_rate() -> None:
-    assert DEFAULT_ANALYSIS_RATE_HZ == 500.0
-    assert choose_analysis_rate([2000.0, 5000.0]) == 500.0
-    assert choose_analysis_rate([2000.0, 5000.0], preferred_hz=400.0) == 500.0
-    assert choose_analysis_rate([2000.0, 1200.0], preferred_hz=400.0) == 400.0
-    assert choose_analysis_rate([2048.0]) == 512.0
-    with pytest.raises(InputError, match="common integer divisor"):
-        choose_analysis_rate([2000.0, 2048.0])
-    with pytest.raises(InputError, match="empty"):
-        choose_analysis_rate([])
-
-
 def test_welch_accumulator_matches_scipy_blockwise() -> None:
     rng = np.random.default_rng(2)
     fs = 2000.0
@@ -139,23 +125,6 @@ def test_sine_psd_integral_is_half_amplitude_squared_and_parseval() -> None:
     acc.update(noise)
     f, p, _ = acc.result()
     assert np.sum(p) * (f[1] - f[0]) == pytest.approx(sigma**2, rel=0.02)
-
-
-def test_csd_convention_lagging_channel_has_negative_phase() -> None:
-    fs, f0, tau = 500.0, 6.8, 0.01
-    t = np.arange(int(100 * fs)) / fs
-    rng = np.random.default_rng(5)
-    x = np.sin(2 * np.pi * f0 * t) + 0.01 * rng.normal(size=t.size)
-    y = 2 * np.sin(2 * np.pi * f0 * (t - tau)) + 0.01 * rng.normal(size=t.size)
-    acc = CrossWelchAccumulator(fs, 0.2)
-    acc.update(x[:7000], y[:7000])
-    acc.update(x[7000:], y[7000:])
-    f, sxx, syy, sxy, n = acc.result()
-    k = np.argmin(np.abs(f - f0))
-    assert np.degrees(np.angle(sxy[k])) == pytest.approx(-360 * f[k] * tau, abs=0.5)
-    _, ref = signal.csd(x, y, fs, nperseg=2500, noverlap=1250)
-    np.testing.assert_allclose(sxy, ref, rtol=1e-10)
-    assert np.abs(sxy[k]) / sxx[k] == pytest.approx(2.0, rel=1e-3)
 
 
 def test_bandpass_zero_phase_and_gap_split() -> None:
