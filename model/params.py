@@ -56,8 +56,27 @@ class ModeParams:
         _check(0 <= self.damping_ratio < 1, f"mode {self.name!r}: damping_ratio must be in [0, 1)")
 
 
+class _RigidBodyInertia:
+    """Pitch and yaw inertia of a mounted body with defaults from its mass and length."""
+
+    mass_kg: float
+    length_m: float
+    pitch_inertia_kg_m2: float | None
+    yaw_inertia_kg_m2: float | None
+
+    @property
+    def pitch_inertia(self) -> float:
+        """Pitch inertia, kg m^2 (default ``m length^2 / 12``)."""
+        return self.pitch_inertia_kg_m2 or self.mass_kg * self.length_m**2 / 12
+
+    @property
+    def yaw_inertia(self) -> float:
+        """Yaw inertia, kg m^2 (default the pitch inertia)."""
+        return self.yaw_inertia_kg_m2 or self.pitch_inertia
+
+
 @dataclass(frozen=True)
-class InnerStage:
+class InnerStage(_RigidBodyInertia):
     """The functional mass of a two-stage suspension (seed Section II.D), on the frame.
 
     The frame is the :class:`EquipmentParams` body; the functional equipment sits
@@ -72,19 +91,9 @@ class InnerStage:
     pitch_inertia_kg_m2: float | None = None
     yaw_inertia_kg_m2: float | None = None
 
-    @property
-    def pitch_inertia(self) -> float:
-        """Pitch inertia, kg m^2 (default ``m length^2 / 12``)."""
-        return self.pitch_inertia_kg_m2 or self.mass_kg * self.length_m**2 / 12
-
-    @property
-    def yaw_inertia(self) -> float:
-        """Yaw inertia, kg m^2 (default the pitch inertia)."""
-        return self.yaw_inertia_kg_m2 or self.pitch_inertia
-
 
 @dataclass(frozen=True)
-class EquipmentParams:
+class EquipmentParams(_RigidBodyInertia):
     """One piece of car-body suspended equipment on front and back mount lines.
 
     Parameters
@@ -138,15 +147,6 @@ class EquipmentParams:
             f"equipment {self.name!r}: mount stiffness must be > 0",
         )
 
-    @property
-    def pitch_inertia(self) -> float:
-        """Pitch inertia, kg m^2 (default ``m length^2 / 12``)."""
-        return self.pitch_inertia_kg_m2 or self.mass_kg * self.length_m**2 / 12
-
-    @property
-    def yaw_inertia(self) -> float:
-        """Yaw inertia, kg m^2 (default the pitch inertia)."""
-        return self.yaw_inertia_kg_m2 or self.pitch_inertia
 
     @property
     def total_mass_kg(self) -> float:
