@@ -147,7 +147,6 @@ class EquipmentParams(_RigidBodyInertia):
             f"equipment {self.name!r}: mount stiffness must be > 0",
         )
 
-
     @property
     def total_mass_kg(self) -> float:
         """Mass including a two-stage functional mass, kg."""

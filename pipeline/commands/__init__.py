@@ -1,0 +1,1 @@
+"""The ``railvib`` command line: a thin shell over functions a notebook user can call too."""

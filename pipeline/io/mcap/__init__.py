@@ -1,0 +1,1 @@
+"""MCAP runs (json, protobuf, ROS 2 cdr): ``TOPIC:FIELD`` sources, reader and writer."""
