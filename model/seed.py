@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import spectral
 from .dva import optimum_suspension
 from .frf import frf
 from .lateral import lateral_model
@@ -250,6 +251,7 @@ def figure6_spectrum(
     )
     _, acc = linear_response(model, 1 / fs_hz, inputs, ["carbody_centre"])
     x = acc[t.size // 4 :, 0]  # skip the start transient
-    win = np.hanning(x.size)
-    spec = 2 * np.abs(np.fft.rfft(x * win)) / win.sum()
-    return np.fft.rfftfreq(x.size, 1 / fs_hz), spec
+    # one Hann segment over the whole record; sqrt(2 PSD ENBW) reads a sine's amplitude
+    est = spectral.welch(x, fs=fs_hz, bin_width_hz=fs_hz / x.size)
+    enbw = spectral.enbw_hz(spectral.window(x.size), fs_hz)
+    return est.freqs_hz, np.sqrt(2.0 * est.sxx * enbw)
