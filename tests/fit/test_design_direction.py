@@ -6,7 +6,7 @@ from pathlib import Path
 
 from model.design import design as design_all
 from pipeline.config import load_config
-from pipeline.fit.stage import _design_advice, _design_applies
+from pipeline.fit.equipment import _design_advice, _design_applies
 from pipeline.params import model_params
 
 SAMPLE = Path(__file__).resolve().parents[2] / "data" / "sample" / "campaign.toml"

@@ -1,0 +1,288 @@
+"""Equipment suspension fits, per run and per hunting event, and their design verdicts.
+
+**Equipment suspension**, per equipment and direction (lateral, vertical)
+with an equipment channel and its car-body partner
+(:func:`pipeline.analysis.coupling.equipment_pairs`, the project's pairing
+rule: the ``car_body`` channel ``at_equipment`` in the same direction, the
+first by name): the transmissibility car body -> equipment (H1,
+``conj(X) Y``, X the car body) fitted with the two-mount-line model's
+base-excited translation over ``[f0/2, 2 f0]`` about the ``|H1|`` peak, in the
+``[analysis] band_hz``; resolution refined to the identified damping (at least
+15 Welch segments). For the whole run (``event`` 0) and for each hunting event
+of at least :data:`MIN_EVENT_S` seconds (at least 7 segments, resolution no
+coarser than 0.5 Hz: a shorter event cannot resolve a 10 %-damped 7 Hz
+mount). No resonance in the band (``|H1|`` never above 1.3: a rigid or stiff
+mount) gives ``status = "above_band"``, a null frequency and, as the first
+element of the interval, the 95 % lower bound.
+
+**Design verdict**: :func:`model.design.design_equipment` for type, theory and
+range; the identified frequency against that range, its drift from the
+nominal (mounts) in %, and the seed's advice for the identified frequency.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from model.design import EquipmentDesign, design_equipment
+from model.identify import FitResult, identify_suspension
+from model.params import EquipmentParams, VehicleParams
+from pipeline.analysis.coupling import EquipmentPair, equipment_pairs
+from pipeline.analysis.hunting import HuntingEvent
+from pipeline.config import Config
+from pipeline.fit.alignment import aligned, time_slice
+from pipeline.fit.curves import transmissibility_curve
+from pipeline.types import Run
+
+#: Directions with a suspension fit (and a car-body mode model).
+DIRECTIONS = ("lateral", "vertical")
+#: Shortest hunting event that gets its own suspension fit, s.
+MIN_EVENT_S = 8.0
+#: Welch segments an event's suspension fit must average.
+EVENT_MIN_SEGMENTS = 7
+#: Coarsest resolution of an event's suspension fit (and of the model comparison), Hz.
+EVENT_MAX_BIN_WIDTH_HZ = 0.5
+#: Fit statuses whose frequency and damping the later fits build on.
+USABLE_STATUSES = ("ok", "resolution_limited", "damping_at_bound")
+
+#: Fits by (equipment name, direction).
+Fits = dict[tuple[str, str], FitResult]
+#: ``factor(freqs_hz)``: true base motion over the car-body sensor, complex (see
+#: :func:`model.identify.base_motion_ratio`).
+BaseMotionFactor = Callable[[np.ndarray], np.ndarray]
+
+
+def suspension_pairs(run: Run, name: str) -> tuple[list[EquipmentPair], list[dict]]:
+    """The channel pairs equipment ``name`` is fitted on, and ``fit.json``'s skipped entries.
+
+    The first pair (by equipment-channel name) per direction of :data:`DIRECTIONS`,
+    lateral first.
+    """
+    pairs, unpaired = equipment_pairs(run)
+    mine = [p for p in pairs if p.equipment.equipment == name and p.direction in DIRECTIONS]
+    alone = [c for c in unpaired if c.equipment == name and c.direction in DIRECTIONS]
+    if not mine and not alone:
+        return [], [{"equipment": name, "reason": "no equipment channel"}]
+    chosen, skipped = [], []
+    for d in DIRECTIONS:
+        first = next((p for p in mine if p.direction == d), None)
+        if first is not None:
+            chosen.append(first)
+        elif any(c.direction == d for c in alone):
+            reason = f"no car_body {d} channel with at_equipment = {name!r}"
+            skipped.append({"equipment": name, "direction": d, "reason": reason})
+    return chosen, skipped
+
+
+def equipment_fits(
+    run: Run,
+    cfg: Config,
+    vehicle: VehicleParams,
+    equipment: tuple[EquipmentParams, ...],
+    events: list[HuntingEvent],
+    hunting_hz: float | None,
+    corrections: dict[tuple[str, str], BaseMotionFactor] | None = None,
+) -> tuple[list[dict], list[dict], Fits]:
+    """Entries of ``fit.json``'s ``equipment``, the skipped ones, and the fits by (name, direction).
+
+    Parameters
+    ----------
+    run : Run
+        Channels at the analysis rate (SI, NaN gaps).
+    cfg : Config
+        The parsed config (``[analysis] band_hz``).
+    vehicle, equipment
+        The config's model parameters (:func:`pipeline.params.model_params`).
+    events : list of HuntingEvent
+        The run's hunting events (one fit each when long enough).
+    hunting_hz : float or None
+        The run's hunting frequency, Hz (for the detuning).
+    corrections : dict, optional
+        ``corrections[(name, direction)]`` is the base-motion factor of
+        :func:`model.identify.base_motion_ratio` (none: a locally rigid car body).
+    """
+    rows, skipped, fits = [], [], {}
+    if not equipment:
+        skipped.append({"equipment": None, "reason": "no [[equipment]] in the config"})
+    band = tuple(cfg.analysis.band_hz)
+    for eq in equipment:
+        pairs, why = suspension_pairs(run, eq.name)
+        skipped += why
+        for pair in pairs:
+            d, cb, ch = pair.direction, pair.car_body, pair.equipment
+            (x, y), fs, t0 = aligned([cb, ch])
+            corr = (corrections or {}).get((eq.name, d))
+            fit = identify_suspension(x, y, fs, band, correction=corr)
+            fits[(eq.name, d)] = fit
+            row = _equipment_row(vehicle, eq, d, fit, hunting_hz)
+            row.update(channel=ch.name, carbody_channel=cb.name)
+            row["base_motion"] = "mount-line mean (identified model)" if corr else "car-body sensor"
+            row["events"], row["events_skipped"] = _event_fits([x, y], fs, t0, band, events, corr)
+            row["transmissibility"] = transmissibility_curve(fit)
+            rows.append(row)
+    return rows, skipped, fits
+
+
+def _event_fits(
+    arrays: list[np.ndarray],
+    fs: float,
+    t0: float,
+    band: tuple[float, float],
+    events: list[HuntingEvent],
+    corr: BaseMotionFactor | None = None,
+) -> tuple[list[dict], list[dict]]:
+    """Suspension fits of aligned ``[car body, equipment]`` per event, and the skipped events."""
+    done, skipped = [], []
+    for ev in events:
+        if ev.duration_s < MIN_EVENT_S:
+            skipped.append({"event": ev.event, "reason": f"shorter than {MIN_EVENT_S:g} s"})
+            continue
+        x, y = time_slice(arrays, fs, t0, ev.t_start_s, ev.t_end_s)
+        fit = identify_suspension(
+            x,
+            y,
+            fs,
+            band,
+            min_segments=EVENT_MIN_SEGMENTS,
+            max_bin_width_hz=EVENT_MAX_BIN_WIDTH_HZ,
+            correction=corr,
+        )
+        if fit.status == "too_short":
+            skipped.append({"event": ev.event, "reason": "too few gap-free samples"})
+            continue
+        entry = {"event": ev.event, "t_start_s": ev.t_start_s, "t_end_s": ev.t_end_s}
+        entry.update(_suspension_values(fit))
+        done.append(entry)
+    return done, skipped
+
+
+def _suspension_values(fit: FitResult) -> dict:
+    """The contract's suspension keys; a null frequency with its lower bound when above the band."""
+    out = {
+        "suspension_frequency_hz": fit.frequency_hz,
+        "suspension_frequency_ci95_hz": list(fit.frequency_ci95_hz),
+        "damping_ratio": fit.damping_ratio,
+        "damping_ratio_ci95": list(fit.damping_ratio_ci95),
+        "nrmse": fit.nrmse,
+        "status": fit.status,
+    }
+    if fit.status == "above_band":
+        out["suspension_frequency_hz"] = None
+        out["suspension_frequency_ci95_hz"] = [fit.frequency_ci95_hz[0], None]
+        out["damping_ratio"], out["damping_ratio_ci95"] = None, [None, None]
+        out["note"] = (
+            f"no suspension resonance below {fit.band_hz[1]:.1f} Hz (rigid or stiff mount); "
+            "the interval's first value is a 95 % lower bound"
+        )
+    return out
+
+
+def identified_equipment(
+    equipment: tuple[EquipmentParams, ...], fits: Fits, direction: str
+) -> list[EquipmentParams]:
+    """The equipment with the suspensions identified in ``direction`` (nominal where not)."""
+    out = []
+    for eq in equipment:
+        fit = fits.get((eq.name, direction))
+        if fit is not None and fit.status in USABLE_STATUSES:
+            eq = replace(
+                eq.with_frequency(fit.frequency_hz, direction), damping_ratio=fit.damping_ratio
+            )
+        out.append(eq)
+    return out
+
+
+# --------------------------------------------------------------------------- design verdict
+
+
+def _equipment_row(
+    vehicle: VehicleParams,
+    eq: EquipmentParams,
+    direction: str,
+    fit: FitResult,
+    hunting_hz: float | None,
+) -> dict:
+    """The suspension values with the design verdict, drift (%), detuning (%) and advice."""
+    nominal = eq.nominal_frequency_hz(direction)
+    design = design_equipment(vehicle, eq)
+    lo, hi = design.design_range_hz
+    row = {"name": eq.name, "direction": direction, **_suspension_values(fit)}
+    f = row["suspension_frequency_hz"]
+    applies = _design_applies(design, direction)
+    row.update(
+        nominal_frequency_hz=nominal,
+        type=design.type,
+        theory=design.theory,
+        design_range_hz=[lo, hi],
+        design_direction=design.direction,
+        within_design=_within(fit, lo, hi) if applies else None,
+        drift_from_nominal_pct=(100.0 * (f / nominal - 1.0)) if f else None,
+        detuning_from_hunting_pct=(100.0 * (f / hunting_hz - 1.0)) if f and hunting_hz else None,
+        chi2_reduced=fit.chi2_reduced,
+        bin_width_hz=fit.bin_width_hz,
+        n_segments=fit.n_segments,
+        fit_band_hz=list(fit.band_hz),
+        advice=_advice(vehicle, eq, direction, fit, nominal),
+    )
+    return row
+
+
+def _design_applies(design: EquipmentDesign, direction: str) -> bool:
+    """Whether a design range speaks of ``direction``.
+
+    Isolation (A) and a stiff mount (D) hold in every direction; a damped DVA (B)
+    is tuned to its design mode and an undamped DVA (C) to the lateral bogie
+    hunting, so their ranges say nothing of another direction.
+    """
+    return design.type in ("A", "D") or design.direction == direction
+
+
+def _design_advice(vehicle: VehicleParams, eq: EquipmentParams, direction: str) -> str:
+    """The design's advice, worded for the ``direction`` suspension."""
+    design = design_equipment(vehicle, eq)
+    if not _design_applies(design, direction):
+        return (
+            f"Type {design.type} ({design.theory}) is designed in the {design.direction} "
+            f"direction; no design range applies to the {direction} suspension."
+        )
+    return design.advice.replace(
+        f"the {design.direction} suspension", f"the {direction} suspension"
+    )
+
+
+def _within(fit: FitResult, lo: float, hi: float | None) -> bool | None:
+    """Identified frequency inside ``[lo, hi]``; above the band only its lower bound is known."""
+    if fit.status in ("failed", "low_coherence", "too_short") or not math.isfinite(
+        fit.frequency_hz
+    ):
+        return None
+    if fit.status == "above_band":
+        bound = fit.frequency_ci95_hz[0]
+        if hi is not None and bound > hi:
+            return False
+        return True if (hi is None and bound >= lo) else None
+    return bool(lo <= fit.frequency_hz and (hi is None or fit.frequency_hz <= hi))
+
+
+def _advice(
+    vehicle: VehicleParams, eq: EquipmentParams, direction: str, fit: FitResult, nominal: float
+) -> str:
+    """Advice on the identified suspension (Hz), its drift from ``nominal`` (Hz) and its design."""
+    if fit.status == "above_band":
+        return (
+            f"The {direction} mount shows no resonance in the band: a rigid or stiff connection "
+            f"(at least {fit.frequency_ci95_hz[0]:.1f} Hz). "
+            + _design_advice(vehicle, eq, direction)
+        )
+    if not math.isfinite(fit.frequency_hz):
+        return f"The {direction} suspension could not be identified ({fit.status})."
+    f = fit.frequency_hz
+    head = (
+        f"Identified {direction} suspension {f:.2f} Hz, {100 * (f / nominal - 1):+.1f} % from the "
+        f"nominal {nominal:.2f} Hz of the mounts. "
+    )
+    return head + _design_advice(vehicle, eq.with_frequency(f), direction)
