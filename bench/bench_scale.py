@@ -62,7 +62,7 @@ def peak_mb():
 
 _CHILD = r"""
 import json, resource, sys, time
-from pipeline.commands.process import RunOptions, process_run
+from pipeline.commands.process_run import RunOptions, process_run
 import pipeline.analysis.stage, pipeline.io.mcap.reader, pipeline.io.csv.reader, pipeline.dsp.conditioning  # noqa: F401
 import mcap.reader, mcap_protobuf.decoder, mcap_ros2.decoder, pyarrow.parquet, pyarrow.csv  # noqa: F401
 t0 = time.perf_counter()  # imports are outside the timing, as in the floor

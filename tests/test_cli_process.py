@@ -206,7 +206,7 @@ def test_csv_directory_run(tmp_path, capsys):
 
 
 def test_crash_in_a_stage_leaves_no_run_folder_and_exit_1(tmp_path, capsys, monkeypatch):
-    import pipeline.commands.process as proc
+    import pipeline.commands.process_run as proc
 
     def boom(ctx):
         raise RuntimeError("simulated crash in the analysis stage")
@@ -228,7 +228,7 @@ def test_crash_in_a_stage_leaves_no_run_folder_and_exit_1(tmp_path, capsys, monk
 
 
 def test_crash_keeps_the_previous_complete_outputs(tmp_path, capsys, monkeypatch):
-    import pipeline.commands.process as proc
+    import pipeline.commands.process_run as proc
 
     cfg = write_config(tmp_path / "c.toml", CH)
     out = tmp_path / "o"

@@ -31,16 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.commands.model import (
+from pipeline.commands.simulate import (
     csv_files,
     mcap_series,
-    model_params,
     sensor_specs,
     simulation_settings,
     truth_path,
 )
 from pipeline.config import parse_config
 from pipeline.io.writers import write_csv_run, write_mcap_run
+from pipeline.params import model_params
 
 HERE = Path(__file__).resolve().parent
 DECIMALS = 4  # storage resolution: 1e-4 of the channel's unit (1 mm/s^2 in g)

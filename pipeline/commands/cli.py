@@ -2,18 +2,20 @@
 
 Exit status: 0 done; 2 bad input or usage, with one line ``railvib: error: ...``
 on stderr naming the file, channel or key; 1 an internal error. Command
-handlers live in the modules that own the work and are imported lazily so
-``railvib --help`` stays fast.
+handlers live in the modules that own the work (:mod:`pipeline.commands.process`,
+``model``, ``simulate``, ``demo``, ``view``); those modules import their heavy
+dependencies (numpy, the config's models, pyarrow, matplotlib) inside the
+handlers, so ``railvib --help`` stays fast.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
+from pipeline.commands import demo, model, process, simulate, view
 from pipeline.errors import InputError
 from pipeline.versions import railvib_version
 
@@ -25,13 +27,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise InputError(f"{self.prog}: {message}")
-
-
-def _handler(module: str, func: str) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        return getattr(importlib.import_module(module), func)(args)
-
-    return run
 
 
 def _non_negative_int(text: str) -> int:
@@ -77,7 +72,7 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
     p.add_argument("--force", action="store_true", help="re-process runs even when unchanged")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
-    p.set_defaults(func=_handler("pipeline.commands.process", "cmd_process"))
+    p.set_defaults(func=process.cmd_process)
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:
@@ -86,7 +81,7 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--config", "-c", required=True, metavar="C.toml")
     p.add_argument("--json", action="store_true", help="print the contract's JSON")
-    p.set_defaults(func=_handler("pipeline.commands.model", "cmd_design"))
+    p.set_defaults(func=model.cmd_design)
 
 
 def _add_model(sub: argparse._SubParsersAction) -> None:
@@ -100,10 +95,10 @@ def _add_model(sub: argparse._SubParsersAction) -> None:
     )
     f.add_argument("--freq", required=True, metavar="START:STOP:STEP", help="Hz, e.g. 0.5:20:0.01")
     f.add_argument("--out", "-o", required=True, metavar="F.csv")
-    f.set_defaults(func=_handler("pipeline.commands.model", "cmd_model_frf"))
+    f.set_defaults(func=model.cmd_model_frf)
     s = msub.add_parser("seed-figures", help="reproduce the seed paper's Figures 6 and 7")
     s.add_argument("--out", "-o", required=True, metavar="DIR")
-    s.set_defaults(func=_handler("pipeline.commands.model", "cmd_seed_figures"))
+    s.set_defaults(func=model.cmd_seed_figures)
 
 
 def _add_simulate(sub: argparse._SubParsersAction) -> None:
@@ -113,20 +108,20 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", required=True, metavar="RUN.mcap|RUN_DIR")
     p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (>= 0)")
     p.add_argument("--encoding", choices=("json", "protobuf"), default="json", help="MCAP encoding")
-    p.set_defaults(func=_handler("pipeline.commands.model", "cmd_simulate"))
+    p.set_defaults(func=simulate.cmd_simulate)
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="process the shipped sample campaign into reports/sample/")
     p.add_argument("--out", "-o", default="reports/sample", metavar="DIR")
     p.add_argument("--quiet", "-q", action="store_true")
-    p.set_defaults(func=_handler("pipeline.commands.demo", "cmd_demo"))
+    p.set_defaults(func=demo.cmd_demo)
 
 
 def _add_view(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
     p.add_argument("run_dir", metavar="DIR/RUN")
-    p.set_defaults(func=_handler("pipeline.commands.view", "cmd_view"))
+    p.set_defaults(func=view.cmd_view)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,9 +2,10 @@
 
 Every run in the repository's ``data/sample/`` (``.mcap`` and ``.csv`` files,
 and directories of CSV files) is processed with ``data/sample/campaign.toml``
-into ``--out`` (default ``reports/sample`` under the current directory) by the
-same code path as ``railvib process``; then the campaign report is written
-and the command prints where the reports are.
+into ``--out`` (default ``reports/sample`` under the current directory) by
+:func:`pipeline.commands.process.process_campaign`, the code path of
+``railvib process`` (which writes the campaign report too); then the command
+prints where the reports are.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pipeline
+from pipeline.commands.process import process_campaign, run_names
 from pipeline.errors import InputError
 
 SAMPLE_CONFIG = "campaign.toml"
@@ -51,28 +53,16 @@ def sample_runs(d: Path) -> list[Path]:
     return runs
 
 
-def cmd_demo(args) -> int:
+def cmd_demo(args: argparse.Namespace) -> int:
     """Handler of ``railvib demo``: process the sample campaign, then print where the report is."""
-    from pipeline.commands.process import cmd_process, run_names
     from pipeline.config import load_config
 
     d = sample_dir()
-    runs = sample_runs(d)
+    runs = [str(p) for p in sample_runs(d)]
+    config = str(d / SAMPLE_CONFIG)
     out = Path(args.out)
-    quiet = bool(getattr(args, "quiet", False))
-    ns = argparse.Namespace(
-        runs=[str(p) for p in runs],
-        config=str(d / SAMPLE_CONFIG),
-        out=str(out),
-        workers=None,
-        scheduler=None,
-        no_report=False,
-        no_rerun=False,
-        force=False,
-        quiet=quiet,
-    )
-    rc = cmd_process(ns)  # writes the campaign report too
-    names = run_names(ns.runs, load_config(ns.config))
+    rc = process_campaign(runs, config, out, quiet=bool(getattr(args, "quiet", False)))
+    names = run_names(runs, load_config(config))
     print(f"railvib: demo: campaign report {out / 'report.html'}")
     for n in names:
         if (out / n / "report.html").exists():

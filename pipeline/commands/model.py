@@ -1,10 +1,13 @@
-"""CLI handlers of the model commands: ``design``, ``model frf``, ``model seed-figures``, ``simulate``.
+"""CLI handlers of the model commands: ``design``, ``model frf``, ``model seed-figures``.
 
-This module is the bridge between the config file and :mod:`model`: it turns a
-:class:`pipeline.config.Config` into the model's frozen parameter objects
-(:func:`model_params`, :func:`sensor_specs`, :func:`simulation_settings`), and does
-the file I/O (atomic writes). Bad input raises :class:`~pipeline.errors.InputError`
-naming the file, key or value.
+Each handler reads the config (:func:`pipeline.config.load_config`), turns it
+into the model's parameters (:func:`pipeline.params.model_params`), calls
+:mod:`model` and writes its files atomically. Bad input raises
+:class:`~pipeline.errors.InputError` naming the file, key or value. The
+``simulate`` command is in :mod:`pipeline.commands.simulate`.
+
+numpy, matplotlib, the config's models and :mod:`model` are imported inside
+the functions, so that ``railvib --help`` does not pay for them.
 """
 
 from __future__ import annotations
@@ -13,68 +16,18 @@ import argparse
 import io
 import json
 import math
-from datetime import UTC, datetime, timedelta
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from model.roles import TRACK_ROLES
-from pipeline.config import Config, load_config
 from pipeline.errors import InputError
-from pipeline.params import model_params
-from pipeline.tables import write_bytes_atomic, write_json_atomic
 
-#: Start of every simulated run, ns since the Unix epoch (2024-01-01T00:00:00Z).
+if TYPE_CHECKING:
+    import numpy as np
+
+    from pipeline.config import Config
+
+#: Most frequencies a ``model frf --freq`` grid may have.
 MAX_FREQUENCIES = 1_000_000
-#: Longest simulated run, s: the simulator holds whole records (~13 MB per simulated second).
-MAX_SIM_DURATION_S = 600.0
-
-
-def sensor_specs(cfg: Config):
-    """The config's ``[[channels]]`` as :class:`model.simulate.SensorSpec` (unit factors to SI)."""
-    from model.simulate import SensorSpec
-
-    return [
-        SensorSpec(
-            name=c.name,
-            role=c.role,
-            direction=c.direction,
-            bogie=c.bogie,
-            equipment=c.equipment,
-            at_equipment=c.at_equipment,
-            position_m=c.position_m,
-            unit_scale=c.to_si,
-            range=c.range,
-        )
-        for c in cfg.channels
-    ]
-
-
-def simulation_settings(cfg: Config, duration_s: float, seed: int):
-    """:class:`model.simulate.SimulationSettings` from ``[simulate]`` and the command line."""
-    from model.excitation import HuntingSpec
-    from model.simulate import SimulationSettings
-
-    s = cfg.simulate
-    hunting = tuple(
-        HuntingSpec(h.t_start_s, h.t_end_s, h.frequency_hz, h.amplitude_ms2, h.bogie, h.ramp_s)
-        for h in s.hunting
-    )
-    return SimulationSettings(
-        duration_s=duration_s,
-        speed_kmh=s.speed_kmh,
-        start_km=s.start_km,
-        hunting=hunting,
-        noise_ms2=s.noise_ms2,
-        seed=seed,
-        frame_rms_ms2=s.frame_rms_ms2,
-        frame_band_hz=tuple(s.frame_band_hz),
-        electromagnetic_ms2=s.electromagnetic_ms2,
-        rotating_ms2=s.rotating_ms2,
-        axle_box_noise_ms2=s.axle_box_noise_ms2,
-        longitudinal_rms_ms2=s.longitudinal_rms_ms2,
-        track_wavelengths_m=tuple(s.track_wavelengths_m),
-    )
 
 
 # --- design -------------------------------------------------------------------------------
@@ -83,6 +36,7 @@ def simulation_settings(cfg: Config, duration_s: float, seed: int):
 def design_report(cfg: Config, path: str = "<config>") -> dict:
     """The contract's ``design --json`` document of a config."""
     from model.design import design
+    from pipeline.params import model_params
 
     vehicle, equipment = model_params(cfg, path)
     try:
@@ -93,6 +47,7 @@ def design_report(cfg: Config, path: str = "<config>") -> dict:
 
 
 def _design_text(doc: dict, path: str) -> str:
+    """The human-readable form of a :func:`design_report` document."""
     if not doc["equipment"]:
         return f"{path}: no [[equipment]]; nothing to design\n"
     lines = []
@@ -116,6 +71,8 @@ def _design_text(doc: dict, path: str) -> str:
 
 def cmd_design(args: argparse.Namespace) -> int:
     """``railvib design --config C.toml [--json]``: classify and check every equipment."""
+    from pipeline.config import load_config
+
     cfg = load_config(args.config)
     doc = design_report(cfg, str(args.config))
     if args.json:
@@ -136,6 +93,8 @@ def parse_freq(text: str) -> np.ndarray:
     InputError
         Not three numbers, a negative start, stop <= start, step <= 0 or too many points.
     """
+    import numpy as np
+
     parts = text.split(":")
     try:
         if len(parts) != 3:
@@ -165,6 +124,7 @@ def frf_table(
     from model.frf import contract_outputs, excitation_vector, frf, magnitude_phase
     from model.lateral import lateral_model
     from model.vertical import vertical_model
+    from pipeline.params import model_params
 
     if excitation not in _EXCITATIONS[direction]:
         raise InputError(
@@ -186,6 +146,8 @@ def frf_table(
 
 def csv_bytes(columns: dict[str, np.ndarray]) -> bytes:
     """A CSV of equal-length float columns (``%.10g``)."""
+    import numpy as np
+
     buf = io.StringIO()
     buf.write(",".join(columns) + "\n")
     np.savetxt(buf, np.column_stack(list(columns.values())), delimiter=",", fmt="%.10g")
@@ -194,6 +156,9 @@ def csv_bytes(columns: dict[str, np.ndarray]) -> bytes:
 
 def cmd_model_frf(args: argparse.Namespace) -> int:
     """``railvib model frf``: the model's frequency response to a CSV file."""
+    from pipeline.config import load_config
+    from pipeline.tables import write_bytes_atomic
+
     freqs = parse_freq(args.freq)
     cfg = load_config(args.config)
     cols = frf_table(cfg, args.direction, args.excitation, freqs, str(args.config))
@@ -205,7 +170,9 @@ def cmd_model_frf(args: argparse.Namespace) -> int:
 
 
 def _plot_figure6(out: Path) -> dict:
+    """``out/figure6.png``; returns the car body's 7 Hz amplitude (m/s^2) per tuning."""
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -232,9 +199,12 @@ def _plot_figure6(out: Path) -> dict:
 
 
 def _plot_figure7(out: Path) -> dict:
+    """``out/figure7.png`` and ``figure7.csv``; returns each case's car-body peak (Hz, ratio)."""
     import matplotlib.pyplot as plt
+    import numpy as np
 
     from model import seed
+    from pipeline.tables import write_bytes_atomic
 
     freqs = np.linspace(2.0, 16.0, 1401)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
@@ -261,6 +231,7 @@ def _plot_figure7(out: Path) -> dict:
 def cmd_seed_figures(args: argparse.Namespace) -> int:
     """``railvib model seed-figures --out DIR``: Figures 6 and 7 and the seed's examples."""
     from model import seed
+    from pipeline.tables import write_json_atomic
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -279,109 +250,4 @@ def cmd_seed_figures(args: argparse.Namespace) -> int:
         "field_converter_frequency_hz": seed.field_converter_frequency_hz(),
     }
     write_json_atomic(doc, out / "seed_examples.json")
-    return 0
-
-
-# --- simulate -----------------------------------------------------------------------------
-
-
-def _split_source(source: str) -> tuple[str, str] | None:
-    topic, sep, field = source.rpartition(":")
-    return (topic, field) if sep and topic and field else None
-
-
-def sim_start_ns(cfg: Config) -> int:
-    """The simulated logger clock at t = 0, ns since the Unix epoch (``[simulate] start_utc``)."""
-    start = cfg.simulate.start_utc
-    if start.tzinfo is None:  # a TOML local date-time: taken as UTC
-        start = start.replace(tzinfo=UTC)
-    return (start - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
-
-
-def mcap_series(cfg: Config, run) -> tuple[list, list]:
-    """Group simulated channels into :mod:`pipeline.io.writers` array and scalar series."""
-    from pipeline.io.writers import ArraySeries, ScalarSeries
-
-    arrays: dict[str, dict] = {}
-    scalars = []
-    t0_ns = sim_start_ns(cfg)
-    for ch, sim in zip(cfg.channels, run.channels, strict=True):
-        parts = _split_source(ch.source)
-        if parts is None:
-            raise InputError(
-                f"channel {ch.name!r}: source={ch.source!r} is not TOPIC:FIELD, needed for MCAP output"
-            )
-        topic, field = parts
-        if ch.role in TRACK_ROLES:
-            times = t0_ns + np.round(np.arange(sim.samples.size) * 1e9 / sim.rate_hz).astype(
-                np.int64
-            )
-            scalars.append(ScalarSeries(topic, field, times, sim.samples))
-            continue
-        entry = arrays.setdefault(topic, {"rate": sim.rate_hz, "fields": {}})
-        if entry["rate"] != sim.rate_hz:
-            raise InputError(
-                f"channel {ch.name!r}: topic {topic!r} mixes {entry['rate']:g} Hz and {sim.rate_hz:g} Hz channels"
-            )
-        if field in entry["fields"]:
-            raise InputError(f"channel {ch.name!r}: {topic}:{field} is used twice")
-        entry["fields"][field] = sim.samples
-    series = [ArraySeries(t, e["fields"], e["rate"], t0_ns) for t, e in arrays.items()]
-    return series, scalars
-
-
-def csv_files(cfg: Config, run) -> list:
-    """One CSV file per sample rate; a channel's column is its source, or its name for a TOPIC:FIELD source."""
-    from pipeline.io.writers import CsvFile
-
-    groups: dict[float, dict[str, np.ndarray]] = {}
-    for ch, sim in zip(cfg.channels, run.channels, strict=True):
-        column = ch.name if _split_source(ch.source) else ch.source
-        groups.setdefault(sim.rate_hz, {})[column] = sim.samples
-    files = []
-    for rate, cols in sorted(groups.items(), reverse=True):
-        n = len(next(iter(cols.values())))
-        files.append(CsvFile(f"channels_{rate:g}hz.csv", np.arange(n) / rate, cols))
-    return files
-
-
-def truth_path(out: Path) -> Path:
-    """``<stem>.truth.json`` beside the run (beside the directory for a CSV-directory run)."""
-    return out.with_name(f"{out.stem if out.suffix == '.mcap' else out.name}.truth.json")
-
-
-def cmd_simulate(args: argparse.Namespace) -> int:
-    """``railvib simulate``: a synthetic run with known truth from the config's model."""
-    from model.simulate import simulate_run
-
-    if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_SIM_DURATION_S):
-        raise InputError(
-            f"--duration={args.duration!r}: expected seconds in (0, {MAX_SIM_DURATION_S:g}]"
-        )
-    out = Path(args.out)
-    if out.suffix.lower() == ".csv" or (out.suffix and out.suffix.lower() != ".mcap"):
-        raise InputError(
-            f"--out={str(out)!r}: expected RUN.mcap or a directory for a CSV-directory run"
-        )
-    cfg = load_config(args.config)
-    if not cfg.channels:
-        raise InputError(f"{args.config}: no [[channels]] to simulate")
-    vehicle, equipment = model_params(cfg, str(args.config))
-    settings = simulation_settings(cfg, float(args.duration), int(args.seed))
-    run = simulate_run(vehicle, equipment, sensor_specs(cfg), settings)
-    if out.suffix.lower() == ".mcap":
-        from pipeline.io.writers import write_mcap_run
-
-        arrays, scalars = mcap_series(cfg, run)
-        write_mcap_run(out, arrays, scalars, encoding=args.encoding)
-    else:
-        from pipeline.io.writers import write_csv_run
-
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out={str(out)!r} exists and is not a directory")
-        write_csv_run(out, csv_files(cfg, run))
-    truth = dict(
-        run.truth, config=str(args.config), output=str(out), channels=[c.name for c in run.channels]
-    )
-    write_json_atomic(truth, truth_path(out))
     return 0

@@ -1,258 +1,134 @@
 """``railvib process``: every stage for every run, per-run outputs, campaign tables.
 
-Each run is processed on its own by :func:`process_run` (in a worker process
-or a Dask worker) and writes ``DIR/<run>/``: the contract's tables, ``fit.json``,
-``report.html``, ``recording.rrd`` and ``run.json`` (the run's manifest: the
-content hash of its inputs and config, the stages run, the package version).
-The run's folder is built in a hidden staging folder and swapped into place
-only when complete, so a run that crashes or is killed never leaves a
-half-written folder that looks complete. The campaign tables at ``DIR/`` are
-the union of the per-run tables, rebuilt after every call, each atomically.
+Each run is processed on its own by
+:func:`pipeline.commands.process_run.process_run` (in this process, a local
+process pool or a Dask cluster, :mod:`pipeline.commands.orchestrate`) into
+``DIR/<run>/``; a run whose outputs are current is skipped. The campaign
+tables at ``DIR/`` are the union of the per-run tables of the runs that did
+not fail, rebuilt after every call, each atomically; then the campaign
+report. Runs that failed are reported on stderr, one line each.
 
-A run whose inputs and config hash to the value in its ``run.json`` is skipped
-(``--force`` re-processes it), so an interrupted campaign resumes where it
-stopped.
+Exit status: 0 all runs done or skipped; 2 a run failed on bad input; 1 a
+run crashed (an internal error) and none failed on bad input.
+
+The per-run machinery and the config's models are imported inside the
+functions, so that ``railvib --help`` does not pay for them.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
+import argparse
 import os
-import re
-import shutil
 import sys
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from pipeline import tables
-from pipeline.campaign import rebuild_campaign_tables
 from pipeline.commands.progress import Progress
-from pipeline.config import Config, load_config
-from pipeline.context import RunContext
 from pipeline.errors import InputError
-from pipeline.io.registry import open_run, run_name
-from pipeline.tables import MANIFEST
-from pipeline.versions import railvib_version
-from pipeline.wide.lane import read_run
-from pipeline.wide.quality import quality_table
 
-#: imported before a local pool forks its workers (they share them)
-PRELOAD = (
-    "pipeline.wide.lane",
-    "pipeline.io.mcap.reader",
-    "pipeline.io.csv.reader",
-    "pipeline.analysis.stage",
-    "pipeline.fit.stage",
-    "mcap.reader",
-    "mcap_protobuf.decoder",
-    "mcap_ros2.decoder",
-    "pyarrow.parquet",
-    "pyarrow.csv",
-)
-HASH_VERSION = "1"
+if TYPE_CHECKING:
+    from pipeline.commands.process_run import RunOutcome
+    from pipeline.config import Config
 
 
-@dataclass(frozen=True)
-class RunOptions:
-    """Per-run processing options (picklable, sent to workers)."""
-
-    report: bool = True
-    rerun: bool = True
-    force: bool = False
-    quiet: bool = True
-
-
-@dataclass(frozen=True)
-class RunOutcome:
-    """What happened to one run."""
-
-    path: str
-    name: str
-    status: str  # "done" | "skipped" | "failed" | "crashed"
-    message: str = ""
-    seconds: float = 0.0
-    stages: tuple[str, ...] = field(default_factory=tuple)
+def cmd_process(args: argparse.Namespace) -> int:
+    """Handler of ``railvib process``."""
+    return process_campaign(
+        args.runs,
+        args.config,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        report=not args.no_report,
+        rerun=not args.no_rerun,
+        force=args.force,
+        quiet=args.quiet,
+    )
 
 
-def input_hash(path: Path, cfg_text: str) -> str:
-    """SHA-256 over the run's files (names, sizes, contents), the config text and railvib's version."""
-    h = hashlib.sha256()
-    h.update(HASH_VERSION.encode())
-    h.update(railvib_version().encode())
-    h.update(cfg_text.encode())
-    files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
-    for f in files:
-        h.update(f.name.encode())
-        h.update(str(f.stat().st_size).encode())
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-    return h.hexdigest()
+def process_campaign(
+    runs: Sequence[str | Path],
+    config: str | Path,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    report: bool = True,
+    rerun: bool = True,
+    force: bool = False,
+    quiet: bool = False,
+) -> int:
+    """Process ``runs`` with the config file ``config`` into ``out``; the exit status.
 
+    Parameters
+    ----------
+    runs : sequence of path
+        ``.mcap`` files, ``.csv`` files or directories of CSV files.
+    config : path
+        The campaign config (TOML).
+    out : path
+        Output root: ``out/<run>/`` per run, the campaign tables and report in ``out``.
+    workers : int, optional
+        Local worker processes (default: the machine's cores).
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of a Dask distributed scheduler.
+    report, rerun : bool
+        Write ``report.html`` (run and campaign) / ``recording.rrd``.
+    force : bool
+        Re-process runs whose outputs are current.
+    quiet : bool
+        No progress lines (also when stderr is not a terminal).
 
-def _is_current(run_dir: Path, digest: str) -> bool:
-    try:
-        man = json.loads((run_dir / MANIFEST).read_text())
-    except (OSError, ValueError):
-        return False
-    return man.get("input_hash") == digest and man.get("status") == "done"
-
-
-def process_run(
-    run_path: str,
-    cfg_path: str,
-    out_dir: str,
-    name: str,
-    opts: RunOptions = RunOptions(),
-) -> RunOutcome:
-    """Process one run into ``out_dir/name``; never raises for bad input.
-
-    Returns
-    -------
-    RunOutcome
-        ``failed`` with a one-line message for bad input, ``crashed`` for an
-        internal error, ``skipped`` when the outputs are current.
+    Raises
+    ------
+    InputError
+        A bad config, no ``[[channels]]``, clashing run names or ``workers < 1``.
     """
-    t_start = time.perf_counter()
-    path, out = Path(run_path), Path(out_dir)
-    try:
-        cfg_text = Path(cfg_path).read_text(encoding="utf-8")
-        cfg = load_config(cfg_path)
-        if not path.exists():
-            raise InputError(f"{path}: no such file or directory")
-        digest = input_hash(path, cfg_text)
-        if not opts.force and _is_current(out / name, digest):
-            return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
-        stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
-    except InputError as exc:
-        return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
-    except OSError as exc:  # unreadable input, unwritable output, a full disk
-        where = exc.filename or run_path
-        return RunOutcome(run_path, name, "failed", f"{where}: {exc.strerror or exc}")
-    except Exception as exc:  # an internal error: reported, and the campaign goes on
-        if os.environ.get("RAILVIB_DEBUG"):
-            raise
-        return RunOutcome(run_path, name, "crashed", f"{type(exc).__name__}: {exc}")
-    return RunOutcome(run_path, name, "done", seconds=time.perf_counter() - t_start, stages=stages)
+    from pipeline.campaign import rebuild_campaign_tables
+    from pipeline.commands.process_run import RunOptions, remove_stale_staging
+    from pipeline.config import load_config
 
-
-def _run_stages(
-    path: Path, cfg: Config, cfg_path: str, out: Path, name: str, digest: str, opts: RunOptions
-) -> tuple[str, ...]:
-    """Ingest, analyse and write one run into a staging folder, then swap it into place."""
-    progress = Progress(name, quiet=opts.quiet)
-    source = open_run(path, cfg)
-    progress.stage("ingest")
-    with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
-        wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
-    wide = replace(wide, run=replace(wide.run, name=name))
-    staging = out / f".{name}.partial-{os.getpid()}"
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir(parents=True)
-    try:
-        ctx = RunContext(name=name, cfg=cfg, config_path=cfg_path, wide=wide, out_dir=staging)
-        ctx = ctx.with_stage("ingest", tables={"quality": quality_table(wide.run)})
-        for stage, func in _later_stages(opts):
-            progress.stage(stage)
-            ctx = func(ctx)
-        for tname in tables.TABLE_NAMES:
-            table = ctx.tables.get(tname, tables.empty_table(tname))
-            tables.write_table(table, staging / f"{tname}.parquet")
-        tables.write_json_atomic(_manifest(ctx, path, digest), staging / MANIFEST)
-        _swap_into_place(staging, out / name)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging, ignore_errors=True)
-    progress.done()
-    return ctx.stages
-
-
-def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
-    return {
-        "run": ctx.name,
-        "source": str(path),
-        "input_hash": digest,
-        "status": "done",
-        "stages": list(ctx.stages),
-        "railvib_version": railvib_version(),
-        "python": sys.version.split()[0],
-        "issues": list(ctx.run.issues),
-        "problems": list(ctx.analysis.problems) if ctx.analysis is not None else [],
-    }
-
-
-def analysis_stage(ctx: RunContext) -> RunContext:
-    """Hunting, spectra, coupling and comfort on the analysis lane (:mod:`pipeline.analysis`)."""
-    from pipeline.analysis.stage import analyse_run
-
-    with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
-        result = analyse_run(ctx.run, ctx.cfg)
-    # what could not be evaluated is said where a --no-report user looks: the quality
-    # table (per channel) and run.json (all of it), not only in the report
-    quality = quality_table(ctx.run, _problems_by_channel(result.problems, ctx.run))
-    tables = {**ctx.tables, **result.tables, "quality": quality}
-    return ctx.with_stage("analysis", analysis=result, tables=tables)
-
-
-def _problems_by_channel(problems: Sequence[str], run) -> dict[str, list[str]]:
-    out: dict[str, list[str]] = {}
-    for p in problems:
-        for name in re.findall(r"channel '([^']+)'", p):
-            if name in run.channels:
-                out.setdefault(name, []).append(p.replace(f"channel '{name}': ", ""))
-    return out
-
-
-def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
-    """The stages after ingest, in order; each returns a new context."""
-    stages: list[tuple[str, Callable[[RunContext], RunContext]]] = [("analysis", analysis_stage)]
-    from pipeline.fit.stage import fit_stage
-
-    stages.append(("fit", fit_stage))
+    cfg = load_config(config)
+    if not cfg.channels:
+        raise InputError(f"{config}: process needs [[channels]] in the config")
+    out = Path(out)
+    names = run_names(runs, cfg)
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise InputError(f"--workers={workers} must be at least 1")
+    quiet = quiet or not sys.stderr.isatty()
+    opts = RunOptions(report=report, rerun=rerun, force=force, quiet=quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(out)
+    jobs = [(str(p), str(config), str(out), n, opts) for p, n in zip(runs, names, strict=True)]
+    campaign = Progress("campaign", quiet=quiet, total=len(jobs))
+    outcomes = _execute(jobs, workers, scheduler, lambda o: campaign.run_done(o))
+    bad = [o for o in outcomes if o.status in ("failed", "crashed")]
+    included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])
     if opts.report:
-        from pipeline.outputs.report import write_report_stage
+        from pipeline.outputs.report import write_campaign_report
 
-        stages.append(("report", write_report_stage))
-    if opts.rerun:
-        from pipeline.outputs.recording import write_recording_stage
+        write_campaign_report(out, included)
+    _say_failures(bad, out)
+    campaign.summary(outcomes, out)
+    if any(o.status == "crashed" for o in bad) and not any(o.status == "failed" for o in bad):
+        return 1
+    return 2 if bad else 0
 
-        stages.append(("recording", write_recording_stage))
-    return stages
 
+def run_names(paths: Sequence[str | Path], cfg: Config) -> list[str]:
+    """Names of the runs: ``[run] name`` for a single run, else file stems; unique.
 
-def remove_stale_staging(out: Path) -> None:
-    """Remove staging folders a crashed or killed earlier call left behind in ``out``.
-
-    One ``process`` call at a time may write to an output folder; its own staging
-    folders are made after this runs.
+    Raises
+    ------
+    InputError
+        Two runs with the same name.
     """
-    for d in list(out.glob(".*.partial-*")) + list(out.glob(".*.old-*")):
-        if d.is_dir():
-            shutil.rmtree(d, ignore_errors=True)
+    from pipeline.io.registry import run_name
 
-
-def _swap_into_place(staging: Path, final: Path) -> None:
-    old = final.with_name(f".{final.name}.old-{os.getpid()}")
-    if final.exists():
-        os.replace(final, old)
-    os.replace(staging, final)
-    if old.exists():
-        shutil.rmtree(old, ignore_errors=True)
-
-
-# --- campaign ------------------------------------------------------------------------------
-
-
-def run_names(paths: Sequence[str], cfg: Config) -> list[str]:
-    """Names of the runs: ``[run] name`` for a single run, else file stems; unique."""
     names = [cfg.run_name] if (len(paths) == 1 and cfg.run_name) else [run_name(p) for p in paths]
-    seen: dict[str, str] = {}
+    seen: dict[str, str | Path] = {}
     for p, n in zip(paths, names, strict=True):
         if n in seen:
             raise InputError(f"{p}: run name {n!r} is also the name of {seen[n]}")
@@ -263,7 +139,9 @@ def run_names(paths: Sequence[str], cfg: Config) -> list[str]:
 def _execute(
     jobs: list[tuple], workers: int, scheduler: str | None, report: Callable
 ) -> list[RunOutcome]:
+    """Every job through :func:`~pipeline.commands.process_run.process_run`; outcomes in order."""
     from pipeline.commands.orchestrate import run_jobs
+    from pipeline.commands.process_run import PRELOAD, crashed_outcome, process_run
 
     return run_jobs(
         process_run,
@@ -271,51 +149,17 @@ def _execute(
         workers=workers,
         scheduler=scheduler,
         on_done=report,
-        crashed=_crashed,
+        crashed=crashed_outcome,
         preload=PRELOAD,
     )
 
 
-def _crashed(job: tuple, why: str) -> RunOutcome:
-    """The outcome of a run whose worker died on every attempt."""
-    return RunOutcome(
-        path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"
-    )
+def _say_failures(bad: list[RunOutcome], out: Path) -> None:
+    """One stderr line per failed or crashed run, saying when its earlier outputs are kept."""
+    from pipeline.tables import MANIFEST
 
-
-def cmd_process(args) -> int:
-    """Handler of ``railvib process``."""
-    cfg = load_config(args.config)
-    if not cfg.channels:
-        raise InputError(f"{args.config}: process needs [[channels]] in the config")
-    out = Path(args.out)
-    names = run_names(args.runs, cfg)
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise InputError(f"--workers={workers} must be at least 1")
-    quiet = args.quiet or not sys.stderr.isatty()
-    opts = RunOptions(
-        report=not args.no_report, rerun=not args.no_rerun, force=args.force, quiet=quiet
-    )
-    out.mkdir(parents=True, exist_ok=True)
-    remove_stale_staging(out)
-    jobs = [
-        (str(p), str(args.config), str(out), n, opts) for p, n in zip(args.runs, names, strict=True)
-    ]
-    campaign = Progress("campaign", quiet=quiet, total=len(jobs))
-    outcomes = _execute(jobs, workers, args.scheduler, lambda o: campaign.run_done(o))
-    bad = [o for o in outcomes if o.status in ("failed", "crashed")]
-    included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])
-    if opts.report:
-        from pipeline.outputs.report import write_campaign_report
-
-        write_campaign_report(out, included)
     for o in bad:
         kind = "error" if o.status == "failed" else "internal error"
         kept = " (its earlier outputs are kept but left out of the campaign tables)"
         stale = kept if (out / o.name / MANIFEST).exists() else ""
         print(f"railvib: {kind}: {o.message}{stale}", file=sys.stderr)
-    campaign.summary(outcomes, out)
-    if any(o.status == "crashed" for o in bad) and not any(o.status == "failed" for o in bad):
-        return 1
-    return 2 if bad else 0

@@ -8,7 +8,7 @@ import pytest
 
 from model.simulate import simulate_run
 from pipeline.analysis.stage import analyse_run
-from pipeline.commands.model import sensor_specs, simulation_settings
+from pipeline.commands.simulate import sensor_specs, simulation_settings
 from pipeline.config import load_config
 from pipeline.dsp.conditioning import decimate
 from pipeline.fit.stage import fit_run

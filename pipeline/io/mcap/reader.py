@@ -34,6 +34,7 @@ import numpy as np
 from pipeline.config import ChannelConfig, Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
+from pipeline.io.mcap.source import split_topic_field
 
 BLOCK_SAMPLES = 32768  # samples gathered per channel before a block is emitted
 
@@ -65,11 +66,12 @@ class _Source:
 
 def parse_source(ch: ChannelConfig) -> tuple[str, tuple[str, ...]]:
     """Split ``TOPIC:FIELD`` into the topic and the dotted field path."""
-    topic, sep, fld = ch.source.rpartition(":")
-    if not sep or not topic or not fld:
+    parts = split_topic_field(ch.source)
+    if parts is None:
         raise IngestError(
             f"channel {ch.name!r}: source={ch.source!r} must be 'TOPIC:FIELD' for an MCAP run"
         )
+    topic, fld = parts
     return topic, tuple(fld.split("."))
 
 

@@ -1,0 +1,256 @@
+"""Processing one run: every stage, into a run folder that appears only when complete.
+
+:func:`process_run` processes one run (in this process, a worker process or
+a Dask worker) and writes ``DIR/<run>/``: the contract's tables, ``fit.json``,
+``report.html``, ``recording.rrd`` and ``run.json`` (the run's manifest: the
+content hash of its inputs and config, the stages run, the package version).
+The run's folder is built in a hidden staging folder and swapped into place
+only when complete, so a run that crashes or is killed never leaves a
+half-written folder that looks complete.
+
+A run whose inputs and config hash to the value in its ``run.json`` is skipped
+(``force`` re-processes it), so an interrupted campaign resumes where it
+stopped. The campaign around the runs is :mod:`pipeline.commands.process`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import tables
+from pipeline.commands.progress import Progress
+from pipeline.config import Config, load_config
+from pipeline.context import RunContext
+from pipeline.errors import InputError
+from pipeline.io.registry import open_run
+from pipeline.tables import MANIFEST
+from pipeline.types import Run
+from pipeline.versions import railvib_version
+from pipeline.wide.lane import read_run
+from pipeline.wide.quality import quality_table
+
+#: imported before a local pool forks its workers (they share them)
+PRELOAD = (
+    "pipeline.wide.lane",
+    "pipeline.io.mcap.reader",
+    "pipeline.io.csv.reader",
+    "pipeline.analysis.stage",
+    "pipeline.fit.stage",
+    "mcap.reader",
+    "mcap_protobuf.decoder",
+    "mcap_ros2.decoder",
+    "pyarrow.parquet",
+    "pyarrow.csv",
+)
+HASH_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Per-run processing options (picklable, sent to workers)."""
+
+    report: bool = True
+    rerun: bool = True
+    force: bool = False
+    quiet: bool = True
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What happened to one run."""
+
+    path: str
+    name: str
+    status: str  # "done" | "skipped" | "failed" | "crashed"
+    message: str = ""
+    seconds: float = 0.0
+    stages: tuple[str, ...] = field(default_factory=tuple)
+
+
+def input_hash(path: Path, cfg_text: str) -> str:
+    """SHA-256 over the run's files (names, sizes, contents), the config text and railvib's version."""
+    h = hashlib.sha256()
+    h.update(HASH_VERSION.encode())
+    h.update(railvib_version().encode())
+    h.update(cfg_text.encode())
+    files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
+    for f in files:
+        h.update(f.name.encode())
+        h.update(str(f.stat().st_size).encode())
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def _is_current(run_dir: Path, digest: str) -> bool:
+    """Whether ``run_dir`` holds a complete processing of inputs hashing to ``digest``."""
+    try:
+        man = json.loads((run_dir / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    return man.get("input_hash") == digest and man.get("status") == "done"
+
+
+def process_run(
+    run_path: str,
+    cfg_path: str,
+    out_dir: str,
+    name: str,
+    opts: RunOptions = RunOptions(),
+) -> RunOutcome:
+    """Process one run into ``out_dir/name``; never raises for bad input.
+
+    Returns
+    -------
+    RunOutcome
+        ``failed`` with a one-line message for bad input, ``crashed`` for an
+        internal error, ``skipped`` when the outputs are current.
+    """
+    t_start = time.perf_counter()
+    path, out = Path(run_path), Path(out_dir)
+    try:
+        cfg_text = Path(cfg_path).read_text(encoding="utf-8")
+        cfg = load_config(cfg_path)
+        if not path.exists():
+            raise InputError(f"{path}: no such file or directory")
+        digest = input_hash(path, cfg_text)
+        if not opts.force and _is_current(out / name, digest):
+            return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
+        stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
+    except InputError as exc:
+        return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
+    except OSError as exc:  # unreadable input, unwritable output, a full disk
+        where = exc.filename or run_path
+        return RunOutcome(run_path, name, "failed", f"{where}: {exc.strerror or exc}")
+    except Exception as exc:  # an internal error: reported, and the campaign goes on
+        if os.environ.get("RAILVIB_DEBUG"):
+            raise
+        return RunOutcome(run_path, name, "crashed", f"{type(exc).__name__}: {exc}")
+    return RunOutcome(run_path, name, "done", seconds=time.perf_counter() - t_start, stages=stages)
+
+
+def _run_stages(
+    path: Path, cfg: Config, cfg_path: str, out: Path, name: str, digest: str, opts: RunOptions
+) -> tuple[str, ...]:
+    """Ingest, analyse and write one run into a staging folder, then swap it into place."""
+    progress = Progress(name, quiet=opts.quiet)
+    source = open_run(path, cfg)
+    progress.stage("ingest")
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
+        wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
+    wide = replace(wide, run=replace(wide.run, name=name))
+    staging = out / f".{name}.partial-{os.getpid()}"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    try:
+        ctx = RunContext(name=name, cfg=cfg, config_path=cfg_path, wide=wide, out_dir=staging)
+        ctx = ctx.with_stage("ingest", tables={"quality": quality_table(wide.run)})
+        for stage, func in _later_stages(opts):
+            progress.stage(stage)
+            ctx = func(ctx)
+        for tname in tables.TABLE_NAMES:
+            table = ctx.tables.get(tname, tables.empty_table(tname))
+            tables.write_table(table, staging / f"{tname}.parquet")
+        tables.write_json_atomic(_manifest(ctx, path, digest), staging / MANIFEST)
+        _swap_into_place(staging, out / name)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    progress.done()
+    return ctx.stages
+
+
+def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
+    """The run's ``run.json``."""
+    return {
+        "run": ctx.name,
+        "source": str(path),
+        "input_hash": digest,
+        "status": "done",
+        "stages": list(ctx.stages),
+        "railvib_version": railvib_version(),
+        "python": sys.version.split()[0],
+        "issues": list(ctx.run.issues),
+        "problems": list(ctx.analysis.problems) if ctx.analysis is not None else [],
+    }
+
+
+def analysis_stage(ctx: RunContext) -> RunContext:
+    """Hunting, spectra, coupling and comfort on the analysis lane (:mod:`pipeline.analysis`)."""
+    from pipeline.analysis.stage import analyse_run
+
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
+        result = analyse_run(ctx.run, ctx.cfg)
+    # what could not be evaluated is said where a --no-report user looks: the quality
+    # table (per channel) and run.json (all of it), not only in the report
+    quality = quality_table(ctx.run, _problems_by_channel(result.problems, ctx.run))
+    tables = {**ctx.tables, **result.tables, "quality": quality}
+    return ctx.with_stage("analysis", analysis=result, tables=tables)
+
+
+def _problems_by_channel(problems: Sequence[str], run: Run) -> dict[str, list[str]]:
+    """The problems that name a channel of ``run``, by channel, without the channel prefix."""
+    out: dict[str, list[str]] = {}
+    for p in problems:
+        for name in re.findall(r"channel '([^']+)'", p):
+            if name in run.channels:
+                out.setdefault(name, []).append(p.replace(f"channel '{name}': ", ""))
+    return out
+
+
+def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], RunContext]]]:
+    """The stages after ingest, in order; each returns a new context."""
+    stages: list[tuple[str, Callable[[RunContext], RunContext]]] = [("analysis", analysis_stage)]
+    from pipeline.fit.stage import fit_stage
+
+    stages.append(("fit", fit_stage))
+    if opts.report:
+        from pipeline.outputs.report import write_report_stage
+
+        stages.append(("report", write_report_stage))
+    if opts.rerun:
+        from pipeline.outputs.recording import write_recording_stage
+
+        stages.append(("recording", write_recording_stage))
+    return stages
+
+
+def remove_stale_staging(out: Path) -> None:
+    """Remove staging folders a crashed or killed earlier call left behind in ``out``.
+
+    One ``process`` call at a time may write to an output folder; its own staging
+    folders are made after this runs.
+    """
+    for d in list(out.glob(".*.partial-*")) + list(out.glob(".*.old-*")):
+        if d.is_dir():
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _swap_into_place(staging: Path, final: Path) -> None:
+    """Replace ``final`` by ``staging`` (renames; the old folder is removed after)."""
+    old = final.with_name(f".{final.name}.old-{os.getpid()}")
+    if final.exists():
+        os.replace(final, old)
+    os.replace(staging, final)
+    if old.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def crashed_outcome(job: tuple, why: str) -> RunOutcome:
+    """The outcome of a run whose worker died on every attempt (``job``: :func:`process_run`'s arguments)."""
+    return RunOutcome(
+        path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"
+    )
