@@ -3,9 +3,10 @@
 Exit status: 0 done; 2 bad input or usage, with one line ``railvib: error: ...``
 on stderr naming the file, channel or key; 1 an internal error. Command
 handlers live in the modules that own the work (:mod:`pipeline.commands.process`,
-``model``, ``simulate``, ``demo``, ``view``); those modules import their heavy
-dependencies (numpy, the config's models, pyarrow, matplotlib) inside the
-handlers, so ``railvib --help`` stays fast.
+``model``, ``simulate``, ``demo``, ``view``) and are referenced here directly;
+those modules import their heavy dependencies (numpy, the config's models,
+pyarrow, matplotlib) inside the functions that use them, so ``railvib --help``
+stays fast.
 """
 
 from __future__ import annotations
