@@ -128,7 +128,7 @@ def _layer(module: str) -> int:
 
 def test_the_graph_is_read_from_the_real_tree():
     assert "pipeline.commands.cli" in MODULES and "model.spectral" in MODULES
-    assert "pipeline.analysis.stage" in _edges()["pipeline.commands.process"]
+    assert "pipeline.analysis.stage" in _edges()["pipeline.commands.process_run"]
 
 
 def test_no_import_circles():

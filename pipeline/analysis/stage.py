@@ -17,8 +17,8 @@ Comfort rows: one per car-body channel and evaluation block of
 60 s is merged into the one before; a shorter run is one block).
 ``sperling_wz`` (vertical and lateral channels; null for longitudinal) is the
 mean over ``sperling_window_s`` windows; ``nmv`` is filled on the rows of a
-floor location (car-body channels with the same ``at_equipment`` and
-``position_m``) that has a longitudinal, a lateral and a vertical channel at
+floor location (car-body channels with the same ``position_m``, or without
+one the same ``at_equipment``) that has a longitudinal, a lateral and a vertical channel at
 one rate, else null.
 """
 

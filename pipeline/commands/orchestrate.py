@@ -4,7 +4,8 @@
 job order. ``func`` must not raise for bad input (``process_run`` returns a
 ``failed`` outcome instead), so one bad run never stops the campaign. A worker
 process that dies (killed, out of memory) costs only the runs it held: they
-are retried once in a fresh pool and reported as ``crashed`` if they die again.
+are retried in a fresh pool, up to :data:`POOL_ATTEMPTS` pools in all, and
+reported as ``crashed`` if they die every time.
 With ``scheduler="tcp://HOST:PORT"`` the jobs go to an existing Dask
 distributed cluster, and a run whose worker is lost is retried by Dask.
 """

@@ -21,8 +21,9 @@ import math
 import numpy as np
 from scipy import signal
 
+from pipeline.dsp.checks import as_1d, check_rate
 from pipeline.dsp.gaps import runs_with_flag
-from pipeline.errors import InputError, as_1d, check_rate
+from pipeline.errors import InputError
 
 #: Default analysis-lane sample rate, Hz (see the module docstring).
 DEFAULT_ANALYSIS_RATE_HZ = 500.0

@@ -8,8 +8,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import signal
 
+from pipeline.dsp.checks import as_1d
 from pipeline.dsp.gaps import finite_runs
-from pipeline.errors import InputError, as_1d
+from pipeline.errors import InputError
 
 
 def check_band(

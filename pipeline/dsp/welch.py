@@ -11,7 +11,8 @@ import numpy as np
 
 from model import spectral
 from model.spectral import density_scale, segment_length, spectral_sums, window
-from pipeline.errors import InputError, as_1d, check_rate
+from pipeline.dsp.checks import as_1d, check_rate
+from pipeline.errors import InputError
 
 
 def welch_segment_length(rate_hz: float, bin_width_hz: float) -> int:
