@@ -13,6 +13,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from pipeline.analysis.stage import AnalysisResult
 from pipeline.config import Config
 from pipeline.types import Run
 from pipeline.wide.lane import WideResult
@@ -32,8 +33,8 @@ class RunContext:
         Where the config came from (for the report's provenance).
     wide : WideResult
         Wide-lane output: the analysis-lane run, raw-rate spectra, envelopes.
-    analysis : object or None
-        :class:`pipeline.analysis.stage.AnalysisResult` once the analysis stage ran.
+    analysis : AnalysisResult or None
+        What the analysis stage found (events, spectra, couplings), once it ran.
     fit : dict or None
         The run's ``fit.json`` content once the identification stage ran.
     tables : dict of str to pyarrow.Table
@@ -49,7 +50,7 @@ class RunContext:
     config_path: str
     wide: WideResult
     out_dir: Path
-    analysis: Any = None
+    analysis: AnalysisResult | None = None
     fit: dict | None = None
     tables: dict[str, pa.Table] = field(default_factory=dict)
     stages: tuple[str, ...] = ()

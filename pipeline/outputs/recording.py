@@ -29,7 +29,9 @@ per-sample ``log``), and the viewer is never handed millions of points:
     view shows the spectrum of the event under the cursor.
 ``/transmissibility/<equipment>_<direction>/{magnitude,phase_deg,coherence}/{measured,model}``
     on the ``frequency_mhz`` sequence timeline (frequency in mHz): measured H1
-    and the fitted model (see :mod:`pipeline.outputs.figures`).
+    and the fitted model (see :mod:`pipeline.outputs.figure_data`).
+
+Colours are the report's (:mod:`pipeline.outputs.style`).
 
 A default blueprint (tabs: run, raw around events, spectra, transmissibility)
 is saved with the recording.
@@ -49,24 +51,16 @@ import numpy as np
 
 from model.roles import BOGIE_ROLES, TRACK_ROLES
 from pipeline.context import RunContext
-from pipeline.outputs import figures as rf
+from pipeline.outputs import figure_data as fd
+from pipeline.outputs.style import EVENT_SHADE, MEASURED, MODEL, RAW_ENVELOPE, ROLE_COLORS, rgb
 from pipeline.types import Channel
 
 MAX_POINTS = 100_000  # points per entity over the whole run
 RAW_EVENTS = 12  # events with raw-rate and full-rate windows
 RAW_BEFORE_S = 1.0
 RAW_AFTER_S = 4.0
-SPECTRUM_MAX_HZ = rf.SPECTRUM_MAX_HZ
 TIMELINE = "time"
 FREQ_TIMELINE = "frequency_mhz"
-ROLE_COLORS = {
-    "bogie_frame": (31, 119, 180),
-    "axle_box": (23, 190, 207),
-    "car_body": (230, 230, 230),
-    "equipment": (214, 39, 40),
-    "speed": (44, 160, 44),
-    "position": (148, 103, 189),
-}
 
 
 def _safe(name: str) -> str:
@@ -175,36 +169,21 @@ def _view_values(ch: Channel) -> np.ndarray:
 def _log_channels(w: _Writer, ctx: RunContext) -> None:
     for ch in ctx.run:
         entity = entity_of(ch)
-        w.style(entity, ROLE_COLORS[ch.role], ch.name)
-        t, x = rf.minmax_downsample(ch.times_s, _view_values(ch), MAX_POINTS)
+        w.style(entity, rgb(ROLE_COLORS[ch.role]), ch.name)
+        t, x = fd.minmax_downsample(ch.times_s, _view_values(ch), MAX_POINTS)
         w.scalars(entity, t, x)
         env = ctx.wide.envelopes.get(ch.name)
         if env is not None and env.t_s.size and ch.role not in TRACK_ROLES:
             ent = f"/raw/{_safe(ch.name)}/envelope"
-            w.style(ent, [(150, 150, 150), (150, 150, 150)], ["lo", "hi"], 0.5)
-            t_env, lo, hi = _thin_envelope(env.t_s, env.lo, env.hi, MAX_POINTS // 2)
+            w.style(ent, [rgb(RAW_ENVELOPE)] * 2, ["lo", "hi"], 0.5)
+            t_env, lo, hi = fd.thin_envelope(env.t_s, env.lo, env.hi, MAX_POINTS // 2)
             w.scalars(ent, t_env, np.column_stack([lo, hi]))
 
 
-def _thin_envelope(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_rows: int):
-    """Merge envelope bins so at most ``max_rows`` remain (min of lows, max of highs)."""
-    if t.size <= max_rows:
-        return t, lo, hi
-    per = int(np.ceil(t.size / max_rows))
-    m = (t.size // per) * per
-    return (
-        t[:m:per],
-        np.fmin.reduce(lo[:m].reshape(-1, per), axis=1),
-        np.fmax.reduce(hi[:m].reshape(-1, per), axis=1),
-    )
-
-
-def _event_texts(events: Sequence[dict]) -> list[str]:
-    return [rf._event_title(ev) for ev in events]
-
-
 def _log_events(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
-    w.text_logs("/events/log", [e["t_start_s"] for e in events], _event_texts(events), "WARN")
+    w.text_logs(
+        "/events/log", [e["t_start_s"] for e in events], [fd.event_title(e) for e in events], "WARN"
+    )
     t_end = ctx.run.t_end_s
     for chname in sorted({e["channel"] for e in events}):
         evs = sorted((e for e in events if e["channel"] == chname), key=lambda e: e["t_start_s"])
@@ -215,7 +194,7 @@ def _log_events(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
         t.append(max(t_end, t[-1]))
         y.append(0.0)
         ent = f"/events/hunting/{_safe(chname)}"
-        w.style(ent, (255, 191, 0), f"hunting {chname}", 2.0)
+        w.style(ent, rgb(EVENT_SHADE), f"hunting {chname}", 2.0)
         order = np.argsort(np.asarray(t), kind="stable")
         w.scalars(ent, np.asarray(t)[order], np.asarray(y)[order])
 
@@ -239,7 +218,7 @@ def _log_full_rate(
         for k, t0, t1 in windows:
             part = ch.slice_time(t0, t1)
             ent = f"/analysis/{_safe(ch.name)}/event_{k}"
-            w.style(ent, ROLE_COLORS[ch.role], f"{ch.name} ({ch.rate_hz:g} Hz)")
+            w.style(ent, rgb(ROLE_COLORS[ch.role]), f"{ch.name} ({ch.rate_hz:g} Hz)")
             w.scalars(ent, part.times_s, part.samples)
 
 
@@ -300,7 +279,7 @@ def _log_raw(w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, fl
         ch = ctx.run[chname]
         ent = f"/raw/{_safe(chname)}/event_{k}"
         rate = ctx.wide.raw_rates_hz.get(chname, ch.rate_hz)
-        w.style(ent, ROLE_COLORS[ch.role], f"{chname} raw ({rate:g} Hz)", 0.7)
+        w.style(ent, rgb(ROLE_COLORS[ch.role]), f"{chname} raw ({rate:g} Hz)", 0.7)
         order = np.argsort(t, kind="stable")
         w.scalars(ent, t[order], x[order])
 
@@ -312,10 +291,9 @@ def _log_spectra(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
         ent = f"/spectra/{_safe(ch.name)}"
         ws = ctx.wide.spectra.get(ch.name)
         if ws is not None:
-            sp = rf.spectrum_from_psd(ch.name, ws.freqs_hz, ws.psd, ws.rate_hz / max(1, _nper(ws)))
-            _bar(w, ent, 0.0, sp)
+            _bar(w, ent, 0.0, fd.wide_amplitude_spectrum(ch.name, ws))
         for ev in events:
-            sp = rf.event_spectrum(
+            sp = fd.event_spectrum(
                 ctx.analysis,
                 ch,
                 int(ev["event"]),
@@ -327,24 +305,17 @@ def _log_spectra(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
                 _bar(w, ent, ev["t_start_s"], sp)
 
 
-def _nper(ws) -> int:
-    """Segment length of a wide-lane spectrum (from its bin spacing)."""
-    df = float(np.median(np.diff(ws.freqs_hz))) if ws.freqs_hz.size > 1 else ws.rate_hz
-    return int(round(ws.rate_hz / df))
-
-
-def _bar(w: _Writer, ent: str, t_s: float, sp: rf.AmplitudeSpectrum) -> None:
-    sel = sp.freqs_hz <= SPECTRUM_MAX_HZ
+def _bar(w: _Writer, ent: str, t_s: float, sp: fd.AmplitudeSpectrum) -> None:
+    """``sp`` up to :data:`~pipeline.outputs.figure_data.SPECTRUM_MAX_HZ` as a bar chart at ``t_s``."""
+    sel = sp.freqs_hz <= fd.SPECTRUM_MAX_HZ
     if sel.sum() < 2:
         return
     w.bar_chart(ent, t_s, sp.freqs_hz[sel].astype(np.float64), sp.amplitude[sel].astype(np.float64))
 
 
 def _log_transmissibility(w: _Writer, ctx: RunContext) -> list[str]:
-    from pipeline.outputs.report import transmissibilities
-
     bases = []
-    for tr in transmissibilities(ctx):
+    for tr in fd.transmissibilities(ctx):
         base = f"/transmissibility/{_safe(tr.equipment)}_{_safe(tr.direction)}"
         bases.append(base)
         for q, meas, model in (
@@ -353,10 +324,10 @@ def _log_transmissibility(w: _Writer, ctx: RunContext) -> list[str]:
             ("coherence", tr.coherence, None),
         ):
             if meas is not None:
-                w.style(f"{base}/{q}/measured", (214, 39, 40), f"{q} measured")
+                w.style(f"{base}/{q}/measured", rgb(MEASURED), f"{q} measured")
                 w.freq_scalars(f"{base}/{q}/measured", tr.freqs_hz, meas)
             if model is not None and tr.model_freqs_hz is not None:
-                w.style(f"{base}/{q}/model", (31, 119, 180), f"{q} {tr.model_label}")
+                w.style(f"{base}/{q}/model", rgb(MODEL), f"{q} {tr.model_label}")
                 w.freq_scalars(f"{base}/{q}/model", tr.model_freqs_hz, model)
     return bases
 
@@ -430,7 +401,7 @@ def write_recording(ctx: RunContext, path: Path) -> RecordingSummary:
     rid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"railvib:{ctx.name}:{ctx.run.source}"))
     rec = rr.RecordingStream("railvib", recording_id=rid)
     w = _Writer(rec, summary)
-    events = rf.event_rows(ctx.tables) or []
+    events = fd.event_rows(ctx.tables) or []
     windows = event_windows(events)
     _log_channels(w, ctx)
     _log_events(w, ctx, events)

@@ -37,6 +37,6 @@ def full_ctx(bare_session: RunContext, tmp_path: Path) -> RunContext:
 @pytest.fixture(scope="session")
 def full_html(bare_session: RunContext) -> str:
     """The full context's report, rendered once for the tests that only read it."""
-    from pipeline.outputs.report import build_run_report
+    from pipeline.outputs.run_report import build_run_report
 
     return build_run_report(full_context(bare_session))

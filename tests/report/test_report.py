@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from report_kit import EPISODES, event_table, fit_dict, quality_table, synthetic_run
 
-from pipeline.outputs import figures as rf
-from pipeline.outputs import report
+from pipeline.outputs import builder, campaign_report, run_report
+from pipeline.outputs import figure_data as fd
 from pipeline.tables import write_json_atomic, write_table
 
 EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)
@@ -30,7 +30,7 @@ def _assert_self_contained(html: str) -> None:
 
 
 def test_bare_run_renders_with_not_computed_sections(bare_ctx):
-    out = report.write_report_stage(bare_ctx)
+    out = run_report.write_report_stage(bare_ctx)
     assert out.stages[-1] == "report"
     assert not list(bare_ctx.out_dir.glob(".report.html.*"))  # the temporary file is gone
     html = (bare_ctx.out_dir / "report.html").read_text(encoding="utf-8")
@@ -38,7 +38,7 @@ def test_bare_run_renders_with_not_computed_sections(bare_ctx):
     _assert_self_contained(html)
     assert html.count("data:image/png;base64,") >= 2  # overview and raw-rate spectra
     for what in ("Hunting detection", "Identification (fit.json)", "Comfort", "Coupling table"):
-        assert f"{what}: {report.NOT_COMPUTED}" in html
+        assert f"{what}: {builder.NOT_COMPUTED}" in html
     rows = _table_rows(html, "quality")
     assert len(rows) == len(bare_ctx.run.channels)
     assert sum("gap of 0.3 s" in r for r in rows) == 1
@@ -66,7 +66,7 @@ def test_many_events_table_lists_all_and_figures_are_capped(bare_ctx):
     episodes = [(1.0 + 1.2 * i, 2.0 + 1.2 * i) for i in range(45)]
     tables = dict(bare_ctx.tables, events=event_table(bare_ctx.name, episodes))
     ctx = bare_ctx.with_stage("analysis", tables=tables)
-    html = report.build_run_report(ctx, max_detail_events=1)
+    html = run_report.build_run_report(ctx, max_detail_events=1)
     assert len(_table_rows(html, "events")) == 45
     assert html.count("<h3>Event ") == 1
     strongest = sorted(range(1, 46), key=lambda k: -(10.0 + k))[:1]
@@ -77,7 +77,7 @@ def test_many_events_table_lists_all_and_figures_are_capped(bare_ctx):
 
 
 def test_builder_escapes_text_and_formats_cells():
-    b = report.ReportBuilder("t <x>")
+    b = builder.ReportBuilder("t <x>")
     b.add_table([{"a": 1.234567, "b": None, "c": [1.0, None], "d": "<b>"}], "tab", section="S")
     html = b.render()
     assert "<title>t &lt;x&gt;</title>" in html
@@ -90,7 +90,7 @@ def test_minmax_downsample_keeps_extremes_and_bound():
     x = rng.normal(size=t.size)
     x[777] = 50.0
     x[5001] = -40.0
-    td, xd = rf.minmax_downsample(t, x, 10_000)
+    td, xd = fd.minmax_downsample(t, x, 10_000)
     assert xd.size <= 10_000
     assert xd.max() == 50.0 and xd.min() == -40.0
     assert np.all(np.diff(td) >= 0)
@@ -105,15 +105,15 @@ def test_fit_results_are_shown(full_html):
 
 
 def test_fit_curves_win_over_the_local_estimate(full_ctx):
-    (tr,) = [t for t in report.transmissibilities(full_ctx) if t.direction == "lateral"]
+    (tr,) = [t for t in fd.transmissibilities(full_ctx) if t.direction == "lateral"]
     assert tr.freqs_hz.size == 60 and tr.model_label == "fit model"
     np.testing.assert_allclose(tr.magnitude, 1.02 * tr.model_magnitude)
 
 
 def test_measured_transmissibility_recovers_the_mount(bare_ctx):
     run = bare_ctx.run
-    tr = rf.with_model(
-        rf.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0),
+    tr = fd.with_model(
+        fd.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0),
         {"suspension_frequency_hz": 6.8, "damping_ratio": 0.1},
     )
     k = int(np.argmax(tr.magnitude))
@@ -141,7 +141,7 @@ def test_campaign_report_trend_and_links(tmp_path, rng):
     for name, f in (("day1", 6.6), ("day2", 6.9), ("day3", 7.2)):
         _write_run_dir(tmp_path, name, rng, f)
     (tmp_path / ".day4.partial-1").mkdir()  # a staging folder is not a run
-    path = report.write_campaign_report(tmp_path, ["day2", "day1", "day3"])
+    path = campaign_report.write_campaign_report(tmp_path, ["day2", "day1", "day3"])
     html = path.read_text(encoding="utf-8")
     _assert_self_contained(html)
     runs = _table_rows(html, "runs")
@@ -156,5 +156,5 @@ def test_campaign_report_without_fits_says_not_computed(tmp_path):
     d = tmp_path / "r1"
     d.mkdir()
     (d / "run.json").write_text(json.dumps({"status": "done"}))
-    html = report.build_campaign_report(tmp_path)
-    assert f"Campaign trend: {report.NOT_COMPUTED}" in html
+    html = campaign_report.build_campaign_report(tmp_path)
+    assert f"Campaign trend: {builder.NOT_COMPUTED}" in html
