@@ -107,7 +107,7 @@ def process_campaign(
     bad = [o for o in outcomes if o.status in ("failed", "crashed")]
     included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])
     if opts.report:
-        from pipeline.outputs.report import write_campaign_report
+        from pipeline.outputs.campaign_report import write_campaign_report
 
         write_campaign_report(out, included)
     _say_failures(bad, out)

@@ -218,7 +218,7 @@ def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], Ru
 
     stages.append(("fit", fit_stage))
     if opts.report:
-        from pipeline.outputs.report import write_report_stage
+        from pipeline.outputs.run_report import write_report_stage
 
         stages.append(("report", write_report_stage))
     if opts.rerun:

@@ -97,5 +97,9 @@ def test_the_recording_does_not_import_the_html_report():
     tree = ast.parse(Path(recording.__file__).read_text(encoding="utf-8"))
     names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     names |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-    html = {"pipeline.outputs.report", "pipeline.outputs.run_report", "pipeline.outputs.builder"}
+    html = {
+        "pipeline.outputs.run_report",
+        "pipeline.outputs.campaign_report",
+        "pipeline.outputs.builder",
+    }
     assert not names & html
