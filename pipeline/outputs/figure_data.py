@@ -32,6 +32,7 @@ import numpy as np
 import pyarrow as pa
 
 from model.identify import base_transmissibility
+from model.roles import ACCEL_ROLES
 from model.spectral import enbw_hz, window
 from pipeline.analysis.coupling import equipment_pairs
 from pipeline.analysis.stage import AnalysisResult
@@ -246,6 +247,25 @@ def event_spectrum(
     if got is not None:
         return got
     return amplitude_spectrum(ch.slice_time(t0, t1).samples, ch.rate_hz, bin_width_hz, ch.name)
+
+
+def event_spectra(ctx: RunContext, ev: Mapping) -> dict[str, AmplitudeSpectrum]:
+    """Amplitude spectra of every acceleration channel over event ``ev`` (an events row), by name."""
+    out = {}
+    for ch in ctx.run:
+        if ch.role not in ACCEL_ROLES:
+            continue
+        sp = event_spectrum(
+            ctx.analysis,
+            ch,
+            int(ev["event"]),
+            ev["t_start_s"],
+            ev["t_end_s"],
+            ctx.cfg.analysis.bin_width_hz,
+        )
+        if sp is not None:
+            out[ch.name] = sp
+    return out
 
 
 # --- transmissibility ----------------------------------------------------------------------

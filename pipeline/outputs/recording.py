@@ -285,24 +285,11 @@ def _log_raw(w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, fl
 
 
 def _log_spectra(w: _Writer, ctx: RunContext, events: Sequence[dict]) -> None:
-    for ch in ctx.run:
-        if ch.role in TRACK_ROLES:
-            continue
-        ent = f"/spectra/{_safe(ch.name)}"
-        ws = ctx.wide.spectra.get(ch.name)
-        if ws is not None:
-            _bar(w, ent, 0.0, fd.wide_amplitude_spectrum(ch.name, ws))
-        for ev in events:
-            sp = fd.event_spectrum(
-                ctx.analysis,
-                ch,
-                int(ev["event"]),
-                ev["t_start_s"],
-                ev["t_end_s"],
-                ctx.cfg.analysis.bin_width_hz,
-            )
-            if sp is not None:
-                _bar(w, ent, ev["t_start_s"], sp)
+    for name, ws in ctx.wide.spectra.items():
+        _bar(w, f"/spectra/{_safe(name)}", 0.0, fd.wide_amplitude_spectrum(name, ws))
+    for ev in events:
+        for name, sp in fd.event_spectra(ctx, ev).items():
+            _bar(w, f"/spectra/{_safe(name)}", ev["t_start_s"], sp)
 
 
 def _bar(w: _Writer, ent: str, t_s: float, sp: fd.AmplitudeSpectrum) -> None:

@@ -18,7 +18,6 @@ drawn by :mod:`pipeline.outputs.figures` from :mod:`pipeline.outputs.figure_data
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
 
 import numpy as np
 
@@ -189,7 +188,7 @@ def _event_details(b: ReportBuilder, ctx: RunContext, events: list[dict], n_deta
         )
     peaks = fd.table_rows(ctx.tables, "peaks") or []
     for ev in detail:
-        spectra = _event_spectra(ctx, ev)
+        spectra = fd.event_spectra(ctx, ev)
         ev_peaks = [p for p in peaks if p["event"] == ev["event"]]
         fig = figures.event_figure(ctx.run, ctx.wide.envelopes, ev, _band(ctx), spectra, ev_peaks)
         b.add_figure(
@@ -202,25 +201,6 @@ def _event_details(b: ReportBuilder, ctx: RunContext, events: list[dict], n_deta
             ),
             section=S_EVENTS,
         )
-
-
-def _event_spectra(ctx: RunContext, ev: Mapping) -> dict[str, fd.AmplitudeSpectrum]:
-    """Amplitude spectra of every acceleration channel over event ``ev``, by channel name."""
-    out = {}
-    for ch in ctx.run:
-        if ch.role in TRACK_ROLES:
-            continue
-        sp = fd.event_spectrum(
-            ctx.analysis,
-            ch,
-            int(ev["event"]),
-            ev["t_start_s"],
-            ev["t_end_s"],
-            ctx.cfg.analysis.bin_width_hz,
-        )
-        if sp is not None:
-            out[ch.name] = sp
-    return out
 
 
 def _coupling(b: ReportBuilder, ctx: RunContext) -> None:
