@@ -29,13 +29,8 @@ from pipeline.outputs.drawing import (
     plot_trace,
     shade_events,
 )
-from pipeline.outputs.figure_data import (
-    SPECTRUM_MAX_HZ,
-    AmplitudeSpectrum,
-    ModelComparison,
-    Transmissibility,
-    event_title,
-)
+from pipeline.outputs.figure_data import SPECTRUM_MAX_HZ, AmplitudeSpectrum, event_title
+from pipeline.outputs.fit_curves import ModelComparison, Transmissibility
 from pipeline.outputs.style import (
     COHERENCE,
     GUIDE,

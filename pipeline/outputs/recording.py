@@ -52,6 +52,7 @@ import numpy as np
 from model.roles import BOGIE_ROLES, TRACK_ROLES
 from pipeline.context import RunContext
 from pipeline.outputs import figure_data as fd
+from pipeline.outputs import fit_curves as fc
 from pipeline.outputs.style import EVENT_SHADE, MEASURED, MODEL, RAW_ENVELOPE, ROLE_COLORS, rgb
 from pipeline.types import Channel
 
@@ -302,7 +303,7 @@ def _bar(w: _Writer, ent: str, t_s: float, sp: fd.AmplitudeSpectrum) -> None:
 
 def _log_transmissibility(w: _Writer, ctx: RunContext) -> list[str]:
     bases = []
-    for tr in fd.transmissibilities(ctx):
+    for tr in fc.transmissibilities(ctx):
         base = f"/transmissibility/{_safe(tr.equipment)}_{_safe(tr.direction)}"
         bases.append(base)
         for q, meas, model in (

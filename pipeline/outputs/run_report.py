@@ -25,6 +25,7 @@ from model.roles import TRACK_ROLES
 from pipeline.context import RunContext
 from pipeline.outputs import figure_data as fd
 from pipeline.outputs import figures
+from pipeline.outputs import fit_curves as fc
 from pipeline.outputs.builder import NOT_COMPUTED, ReportBuilder
 from pipeline.outputs.drawing import OVERVIEW_BINS
 from pipeline.outputs.report_columns import (
@@ -205,7 +206,7 @@ def _event_details(b: ReportBuilder, ctx: RunContext, events: list[dict], n_deta
 
 def _coupling(b: ReportBuilder, ctx: RunContext) -> None:
     rows = fd.table_rows(ctx.tables, "coupling")
-    trs = fd.transmissibilities(ctx)
+    trs = fc.transmissibilities(ctx)
     if trs:
         b.add_figure(
             figures.transmissibility_figure(trs, rows or []),
@@ -305,8 +306,8 @@ def _fit_per_event(b: ReportBuilder, eq: list[dict]) -> None:
 
 
 def _model(b: ReportBuilder, ctx: RunContext) -> None:
-    items = fd.model_comparisons(ctx.fit)
-    for note in fd.model_skipped(ctx.fit):
+    items = fc.model_comparisons(ctx.fit)
+    for note in fc.model_skipped(ctx.fit):
         b.add_text(f"Skipped: {note}", section=S_MODEL)
     if not items:
         why = "the fit stage did not run" if not ctx.fit else "no comparison in fit.json"

@@ -16,6 +16,7 @@ from model.spectral import welch
 from pipeline.analysis.spectra import Spectrum
 from pipeline.analysis.stage import AnalysisResult
 from pipeline.outputs import figure_data as fd
+from pipeline.outputs import fit_curves as fc
 from pipeline.outputs import recording
 from pipeline.outputs.style import ROLE_COLORS, rgb
 from pipeline.wide.lane import WideSpectrum
@@ -70,18 +71,18 @@ def test_the_analysis_spectrum_is_read_by_channel_and_event(bare_ctx):
 
 
 def test_transmissibility_pairs_by_the_coupling_rule(bare_ctx):
-    assert {t.direction for t in fd.transmissibilities(bare_ctx)} == {"lateral", "vertical"}
+    assert {t.direction for t in fc.transmissibilities(bare_ctx)} == {"lateral", "vertical"}
     run = bare_ctx.run
     loose = replace(run["cb_lat"], at_equipment=None)  # no longer at the converter's mounts
     wide = replace(bare_ctx.wide, run=run.with_channels(dict(run.channels, cb_lat=loose)))
-    trs = fd.transmissibilities(replace(bare_ctx, wide=wide))
+    trs = fc.transmissibilities(replace(bare_ctx, wide=wide))
     assert [t.direction for t in trs] == ["vertical"]
 
 
 def test_the_model_curve_is_the_identification_formula(bare_ctx):
     run = bare_ctx.run
-    tr = fd.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0)
-    tr = fd.with_model(tr, {"suspension_frequency_hz": 6.8, "damping_ratio": 0.1})
+    tr = fc.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0)
+    tr = fc.with_model(tr, {"suspension_frequency_hz": 6.8, "damping_ratio": 0.1})
     h = base_transmissibility(tr.freqs_hz, 6.8, 0.1)
     np.testing.assert_allclose(tr.model_magnitude, np.abs(h))
     np.testing.assert_allclose(tr.model_phase_deg, np.degrees(np.angle(h)))

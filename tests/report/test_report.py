@@ -11,6 +11,7 @@ from report_kit import EPISODES, event_table, fit_dict, quality_table, synthetic
 
 from pipeline.outputs import builder, campaign_report, run_report
 from pipeline.outputs import figure_data as fd
+from pipeline.outputs import fit_curves as fc
 from pipeline.tables import write_json_atomic, write_table
 
 EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)
@@ -105,15 +106,15 @@ def test_fit_results_are_shown(full_html):
 
 
 def test_fit_curves_win_over_the_local_estimate(full_ctx):
-    (tr,) = [t for t in fd.transmissibilities(full_ctx) if t.direction == "lateral"]
+    (tr,) = [t for t in fc.transmissibilities(full_ctx) if t.direction == "lateral"]
     assert tr.freqs_hz.size == 60 and tr.model_label == "fit model"
     np.testing.assert_allclose(tr.magnitude, 1.02 * tr.model_magnitude)
 
 
 def test_measured_transmissibility_recovers_the_mount(bare_ctx):
     run = bare_ctx.run
-    tr = fd.with_model(
-        fd.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0),
+    tr = fc.with_model(
+        fc.measured_transmissibility(run["cb_lat"], run["conv_lat"], 0.2, 30.0),
         {"suspension_frequency_hz": 6.8, "damping_ratio": 0.1},
     )
     k = int(np.argmax(tr.magnitude))
