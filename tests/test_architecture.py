@@ -31,9 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pipeline.commands",),
 )
 #: modules allowed over MAX_MODULE_LINES, each one cohesive thing (listed in the README)
-LARGE_MODULES = {
-    "pipeline.config": "the config schema: one pydantic model per TOML table, and its errors",
-}
+LARGE_MODULES: dict[str, str] = {}  # none needs it today
 MAX_MODULE_LINES = 500
 #: longest function body in pipeline/ (docstring excluded), lines
 MAX_FUNCTION_LINES = 60
