@@ -199,3 +199,28 @@ def test_pipeline_functions_stay_under_60_lines():
         and _body_lines(fn) > MAX_FUNCTION_LINES
     ]
     assert long == []
+
+
+def _layout_section() -> str:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    start = text.index("## Layout")
+    end = text.find("\n## ", start + 1)
+    return text[start : end if end > 0 else None]
+
+
+def test_the_readme_layout_names_every_module_and_folder():
+    layout = _layout_section()
+    missing = [
+        m
+        for m, f in MODULES.items()
+        if f.name != "__init__.py" and f"`{f.stem}`" not in layout and f"{f.stem}," not in layout
+    ]
+    folders = {p.parent.relative_to(ROOT).as_posix() for p in MODULES.values()}
+    missing += [d for d in sorted(folders) if f"{d.split('/')[-1]}/" not in layout]
+    tops = [p.name for p in ROOT.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    missing += [
+        t
+        for t in ("bench", "data", "docs", "reports", "tests")
+        if t in tops and f"`{t}/" not in layout
+    ]
+    assert missing == []
