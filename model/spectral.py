@@ -39,6 +39,10 @@ SEGMENT_BATCH = 64
 MIN_SEGMENT = 8
 
 
+class SpectralParameterError(ValueError):
+    """A rate, bin width or record length the estimator cannot work with (names the values)."""
+
+
 def window(nperseg: int, name: str = "hann") -> np.ndarray:
     """The periodic (DFT-even) window of ``nperseg`` samples (scipy.signal ``get_window``).
 
@@ -57,18 +61,20 @@ def segment_length(rate_hz: float, bin_width_hz: float) -> int:
 
     Raises
     ------
-    ValueError
+    SpectralParameterError
         A rate or bin width that is not positive and finite, or a segment of
         fewer than :data:`MIN_SEGMENT` samples (the message names both values).
     """
     fs, bw = float(rate_hz), float(bin_width_hz)
     if not (math.isfinite(fs) and fs > 0):
-        raise ValueError(f"rate_hz={rate_hz!r} must be a positive finite rate in Hz")
+        raise SpectralParameterError(f"rate_hz={rate_hz!r} must be a positive finite rate in Hz")
     if not (math.isfinite(bw) and bw > 0):
-        raise ValueError(f"bin_width_hz={bin_width_hz!r} must be a positive frequency in Hz")
+        raise SpectralParameterError(
+            f"bin_width_hz={bin_width_hz!r} must be a positive frequency in Hz"
+        )
     n = round(fs / bw)
     if n < MIN_SEGMENT:
-        raise ValueError(
+        raise SpectralParameterError(
             f"bin_width_hz={bw:g} Hz is too coarse for rate_hz={fs:g} Hz "
             f"(segment of {n} samples; need at least {MIN_SEGMENT})"
         )
@@ -223,7 +229,8 @@ def welch(
     Raises
     ------
     ValueError
-        ``x`` and ``y`` differ in length, or the bin width is too coarse for ``fs``.
+        ``x`` and ``y`` differ in length (a caller's error); a
+        :class:`SpectralParameterError` when the bin width is too coarse for ``fs``.
     """
     x = np.asarray(x, dtype=np.float64)
     if y is not None:

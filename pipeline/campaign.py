@@ -147,7 +147,9 @@ def campaign_trend(
     for i, name in enumerate(run_names):
         doc = read_fit(root / name / FIT_JSON)
         info = {**(doc.get("run_info") or {}), **((run_info or {}).get(name) or {})}
-        for eq in doc.get("equipment", []):
+        for eq in doc.get("equipment") or []:
+            if not isinstance(eq, dict):
+                continue
             base = _trend_base(name, i, info, eq)
             rows.append({**base, **_trend_values(eq, 0, base)})
             if events:

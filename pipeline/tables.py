@@ -155,13 +155,12 @@ def temp_path_beside(path: Path) -> Path:
 def write_table(table: pa.Table, path: str | Path) -> Path:
     """Write a Parquet table atomically (temporary file, then rename)."""
     path = Path(path)
-    fd, tmp = atomic_target(path)
-    os.close(fd)
+    tmp = temp_path_beside(path)
     try:
         pq.write_table(table, tmp)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 

@@ -33,7 +33,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 #: modules allowed over MAX_MODULE_LINES, each one cohesive thing (listed in the README)
 LARGE_MODULES: dict[str, str] = {}  # none needs it today
 MAX_MODULE_LINES = 500
-#: longest function body in pipeline/ (docstring excluded), lines
+#: longest function body (docstring excluded), lines
 MAX_FUNCTION_LINES = 60
 
 
@@ -189,11 +189,10 @@ def _body_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
     return fn.end_lineno - start + 1
 
 
-def test_pipeline_functions_stay_under_60_lines():
+def test_functions_stay_under_60_lines():
     long = [
         f"{m}.{fn.name}: {_body_lines(fn)} lines"
         for m, f in MODULES.items()
-        if m.startswith("pipeline")
         for fn in ast.walk(ast.parse(f.read_text(encoding="utf-8")))
         if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef)
         and _body_lines(fn) > MAX_FUNCTION_LINES

@@ -323,12 +323,10 @@ def psd_peak_frequency(x: np.ndarray, fs: float, band_hz: tuple[float, float]) -
     nseg = min(int(round(fs / 0.1)), x.size)
     if nseg < 16:
         return math.nan
-    win = spectral.window(nseg)
-    sums = spectral.spectral_sums(x, None, win, nseg - nseg // 2, nseg)
-    if sums.n_used == 0:
+    est = spectral.welch(x, fs=fs, bin_width_hz=fs / nseg)
+    if est.n_segments == 0:
         return math.nan
-    f = np.fft.rfftfreq(nseg, 1.0 / fs)
-    p = sums.sxx * spectral.density_scale(win, fs, nseg)
+    f, p = est.freqs_hz, est.sxx
     band = (f >= band_hz[0]) & (f <= band_hz[1])
     return float(f[band][np.argmax(p[band])]) if band.any() else math.nan
 

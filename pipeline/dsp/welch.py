@@ -26,7 +26,7 @@ def welch_segment_length(rate_hz: float, bin_width_hz: float) -> int:
     check_rate("rate_hz", rate_hz)
     try:
         return segment_length(rate_hz, bin_width_hz)
-    except ValueError as exc:
+    except spectral.SpectralParameterError as exc:
         raise InputError(str(exc)) from None
 
 
@@ -41,7 +41,7 @@ def welch(
     """:func:`model.spectral.welch` whose impossible parameters are :class:`InputError`."""
     try:
         return spectral.welch(x, y, fs=fs, bin_width_hz=bin_width_hz, min_segments=min_segments)
-    except ValueError as exc:
+    except spectral.SpectralParameterError as exc:
         raise InputError(str(exc)) from None
 
 

@@ -29,9 +29,10 @@ per-sample ``log``), and the viewer is never handed millions of points:
     view shows the spectrum of the event under the cursor.
 ``/transmissibility/<equipment>_<direction>/{magnitude,phase_deg,coherence}/{measured,model}``
     on the ``frequency_mhz`` sequence timeline (frequency in mHz): measured H1
-    and the fitted model (see :mod:`pipeline.outputs.figure_data`).
+    and the fitted model (see :mod:`pipeline.outputs.fit_curves`).
 
-Colours are the report's (:mod:`pipeline.outputs.style`).
+Colours are the report's (:mod:`pipeline.outputs.style`), lightened where the
+viewer's dark background needs it (the car body, the raw envelope).
 
 A default blueprint (tabs: run, raw around events, spectra, transmissibility)
 is saved with the recording.
@@ -53,7 +54,14 @@ from model.roles import BOGIE_ROLES, TRACK_ROLES
 from pipeline.context import RunContext
 from pipeline.outputs import figure_data as fd
 from pipeline.outputs import fit_curves as fc
-from pipeline.outputs.style import EVENT_SHADE, MEASURED, MODEL, RAW_ENVELOPE, ROLE_COLORS, rgb
+from pipeline.outputs.style import (
+    EVENT_SHADE,
+    MEASURED,
+    MODEL,
+    VIEWER_RAW_ENVELOPE,
+    VIEWER_ROLE_COLORS,
+    rgb,
+)
 from pipeline.types import Channel
 
 MAX_POINTS = 100_000  # points per entity over the whole run
@@ -170,13 +178,13 @@ def _view_values(ch: Channel) -> np.ndarray:
 def _log_channels(w: _Writer, ctx: RunContext) -> None:
     for ch in ctx.run:
         entity = entity_of(ch)
-        w.style(entity, rgb(ROLE_COLORS[ch.role]), ch.name)
+        w.style(entity, rgb(VIEWER_ROLE_COLORS[ch.role]), ch.name)
         t, x = fd.minmax_downsample(ch.times_s, _view_values(ch), MAX_POINTS)
         w.scalars(entity, t, x)
         env = ctx.wide.envelopes.get(ch.name)
         if env is not None and env.t_s.size and ch.role not in TRACK_ROLES:
             ent = f"/raw/{_safe(ch.name)}/envelope"
-            w.style(ent, [rgb(RAW_ENVELOPE)] * 2, ["lo", "hi"], 0.5)
+            w.style(ent, [rgb(VIEWER_RAW_ENVELOPE)] * 2, ["lo", "hi"], 0.5)
             t_env, lo, hi = fd.thin_envelope(env.t_s, env.lo, env.hi, MAX_POINTS // 2)
             w.scalars(ent, t_env, np.column_stack([lo, hi]))
 
@@ -219,7 +227,7 @@ def _log_full_rate(
         for k, t0, t1 in windows:
             part = ch.slice_time(t0, t1)
             ent = f"/analysis/{_safe(ch.name)}/event_{k}"
-            w.style(ent, rgb(ROLE_COLORS[ch.role]), f"{ch.name} ({ch.rate_hz:g} Hz)")
+            w.style(ent, rgb(VIEWER_ROLE_COLORS[ch.role]), f"{ch.name} ({ch.rate_hz:g} Hz)")
             w.scalars(ent, part.times_s, part.samples)
 
 
@@ -280,7 +288,7 @@ def _log_raw(w: _Writer, ctx: RunContext, windows: Sequence[tuple[int, float, fl
         ch = ctx.run[chname]
         ent = f"/raw/{_safe(chname)}/event_{k}"
         rate = ctx.wide.raw_rates_hz.get(chname, ch.rate_hz)
-        w.style(ent, rgb(ROLE_COLORS[ch.role]), f"{chname} raw ({rate:g} Hz)", 0.7)
+        w.style(ent, rgb(VIEWER_ROLE_COLORS[ch.role]), f"{chname} raw ({rate:g} Hz)", 0.7)
         order = np.argsort(t, kind="stable")
         w.scalars(ent, t[order], x[order])
 

@@ -26,6 +26,9 @@ ROLE_PALETTES: dict[str, tuple[str, ...]] = {
     "car_body": ("#222222", "#7f7f7f", "#8c564b"),
     "equipment": ("#d62728", "#ff7f0e", "#e377c2"),
 }
+#: the viewer's background is dark: roles whose page colour would vanish there
+VIEWER_ROLE_COLORS: dict[str, str] = {**ROLE_COLORS, "car_body": "#e6e6e6"}
+VIEWER_RAW_ENVELOPE = "#969696"  # the raw-rate envelope on the viewer's dark background
 EVENT_SHADE = "#ffbf00"  # hunting events (shaded spans, the recording's 0/1 series)
 EVENT_LABEL = "#8a5a00"  # event numbers over the shading
 RAW_ENVELOPE = "#7f7f7f"  # the raw-rate min/max envelope

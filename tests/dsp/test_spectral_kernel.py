@@ -97,5 +97,5 @@ def test_hann_enbw_is_one_and_a_half_bins():
     [(500.0, 100.0, "too coarse"), (500.0, 0.0, "bin_width_hz"), (-1.0, 1.0, "rate_hz")],
 )
 def test_impossible_segment_lengths_name_the_parameter(fs, bw, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(spectral.SpectralParameterError, match=match):
         spectral.segment_length(fs, bw)

@@ -18,7 +18,7 @@ from pipeline.analysis.stage import AnalysisResult
 from pipeline.outputs import figure_data as fd
 from pipeline.outputs import fit_curves as fc
 from pipeline.outputs import recording
-from pipeline.outputs.style import ROLE_COLORS, rgb
+from pipeline.outputs.style import ROLE_COLORS, VIEWER_ROLE_COLORS, rgb
 from pipeline.wide.lane import WideSpectrum
 
 
@@ -40,10 +40,6 @@ def test_a_sine_of_amplitude_a_peaks_at_a(gap):
 def test_too_short_a_stretch_has_no_spectrum():
     assert fd.amplitude_spectrum(np.full(100, np.nan), 500.0, 0.1) is None
     assert fd.amplitude_spectrum(np.ones(10), 500.0, 0.1) is None
-
-
-def test_hann_enbw_is_one_and_a_half_bins():
-    assert fd.HANN_ENBW_BINS == pytest.approx(1.5)
 
 
 def test_wide_spectrum_amplitude_peaks_at_a():
@@ -87,16 +83,31 @@ def test_the_model_curve_is_the_identification_formula(bare_ctx):
     np.testing.assert_allclose(tr.model_magnitude, np.abs(h))
     np.testing.assert_allclose(tr.model_phase_deg, np.degrees(np.angle(h)))
     assert tr.coherence.max() <= 1.0 + 1e-9
+    # the 1-DOF closed form, independently: |T(fn)| = sqrt(1 + 4 zeta^2) / (2 zeta), and
+    # the mass lags its base above resonance
+    at = fc.with_model(tr, {"suspension_frequency_hz": 6.8, "damping_ratio": 0.1})
+    k = int(np.argmin(np.abs(at.freqs_hz - 6.8)))
+    r = at.freqs_hz[k] / 6.8
+    closed = np.sqrt((1 + (0.2 * r) ** 2) / ((1 - r**2) ** 2 + (0.2 * r) ** 2))
+    assert at.model_magnitude[k] == pytest.approx(closed, rel=1e-9)
+    assert closed == pytest.approx(np.sqrt(1 + 0.04) / 0.2, rel=0.05)
+    assert (at.model_phase_deg[at.freqs_hz > 2 * 6.8] < 0).all()
 
 
 def test_every_role_has_one_colour_and_rgb_converts():
-    assert set(ROLE_COLORS) == set(ROLES)
+    assert set(ROLE_COLORS) == set(ROLES) == set(VIEWER_ROLE_COLORS)
     assert rgb("#d62728") == (214, 39, 40)
 
 
 def test_the_recording_does_not_import_the_html_report():
     tree = ast.parse(Path(recording.__file__).read_text(encoding="utf-8"))
     names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    names |= {
+        f"{n.module}.{a.name}"
+        for n in ast.walk(tree)
+        if isinstance(n, ast.ImportFrom)
+        for a in n.names
+    }
     names |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     html = {
         "pipeline.outputs.run_report",
