@@ -1,9 +1,11 @@
 """The one Welch / cross-spectral kernel of railvib, shared by ``pipeline`` and ``model``.
 
-Every spectrum railvib reports (the wide lane's raw-rate PSD, the analysis
-lane's event spectra and peaks, the coupling table, the figures, the
-identification) comes from the functions here, so every number on a page was
-made by the same estimator.
+Every Welch PSD and cross spectrum railvib reports (the wide lane's raw-rate
+PSD, the analysis lane's event spectra and peaks, the coupling table, the
+figures, the identification) comes from the functions here, so those numbers
+were all made by the same estimator. Two other estimators are deliberately
+their own: the hunting frequency's DTFT refinement and Sperling's per-window
+amplitude spectrum (both defined by their method; see ``docs/``).
 
 Conventions
 -----------
