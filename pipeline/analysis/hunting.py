@@ -45,7 +45,7 @@ from scipy import optimize
 from model import spectral
 from pipeline.config import HuntingConfig
 from pipeline.dsp.filters import bandpass, check_band
-from pipeline.dsp.gaps import finite_runs
+from pipeline.dsp.gaps import finite_runs, true_runs
 from pipeline.errors import InputError
 from pipeline.types import Channel, Run
 
@@ -169,14 +169,6 @@ def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.n
     return np.concatenate(idx_all), np.concatenate(val_all)
 
 
-def _true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """``[start, stop)`` of the True stretches of a boolean array."""
-    if mask.size == 0:
-        return []
-    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
-
-
 def uic515_spans(x_bp: np.ndarray, threshold: float, n_cycles: int) -> list[_Span]:
     """Runs of at least ``2 * n_cycles`` successive half-cycle peaks with ``|peak| >= threshold``."""
     idx, val = half_cycle_peaks(x_bp, HYSTERESIS_FRACTION * threshold)
@@ -188,7 +180,7 @@ def uic515_spans(x_bp: np.ndarray, threshold: float, n_cycles: int) -> list[_Spa
         between = np.add.reduceat(np.isnan(x_bp).astype(np.int64), idx[:-1])
         gap[1:] = between[: idx.size - 1] > 0
     spans = []
-    for s, e in _true_runs(np.abs(val) >= threshold):
+    for s, e in true_runs(np.abs(val) >= threshold):
         cut = [s] + [k for k in range(s + 1, e) if gap[k]] + [e]
         for a, b in zip(cut[:-1], cut[1:], strict=True):
             if b - a >= 2 * n_cycles:
@@ -241,7 +233,7 @@ def en14363_spans(x_bp: np.ndarray, half_width: np.ndarray, limit: float) -> lis
     """Stretches where the rolling rms of ``x_bp`` exceeds ``limit``."""
     rms = rolling_rms(x_bp, half_width)
     over = np.nan_to_num(rms, nan=0.0) > limit
-    return [_Span(a, b - 1) for a, b in _true_runs(over)]
+    return [_Span(a, b - 1) for a, b in true_runs(over)]
 
 
 # --------------------------------------------------------------------------- events

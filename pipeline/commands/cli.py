@@ -81,7 +81,9 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
         "design", help="classify equipment (types A-D) and check its suspension design"
     )
     p.add_argument("--config", "-c", required=True, metavar="C.toml")
-    p.add_argument("--json", action="store_true", help="print the verdicts as JSON (keys in docs/outputs.md)")
+    p.add_argument(
+        "--json", action="store_true", help="print the verdicts as JSON (keys in docs/outputs.md)"
+    )
     p.set_defaults(func=model.cmd_design)
 
 

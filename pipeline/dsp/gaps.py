@@ -24,11 +24,7 @@ def finite_runs(x: np.ndarray) -> list[tuple[int, int]]:
         The stretches in order; empty when ``x`` has no finite sample.
     """
     ok = np.isfinite(np.asarray(x, dtype=np.float64))
-    if ok.size == 0:
-        return []
-    edges = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
-    bounds = np.concatenate(([0], edges, [ok.size]))
-    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if ok[a]]
+    return true_runs(ok)
 
 
 def runs_with_flag(ok: np.ndarray) -> list[tuple[int, int, bool]]:
@@ -40,12 +36,14 @@ def runs_with_flag(ok: np.ndarray) -> list[tuple[int, int, bool]]:
     return [(int(a), int(b), bool(ok[a])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of the True stretches of a boolean array, in order."""
+    return [(a, b) for a, b, flag in runs_with_flag(mask) if flag]
+
+
 def longest_run(ok: np.ndarray) -> tuple[int, int]:
-    """``(start, stop)`` of the longest run of True in ``ok`` (``ok`` has at least one True)."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.view(np.int8), [0]])))
-    starts, ends = edges[::2], edges[1::2]
-    k = int(np.argmax(ends - starts))
-    return int(starts[k]), int(ends[k])
+    """``(start, stop)`` of the longest run of True in ``ok`` (the first of equals; needs a True)."""
+    return max(true_runs(ok), key=lambda r: r[1] - r[0])
 
 
 def finite_stretch(x: np.ndarray) -> np.ndarray:

@@ -10,13 +10,14 @@ frequency and damping.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from model.identify import base_transmissibility
-from pipeline.analysis.coupling import equipment_pairs
+from pipeline.analysis.coupling import aligned, equipment_pairs
 from pipeline.context import RunContext
 from pipeline.dsp.gaps import longest_run
 from pipeline.dsp.welch import welch
@@ -53,10 +54,7 @@ class Transmissibility:
 
 def _common_stretch(cb: Channel, eq: Channel) -> tuple[np.ndarray, np.ndarray]:
     """Both channels' samples over their longest common stretch where both are finite."""
-    t0, t1 = max(cb.t0_s, eq.t0_s), min(cb.t_end_s, eq.t_end_s)
-    x, y = cb.slice_time(t0, t1).samples, eq.slice_time(t0, t1).samples
-    n = min(x.size, y.size)
-    x, y = x[:n], y[:n]
+    x, y = aligned(cb, eq, -math.inf, math.inf)
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
         return x[:0], y[:0]
