@@ -16,6 +16,7 @@ from pathlib import Path
 import pyarrow as pa
 
 from pipeline import tables
+from pipeline.outdir import campaign_generation, publish_generation
 from pipeline.results import Results
 from pipeline.results.fitdocs import read_fit
 from pipeline.results.folders import complete_run_dirs
@@ -23,6 +24,7 @@ from pipeline.tables import FIT_JSON
 
 __all__ = [
     "TREND_SCHEMA",
+    "campaign_generation",
     "campaign_trend",
     "complete_run_dirs",
     "conform",
@@ -38,12 +40,17 @@ def rebuild_campaign_tables(out: Path, exclude: Sequence[str] = ()) -> list[str]
     Runs named in ``exclude`` (those that failed in this call, whose folders
     still hold an earlier result) are left out, so the campaign tables never mix
     a stale result with this call's. Rows come run by run, in name order.
-    Returns the names of the runs included.
+    The tables are one new generation, switched to in one step
+    (:mod:`pipeline.outdir`). Returns the names of the runs included.
     """
     run_dirs = complete_run_dirs(out, exclude)
-    with Results(run_dirs) as res:
-        for tname in tables.TABLE_NAMES:
-            tables.write_table(conform(res.table(tname), tname), Path(out) / f"{tname}.parquet")
+
+    def write(folder: Path) -> None:
+        with Results(run_dirs) as res:
+            for tname in tables.TABLE_NAMES:
+                tables.write_table(conform(res.table(tname), tname), folder / f"{tname}.parquet")
+
+    publish_generation(Path(out), run_dirs, write, [f"{t}.parquet" for t in tables.TABLE_NAMES])
     return [d.name for d in run_dirs]
 
 

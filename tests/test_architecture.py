@@ -19,6 +19,7 @@ PACKAGES = ("pipeline", "model")
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("model",),
     ("pipeline", "pipeline.errors", "pipeline.versions", "pipeline.tables", "pipeline.types"),
+    ("pipeline.outdir",),
     ("pipeline.config_errors",),
     ("pipeline.config",),
     ("pipeline.params", "pipeline.dsp"),

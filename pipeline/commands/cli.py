@@ -50,6 +50,17 @@ def _scheduler_address(text: str) -> str:
     return text
 
 
+def _seconds(text: str) -> float:
+    """A non-negative number of seconds (``--lock-timeout``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:  # NaN too; inf waits for ever
+        raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {text!r}")
+    return value
+
+
 def _add_process(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "process",
@@ -73,6 +84,13 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
     p.add_argument("--force", action="store_true", help="re-process runs even when unchanged")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    p.add_argument(
+        "--lock-timeout",
+        type=_seconds,
+        default=None,
+        metavar="S",
+        help="seconds to wait while another call writes to DIR (default 3600; 0: refuse at once)",
+    )
     p.set_defaults(func=process.cmd_process)
 
 

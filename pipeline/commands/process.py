@@ -28,7 +28,7 @@ from pipeline.commands.progress import Progress
 from pipeline.errors import InputError
 
 if TYPE_CHECKING:
-    from pipeline.commands.process_run import RunOutcome
+    from pipeline.commands.process_run import RunOptions, RunOutcome
     from pipeline.config import Config
 
 
@@ -44,6 +44,7 @@ def cmd_process(args: argparse.Namespace) -> int:
         rerun=not args.no_rerun,
         force=args.force,
         quiet=args.quiet,
+        lock_timeout_s=args.lock_timeout,
     )
 
 
@@ -58,6 +59,7 @@ def process_campaign(
     rerun: bool = True,
     force: bool = False,
     quiet: bool = False,
+    lock_timeout_s: float | None = None,
 ) -> int:
     """Process ``runs`` with the config file ``config`` into ``out``; the exit status.
 
@@ -79,14 +81,18 @@ def process_campaign(
         Re-process runs whose outputs are current.
     quiet : bool
         No progress lines (also when stderr is not a terminal).
+    lock_timeout_s : float, optional
+        Seconds to wait for another call holding ``out``'s lock
+        (:mod:`pipeline.commands.outlock`; default an hour, 0 refuses at once).
 
     Raises
     ------
     InputError
-        A bad config, no ``[[channels]]``, clashing run names or ``workers < 1``.
+        A bad config, no ``[[channels]]``, clashing run names, ``workers < 1``
+        or ``out`` still held by another call after ``lock_timeout_s``.
     """
-    from pipeline.campaign import rebuild_campaign_tables
-    from pipeline.commands.process_run import RunOptions, remove_stale_staging
+    from pipeline.commands.outlock import DEFAULT_TIMEOUT_S, out_lock
+    from pipeline.commands.process_run import RunOptions
     from pipeline.config import load_config
 
     cfg = load_config(config)
@@ -100,9 +106,22 @@ def process_campaign(
     quiet = quiet or not sys.stderr.isatty()
     opts = RunOptions(report=report, rerun=rerun, force=force, quiet=quiet)
     out.mkdir(parents=True, exist_ok=True)
-    remove_stale_staging(out)
     jobs = [(str(p), str(config), str(out), n, opts) for p, n in zip(runs, names, strict=True)]
-    campaign = Progress("campaign", quiet=quiet, total=len(jobs))
+    timeout = DEFAULT_TIMEOUT_S if lock_timeout_s is None else lock_timeout_s
+    with out_lock(out, timeout):
+        return _process_locked(jobs, out, workers, scheduler, opts)
+
+
+def _process_locked(
+    jobs: list[tuple], out: Path, workers: int, scheduler: str | None, opts: RunOptions
+) -> int:
+    """:func:`process_campaign` once it holds ``out``'s lock: repair, runs, campaign tables."""
+    from pipeline.campaign import rebuild_campaign_tables
+    from pipeline.commands.runfolder import repair_out_dir
+
+    for note in repair_out_dir(out):
+        print(f"railvib: {note}", file=sys.stderr)
+    campaign = Progress("campaign", quiet=opts.quiet, total=len(jobs))
     outcomes = _execute(jobs, workers, scheduler, lambda o: campaign.run_done(o))
     bad = [o for o in outcomes if o.status in ("failed", "crashed")]
     included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])

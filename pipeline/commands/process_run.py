@@ -16,7 +16,6 @@ stopped. The campaign around the runs is :mod:`pipeline.commands.process`.
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import re
 import shutil
@@ -30,6 +29,7 @@ import numpy as np
 
 from pipeline import tables
 from pipeline.commands.progress import Progress
+from pipeline.commands.runfolder import file_list, output_error, swap_into_place
 from pipeline.config import Config, load_config
 from pipeline.context import RunContext
 from pipeline.errors import InputError
@@ -94,13 +94,26 @@ def input_hash(path: Path, cfg_text: str) -> str:
     return h.hexdigest()
 
 
-def _is_current(run_dir: Path, digest: str) -> bool:
-    """Whether ``run_dir`` holds a complete processing of inputs hashing to ``digest``."""
-    try:
-        man = json.loads((run_dir / MANIFEST).read_text())
-    except (OSError, ValueError):
-        return False
-    return man.get("input_hash") == digest and man.get("status") == "done"
+def _skip_check(run_dir: Path, digest: str, opts: RunOptions) -> str | None:
+    """None when ``run_dir`` holds a complete, current processing; else why not.
+
+    The reason is empty when there is nothing to say (no earlier result, or
+    inputs or config changed); else it says what is damaged or missing
+    (:func:`pipeline.commands.runfolder.check_folder`, outputs not requested before).
+    """
+    from pipeline.commands.runfolder import check_folder, read_manifest
+
+    man = read_manifest(run_dir)
+    if man is None or man.get("input_hash") != digest or man.get("status") != "done":
+        return ""
+    asked = man.get("outputs") or {}
+    for key, wanted, what in (
+        ("report", opts.report, "report.html"),
+        ("rerun", opts.rerun, "recording.rrd"),
+    ):
+        if wanted and not asked.get(key):
+            return f"{what} was not requested before"
+    return check_folder(run_dir, man)
 
 
 def process_run(
@@ -126,8 +139,11 @@ def process_run(
         if not path.exists():
             raise InputError(f"{path}: no such file or directory")
         digest = input_hash(path, cfg_text)
-        if not opts.force and _is_current(out / name, digest):
+        why = None if opts.force else _skip_check(out / name, digest, opts)
+        if why is None and not opts.force:
             return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
+        if why:
+            print(f"railvib: {out / name}: re-processing: {why}", file=sys.stderr, flush=True)
         stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
     except InputError as exc:
         return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
@@ -152,10 +168,10 @@ def _run_stages(
         wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
     wide = replace(wide, run=replace(wide.run, name=name))
     staging = out / f".{name}.partial-{os.getpid()}"
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir(parents=True)
     try:
+        if staging.exists():
+            shutil.rmtree(staging)
+        staging.mkdir(parents=True)
         ctx = RunContext(name=name, cfg=cfg, config_path=cfg_path, wide=wide, out_dir=staging)
         ctx = ctx.with_stage("ingest", tables={"quality": quality_table(wide.run)})
         for stage, func in _later_stages(opts):
@@ -164,8 +180,13 @@ def _run_stages(
         for tname in tables.TABLE_NAMES:
             table = ctx.tables.get(tname, tables.empty_table(tname))
             tables.write_table(table, staging / f"{tname}.parquet")
-        tables.write_json_atomic(_manifest(ctx, path, digest), staging / MANIFEST)
-        _swap_into_place(staging, out / name)
+        man = _manifest(ctx, path, digest) | {
+            "outputs": {"report": opts.report, "rerun": opts.rerun}
+        }
+        tables.write_json_atomic(man | {"files": file_list(staging)}, staging / MANIFEST)
+        swap_into_place(staging, out / name)
+    except OSError as exc:  # a full disk, a read-only or unwritable --out: name the output
+        raise output_error(exc, out, name) from None
     finally:
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
@@ -229,27 +250,6 @@ def _later_stages(opts: RunOptions) -> list[tuple[str, Callable[[RunContext], Ru
 
         stages.append(("recording", write_recording_stage))
     return stages
-
-
-def remove_stale_staging(out: Path) -> None:
-    """Remove staging folders a crashed or killed earlier call left behind in ``out``.
-
-    One ``process`` call at a time may write to an output folder; its own staging
-    folders are made after this runs.
-    """
-    for d in list(out.glob(".*.partial-*")) + list(out.glob(".*.old-*")):
-        if d.is_dir():
-            shutil.rmtree(d, ignore_errors=True)
-
-
-def _swap_into_place(staging: Path, final: Path) -> None:
-    """Replace ``final`` by ``staging`` (renames; the old folder is removed after)."""
-    old = final.with_name(f".{final.name}.old-{os.getpid()}")
-    if final.exists():
-        os.replace(final, old)
-    os.replace(staging, final)
-    if old.exists():
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def crashed_outcome(job: tuple, why: str) -> RunOutcome:

@@ -40,7 +40,7 @@ is saved with the recording.
 
 from __future__ import annotations
 
-import os
+import errno
 import re
 import time
 import uuid
@@ -70,6 +70,9 @@ RAW_BEFORE_S = 1.0
 RAW_AFTER_S = 4.0
 TIMELINE = "time"
 FREQ_TIMELINE = "frequency_mhz"
+#: bounds on encoding the recording (rerun's flush) and on writing it to disk, s
+FLUSH_TIMEOUT_S = 120.0
+WRITE_TIMEOUT_S = 300.0
 
 
 def _safe(name: str) -> str:
@@ -409,22 +412,51 @@ def write_recording(ctx: RunContext, path: Path) -> RecordingSummary:
     bases = _log_transmissibility(w, ctx)
     for note in summary.notes:
         w.text_logs("/events/notes", [0.0], [note], "INFO")
-    rec.save(str(path), default_blueprint=blueprint(ctx, bases))
-    rec.flush()
+    # rerun's file sink flushes from its own thread and blocks for ever on a full
+    # disk; the recording is encoded in memory instead and written by this process
+    mem = rec.memory_recording()
+    rr.send_blueprint(blueprint(ctx, bases), make_active=False, recording=rec)
+    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    data = mem.drain_as_bytes()
     rec.disconnect()
+    write_bounded(data, Path(path), WRITE_TIMEOUT_S)
     summary.seconds = time.perf_counter() - t0
     return summary
 
 
+def write_bounded(data: bytes, path: Path, timeout_s: float) -> None:
+    """Write ``data`` to ``path`` atomically, giving up after ``timeout_s`` (a hung file system).
+
+    Raises
+    ------
+    OSError
+        The write failed (a full disk: ``ENOSPC``) or did not end within
+        ``timeout_s`` (``ETIMEDOUT``), naming ``path``.
+    """
+    import threading
+
+    from pipeline.tables import write_bytes_atomic
+
+    failure: list[BaseException] = []
+
+    def write() -> None:
+        try:
+            write_bytes_atomic(data, path)
+        except BaseException as exc:  # handed to the caller's thread
+            failure.append(exc)
+
+    worker = threading.Thread(target=write, name="railvib-write", daemon=True)
+    worker.start()
+    worker.join(timeout_s)
+    if worker.is_alive():
+        raise OSError(errno.ETIMEDOUT, f"writing did not end within {timeout_s:g} s", str(path))
+    if failure:
+        raise failure[0]
+
+
 def write_recording_stage(ctx: RunContext) -> RunContext:
     """The ``recording`` stage: write ``ctx.out_dir / "recording.rrd"`` (temp name, then rename)."""
-    final = ctx.out_dir / "recording.rrd"
-    tmp = ctx.out_dir / f".recording.rrd.{os.getpid()}.part"
-    try:
-        write_recording(ctx, tmp)
-        os.replace(tmp, final)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_recording(ctx, ctx.out_dir / "recording.rrd")
     return ctx.with_stage("recording")
 
 
