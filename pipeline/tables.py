@@ -232,6 +232,14 @@ def rename_atomic(src: str | Path, dst: str | Path, *, exchange: bool = False) -
         os.replace(src, dst)
 
 
+def rename_count(reset: bool = False) -> int:
+    """Renames :func:`rename_atomic` made in this process (what ``RAILVIB_KILL_AT`` counts)."""
+    n = _renames[0]
+    if reset:
+        _renames[0] = 0
+    return n
+
+
 def _exchange(src: str, dst: str) -> None:
     import ctypes
 

@@ -51,8 +51,9 @@ def test_process_writes_per_run_and_campaign_tables(tmp_path, capsys):
     assert sorted(r["run"] for r in q) == ["a", "b"]
     man = json.loads((out / "a" / "run.json").read_text())
     assert man["status"] == "done" and len(man["input_hash"]) == 64
-    assert not list(out.glob(".*")), "no staging folders or temporary files left"
-    assert not list(out.rglob("*.part"))
+    # the lock file and the campaign generations are the only hidden entries
+    assert sorted(p.name for p in out.glob(".*")) == [".campaign", ".railvib.lock"]
+    assert not list(out.rglob(".*.partial-*")) and not list(out.rglob("*.part"))
 
 
 def test_bad_run_among_good_ones(tmp_path, capsys):
@@ -163,7 +164,7 @@ def test_crash_in_a_stage_leaves_no_run_folder_and_exit_1(tmp_path, capsys, monk
         rc == 1 and "internal error" in err and "simulated crash" in err and "Traceback" not in err
     )
     assert not (out / "a").exists()
-    assert not [p for p in out.iterdir() if p.name.startswith(".")], "no staging folder left"
+    assert not list(out.glob(".*.partial-*")), "no staging folder left"
     # the campaign tables exist, with the contract's columns and no rows
     assert pq.read_table(out / "events.parquet").num_rows == 0
 
