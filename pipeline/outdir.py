@@ -135,6 +135,15 @@ def publish_generation(
     ``run_dirs`` are the run folders it is built from (recorded with the hash of
     their ``run.json``); ``names`` the files ``write`` makes. Returns the folder.
     """
+    try:
+        return _publish(out, run_dirs, write, names)
+    except OSError as exc:  # a full disk, an unwritable folder: name the campaign folder
+        raise shown_error(exc, out, _GEN, "") from None
+
+
+def _publish(
+    out: Path, run_dirs: Sequence[Path], write: Callable[[Path], None], names: Sequence[str]
+) -> Path:
     root = out / CAMPAIGN_DIR
     root.mkdir(parents=True, exist_ok=True)
     numbers = [int(m[1]) for p in root.iterdir() if (m := _GEN.match(p.name))]
@@ -160,6 +169,26 @@ def publish_generation(
     _link_tables(out, root, gen, names)
     _prune(root, gen)
     return root / gen
+
+
+def shown_error(exc: OSError, out: Path, staging: re.Pattern, name: str) -> OSError:
+    """``exc`` naming a path the user knows instead of a hidden one under ``out``.
+
+    A leading folder matching ``staging`` becomes ``name``; from the first
+    hidden component on (a temporary file, ``.campaign/``) the path is cut, so
+    the error names its visible folder. No file at all becomes ``out/name``.
+    An error naming a file outside ``out`` (an input) is kept.
+    """
+    root = Path(os.path.abspath(out))
+    where = Path(os.path.abspath(exc.filename)) if exc.filename else None
+    if where is not None and where != root and root not in where.parents:
+        return exc
+    parts = list(where.relative_to(root).parts) if where is not None else [name]
+    if parts and staging.match(parts[0]):
+        parts[0] = name
+    hidden = [i for i, part in enumerate(parts) if part.startswith(".")]
+    shown = Path(out).joinpath(*parts[: hidden[0] if hidden else len(parts)])
+    return OSError(exc.errno, exc.strerror or str(exc), str(shown))
 
 
 def _point(root: Path, gen: str) -> None:

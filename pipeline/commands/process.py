@@ -124,12 +124,12 @@ def _process_locked(
     campaign = Progress("campaign", quiet=opts.quiet, total=len(jobs))
     outcomes = _execute(jobs, workers, scheduler, lambda o: campaign.run_done(o))
     bad = [o for o in outcomes if o.status in ("failed", "crashed")]
+    _say_failures(bad, out)  # before the campaign tables, which may fail in turn (a full disk)
     included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])
     if opts.report:
         from pipeline.outputs.campaign_report import write_campaign_report
 
         write_campaign_report(out, included)
-    _say_failures(bad, out)
     campaign.summary(outcomes, out)
     if any(o.status == "crashed" for o in bad) and not any(o.status == "failed" for o in bad):
         return 1

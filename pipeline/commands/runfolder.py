@@ -31,7 +31,7 @@ import re
 import shutil
 from pathlib import Path
 
-from pipeline.outdir import check_files, file_list
+from pipeline.outdir import check_files, file_list, shown_error
 from pipeline.tables import MANIFEST, rename_atomic
 
 __all__ = ["check_folder", "file_list", "output_error", "repair_out_dir", "swap_into_place"]
@@ -133,15 +133,9 @@ def remove_orphan_parts(folder: Path) -> None:
 
 
 def output_error(exc: OSError, out: Path, name: str) -> OSError:
-    """``exc`` naming the run's output folder ``out/name`` where it named a hidden file in it.
+    """``exc`` naming the file as the user knows it: ``out/name/FILE`` or ``out/name``.
 
-    An error while writing names no file (a full disk) or a staging or temporary
-    name the user never sees; both become ``out/name``. An error naming a file
-    outside ``out`` (the input) is kept.
+    An error while writing names no file (a full disk) or a staging or
+    temporary name the user never sees (:func:`pipeline.outdir.shown_error`).
     """
-    root = Path(os.path.abspath(out))
-    where = Path(os.path.abspath(exc.filename)) if exc.filename else None
-    inside = where is not None and (where == root or root in where.parents)
-    if where is None or (inside and any(p.startswith(".") for p in where.relative_to(root).parts)):
-        return OSError(exc.errno, exc.strerror or str(exc), str(out / name))
-    return exc
+    return shown_error(exc, out, _STAGED, name)
