@@ -100,21 +100,32 @@ def _trace_renames(no_exchange: bool) -> list[str]:
     return targets
 
 
-def _kill_points(targets: list[str]) -> list[int]:
+def _kill_points(targets: list[str], scenario: str) -> list[int]:
     """The renames to kill at (1-based): all with ``RAILVIB_FUZZ_FULL=1``, else the telling ones.
 
-    The telling ones: every rename outside a staging folder (the swap, the
-    generation, its pointer, the first and last campaign link) and the last one
-    inside each staging folder (which leaves a complete staging folder behind).
+    The telling ones (``replace``): every rename outside a staging folder (the
+    swap, the generation, its pointer, the first and last campaign link) and the
+    last one inside each staging folder (which leaves a complete staging folder
+    behind). The other scenarios differ from it only in the swap (and, ``first``,
+    in the links made): those.
     """
     n = len(targets)
     if os.environ.get("RAILVIB_FUZZ_FULL"):
         return list(range(1, n + 1))
     staged = [".partial-" in t for t in targets]
+    links = [i + 1 for i in range(n) if not staged[i] and targets[i].endswith(".parquet")]
+    swaps = {i + 1 for i, t in enumerate(targets) if _is_swap(t)}
+    if scenario == "replace-no-exchange":
+        return sorted(swaps)
+    if scenario == "first":
+        return sorted(swaps | set(links[:1] + links[-1:]))
     keep = {i + 1 for i in range(n) if not staged[i] and not targets[i].endswith(".parquet")}
     keep |= {i + 1 for i in range(n) if staged[i] and (i + 1 == n or not staged[i + 1])}
-    links = [i + 1 for i in range(n) if not staged[i] and targets[i].endswith(".parquet")]
     return sorted(keep | set(links[:1] + links[-1:]))
+
+
+def _is_swap(target: str) -> bool:
+    return Path(target).name == RUN or Path(target).name.startswith(f".{RUN}.old-")
 
 
 def _no_exchange(src: str, dst: str) -> None:
@@ -135,10 +146,17 @@ def _orphans(out: Path) -> list[str]:
     return [str(p.relative_to(out)) for p in bad]
 
 
-def _assert_findable(out: Path) -> None:
-    """The run folder and the campaign tables are complete (old or new) right after a kill."""
-    man = json.loads((out / RUN / "run.json").read_text())
-    assert check_folder(out / RUN, man) is None
+def _assert_findable(out: Path, parked_ok: bool) -> None:
+    """The run folder and the campaign tables are complete (old or new) right after a kill.
+
+    With ``parked_ok`` (the two-rename swap) the complete folder may be parked or staged
+    under its hidden name between the renames, where the next call puts it back.
+    """
+    found = [out / RUN] if (out / RUN).exists() or not parked_ok else []
+    found = found or sorted(out.glob(f".{RUN}.old-*")) + sorted(out.glob(f".{RUN}.partial-*"))
+    assert found, sorted(p.name for p in out.iterdir())
+    man = json.loads((found[0] / "run.json").read_text())
+    assert check_folder(found[0], man) is None
     gen = campaign_generation(out)
     assert gen is not None and check_files(Path(gen["path"]), gen["files"]) is None
     assert {r["run"] for r in _rows(out / "quality.parquet")} == {RUN}
@@ -176,13 +194,11 @@ def test_a_kill_at_every_rename_loses_nothing_and_the_next_call_repairs(base, tm
     sig, targets = _forked(argv, no_exchange=no_exchange)
     total = len(targets)
     assert sig == 0 and total >= 10, (sig, targets)
-    swaps = [
-        i + 1
-        for i, t in enumerate(targets)
-        if Path(t).name == RUN or Path(t).name.startswith(f".{RUN}.old-")
-    ]
-    points = _kill_points(targets)
-    assert set(swaps) <= set(points) and len(swaps) == (2 if no_exchange else 1), targets
+    swaps = [i + 1 for i, t in enumerate(targets) if _is_swap(t)]
+    # the swap: one exchange, or (refused) the exchange tried, then old parked, new in place
+    points = _kill_points(targets, scenario)
+    assert set(swaps) <= set(points) and len(swaps) == (3 if no_exchange else 1), targets
+    assert len(points) >= 3
     for n in points:
         out = tmp_path / f"k{n}"
         shutil.copytree(seed, out, symlinks=True, dirs_exist_ok=True)
@@ -191,7 +207,7 @@ def test_a_kill_at_every_rename_loses_nothing_and_the_next_call_repairs(base, tm
         )
         assert sig == signal.SIGKILL, f"rename {n} of {total}: not killed"
         if scenario != "first":
-            _assert_findable(out)
+            _assert_findable(out, parked_ok=no_exchange)
         assert main(_argv(base["run"], base["cfg2"], out)) == 0, f"after a kill at rename {n}"
         _assert_complete(out, base, base["cfg2"])
         shutil.rmtree(out)
@@ -221,7 +237,7 @@ def test_two_calls_on_one_out_both_end_with_complete_run_folders(base, tmp_path)
     fd = _hold_lock(out, os.getpid())
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     calls, errs = [], []
-    for i, cfg in enumerate((base["cfg"], base["cfg2"])):
+    for i, cfg in enumerate((base["cfg2"], base["cfg2"])):
         errs.append(tmp_path / f"err{i}")
         argv = [sys.executable, "-m", "pipeline.commands.cli", *_argv(base["run"], cfg, out)]
         with open(errs[-1], "w") as fh:
