@@ -41,10 +41,16 @@ def _holder(fd: int) -> dict:
 
 
 def _describe(rec: dict) -> str:
-    return (
+    from pipeline.commands.runfolder import pid_alive
+
+    text = (
         f"railvib pid {rec.get('pid', '?')} on {rec.get('host', '?')} "
         f"since {rec.get('started_utc', '?')}"
     )
+    pid = rec.get("pid")
+    if rec.get("host") == socket.gethostname() and isinstance(pid, int) and not pid_alive(pid):
+        text += " (it was killed; its worker processes still run)"
+    return text
 
 
 def _try_flock(fd: int) -> bool:

@@ -123,6 +123,8 @@ def _process_locked(
         print(f"railvib: {note}", file=sys.stderr)
     campaign = Progress("campaign", quiet=opts.quiet, total=len(jobs))
     outcomes = _execute(jobs, workers, scheduler, lambda o: campaign.run_done(o))
+    for note in repair_out_dir(out):  # what pool workers killed in this call left
+        print(f"railvib: {note}", file=sys.stderr)
     bad = [o for o in outcomes if o.status in ("failed", "crashed")]
     _say_failures(bad, out)  # before the campaign tables, which may fail in turn (a full disk)
     included = rebuild_campaign_tables(out, exclude=[o.name for o in bad])

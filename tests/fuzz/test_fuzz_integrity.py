@@ -325,6 +325,13 @@ def _damage(folder: Path, how: str) -> str:
     man = json.loads((folder / "run.json").read_text())
     del man["files"]
     (folder / "run.json").write_text(json.dumps(man))
+    # and the campaign tables as an earlier railvib wrote them: plain files, no generations
+    for t in tables.TABLE_NAMES:
+        link = folder.parent / f"{t}.parquet"
+        data = link.read_bytes()
+        link.unlink()
+        link.write_bytes(data)
+    shutil.rmtree(folder.parent / CAMPAIGN_DIR)
     return "run.json has no file list"
 
 
@@ -342,6 +349,27 @@ def test_a_damaged_run_folder_is_reprocessed_not_skipped(base, tmp_path, capsys,
     assert check_folder(out / RUN, man) is None
     for t in ("events", "quality"):
         assert _rows(out / RUN / f"{t}.parquet") == _rows(base["clean"] / RUN / f"{t}.parquet")
+    gen = campaign_generation(out)
+    assert gen["runs"] == [{"run": RUN, "run_json_sha256": _sha(out / RUN / "run.json")}]
+    for t in tables.TABLE_NAMES:
+        link = out / f"{t}.parquet"
+        assert link.is_symlink() and link.resolve() == Path(gen["path"], f"{t}.parquet").resolve()
+
+
+def test_a_pool_worker_killed_in_this_call_leaves_no_staging(base, tmp_path, monkeypatch):
+    import pipeline.commands.process as process
+
+    out, real = tmp_path / "o", process._execute
+    dead = _dead_pid()
+
+    def execute(*args):  # a worker that died mid-run in this call, leaving its staging
+        (out / f".{RUN}.partial-{dead}").mkdir()
+        (out / f".events.parquet.{dead}.abcd1234.part").write_bytes(b"half")
+        return real(*args)
+
+    monkeypatch.setattr(process, "_execute", execute)
+    assert main(_argv(base["run"], base["cfg"], out)) == 0
+    assert _orphans(out) == []
 
 
 def test_outputs_not_requested_before_are_made_by_a_later_call(base, tmp_path, capsys):
