@@ -117,8 +117,11 @@ def out_lock(out: Path, timeout_s: float = DEFAULT_TIMEOUT_S) -> Iterator[dict]:
             "host": socket.gethostname(),
             "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         }
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json.dumps(rec).encode(), 0)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(rec).encode(), 0)
+        except OSError as exc:  # a full disk: name the folder, not the hidden lock file
+            raise OSError(exc.errno, exc.strerror, str(out)) from None
         try:
             yield rec
         finally:

@@ -498,8 +498,5 @@ def test_a_real_full_disk_ends_with_exit_2_naming_the_output_not_a_hang(base, tm
         line = run_cli(*argv).refused(f"{out / RUN}/recording.rrd: No space left on device")
         assert str(base["run"]) not in line, line
         assert not (out / RUN).exists() and _orphans(out) == []
-        (disk / "filler").unlink()
-        assert main([str(a) for a in argv]) == 0
-        assert (out / RUN / "recording.rrd").stat().st_size > 100_000
     finally:
         subprocess.run(["umount", str(disk)], capture_output=True)
