@@ -10,7 +10,9 @@ half-written folder that looks complete.
 
 A run whose inputs and config hash to the value in its ``run.json`` is skipped
 (``force`` re-processes it), so an interrupted campaign resumes where it
-stopped. The campaign around the runs is :mod:`pipeline.commands.process`.
+stopped, unless its folder no longer matches the file list in ``run.json``
+or an output asked for now (report, recording) was not asked for then
+(:mod:`pipeline.commands.runfolder`). The campaign around the runs is :mod:`pipeline.commands.process`.
 """
 
 from __future__ import annotations
