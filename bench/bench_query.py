@@ -5,14 +5,21 @@ shipped sample campaign once (``--no-report --no-rerun``), then builds N
 synthetic run folders from its three runs' outputs: each a copy with its own
 run name (the ``run`` column of every table rewritten), its own date one day
 after the last (``run.json`` and ``fit.json`` ``run_info``) and its own input
-hash. It times, median of ``--repeat``:
+hash. It then builds the campaign tables of those folders as ``process``
+does at the end of a call (one generation, ``DIR/.campaign/``). It times,
+median of ``--repeat``:
 
 - ``railvib query DIR --sql SQL --format csv``, the whole process as a user
   types it (interpreter start, imports, finding the run folders, DuckDB),
-  for a grouped aggregate over every event;
+  for a grouped aggregate over every event (the campaign generation is
+  checked against the 1000 run folders and then scanned in their place);
 - the floor: ``python -c "import duckdb; duckdb.sql(SQL over
-  read_parquet('DIR/*/events.parquet')).fetchall()"``, the same files and
-  aggregate with nothing of railvib;
+  read_parquet('DIR/*/events.parquet')).fetchall()"``, the per-run files and
+  the aggregate with nothing of railvib;
+- a second floor, the same over the campaign's ``DIR/events.parquet`` (the
+  bytes ``query`` scans), and ``query`` with the generation distrusted
+  (its ``current`` link removed), which scans
+  the 1000 per-run files;
 - ``open_results(DIR).events`` in this process (a new ``Results`` each time:
   finding the runs, the view, the ordered scan and the pandas DataFrame with
   its dtypes), against the in-process floor
@@ -122,13 +129,28 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         build_runs(templates, camp, args.runs)
         print(f"built {args.runs} run folders in {time.perf_counter() - t0:.1f} s")
+        t0 = time.perf_counter()
+        from pipeline.campaign import rebuild_campaign_tables
+
+        rebuild_campaign_tables(camp)
+        print(f"built their campaign tables in {time.perf_counter() - t0:.1f} s")
         query = [sys.executable, "-m", "pipeline.commands.cli", "query", str(camp)]
         query += ["--sql", SQL, "--format", "csv"]
         floor_sql = SQL.replace("FROM events", f"FROM read_parquet('{camp}/*/events.parquet')")
         floor = [sys.executable, "-c", f"import duckdb; duckdb.sql({floor_sql!r}).fetchall()"]
-        wall(query)  # warm the page cache for both
+        camp_sql = SQL.replace("FROM events", f"FROM read_parquet('{camp}/events.parquet')")
+        floor_one = [sys.executable, "-c", f"import duckdb; duckdb.sql({camp_sql!r}).fetchall()"]
+        for cmd in (query, floor, floor_one):
+            wall(cmd)  # warm the page cache
         t_query = median_of(args.repeat, lambda: wall(query))
         t_floor = median_of(args.repeat, lambda: wall(floor))
+        t_floor_one = median_of(args.repeat, lambda: wall(floor_one))
+        current = camp / ".campaign" / "current"
+        target = os.readlink(current)
+        current.unlink()
+        wall(query)
+        t_no_index = median_of(args.repeat, lambda: wall(query))
+        os.symlink(target, current)
         loads = [load_events(camp) for _ in range(args.repeat)]
         t_load = statistics.median(t for t, _ in loads)
         t_load_floor = median_of(args.repeat, lambda: load_floor(camp))
@@ -137,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
         f"  {t_query:.3f} s whole process (target < 1 s); floor (python -c duckdb.sql) {t_floor:.3f} s"
     )
     print(f"  ratio to the floor {t_query / t_floor:.2f}x")
+    print(
+        f"  floor over the campaign file {t_floor_one:.3f} s, ratio {t_query / t_floor_one:.2f}x;"
+        f" query over the per-run files (generation distrusted) {t_no_index:.3f} s"
+    )
     print(f"open_results(DIR).events: {t_load:.3f} s in-process (target < 2 s)")
     print(
         f"  floor (duckdb.sql(...).df()) {t_load_floor:.3f} s, ratio {t_load / t_load_floor:.2f}x"

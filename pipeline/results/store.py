@@ -10,17 +10,20 @@ contract's columns that no file has yet added as typed nulls; the views of
 :mod:`pipeline.results.fitdocs` are Arrow tables made from every run's
 ``fit.json`` and ``run.json``, once. DataFrames are cached.
 
-The per-run tables are the source of truth (``DIR/<run>/*.parquet``, never the
-campaign tables at ``DIR/``), so campaigns and single runs combine without
-counting a run twice. Rows come in the order of the run folders, then as each
-file holds them.
+The per-run tables are the source of truth (``DIR/<run>/*.parquet``), so
+campaigns and single runs combine without counting a run twice. A campaign
+folder whose current generation of campaign tables was built from exactly
+the run folders there now (:func:`pipeline.results.folders.trusted_generation`)
+is scanned through those tables instead, one file per view in place of one
+per run: the same rows, in the same order. Rows come in the order of the run
+folders, then as each file holds them.
 """
 
 from __future__ import annotations
 
 import os
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from pipeline.errors import InputError
 from pipeline.results import schema
 from pipeline.results.fitdocs import json_view_tables, read_fit
-from pipeline.results.folders import find_run_dirs
+from pipeline.results.folders import find_results
 from pipeline.results.footer import one_schema
 from pipeline.tables import FIT_JSON
 
@@ -50,7 +53,8 @@ def open_results(directory: str | Path, *more: str | Path) -> Results:
     InputError
         A folder that does not exist or holds no complete run folder.
     """
-    return Results(find_run_dirs([directory, *more]))
+    run_dirs, covered = find_results([directory, *more])
+    return Results(run_dirs, covered)
 
 
 def _sql_text(text: str) -> str:
@@ -96,10 +100,17 @@ class Results:
     run_dirs : sequence of path
         Run folders (``DIR/<run>/``), in the order rows are to come; see
         :func:`open_results` to find them from campaign folders.
+    covered : mapping, optional
+        Run folder -> a campaign generation folder whose tables hold that run's
+        rows (the run folders of one generation contiguous in ``run_dirs``, in
+        its order); their views scan the generation's file instead.
     """
 
-    def __init__(self, run_dirs: Sequence[str | Path]) -> None:
+    def __init__(
+        self, run_dirs: Sequence[str | Path], covered: Mapping[Path, Path] | None = None
+    ) -> None:
         self.run_dirs: tuple[Path, ...] = tuple(Path(d) for d in run_dirs)
+        self._covered = {Path(k): Path(v) for k, v in (covered or {}).items()}
         self._con: duckdb.DuckDBPyConnection | None = None
         self._views: dict[str, str] = {}  # view -> the SQL of its ordered scan
         self._json: dict[str, pa.Table] | None = None
@@ -154,8 +165,17 @@ class Results:
         return self._con
 
     def files(self, view: str) -> list[str]:
-        """The per-run Parquet files of ``view`` that exist, in run order."""
-        names = (os.path.join(d, f"{view}.parquet") for d in self.run_dirs)
+        """The Parquet files of ``view`` that exist, in run order.
+
+        A run folder's own file, or once for all the run folders it covers, a
+        campaign generation's.
+        """
+        names: list[str] = []
+        for d in self.run_dirs:
+            gen = self._covered.get(d)
+            name = os.path.join(gen if gen is not None else d, f"{view}.parquet")
+            if gen is None or not names or names[-1] != name:
+                names.append(name)
         return [p for p in names if os.path.isfile(p)]
 
     def ensure_view(self, view: str) -> None:
