@@ -25,6 +25,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pipeline.io",),
     ("pipeline.wide",),
     ("pipeline.analysis", "pipeline.comfort"),
+    ("pipeline.live",),
     ("pipeline.context",),
     ("pipeline.fit",),
     ("pipeline.results",),

@@ -201,6 +201,19 @@ def peak_count_spans(x_bp: np.ndarray, threshold: float, n_peaks: int) -> list[_
     if idx.size > 1:
         between = np.add.reduceat(np.isnan(x_bp).astype(np.int64), idx[:-1])
         gap[1:] = between[: idx.size - 1] > 0
+    return qualifying_runs(idx, val, gap, threshold, n_peaks)
+
+
+def qualifying_runs(
+    idx: np.ndarray, val: np.ndarray, gap: np.ndarray, threshold: float, n_peaks: int
+) -> list[_Span]:
+    """The peak-count rule on a list of half-cycle peaks (also used live, :mod:`pipeline.live`).
+
+    ``idx``, ``val``: the peaks' sample indices and signed values in order;
+    ``gap[k]``: a gap lies between peak ``k - 1`` and peak ``k``. Returns the
+    runs of at least ``n_peaks`` successive peaks with ``|val| >= threshold``
+    that no gap breaks, as spans from the first to the last peak's index.
+    """
     spans = []
     for s, e in true_runs(np.abs(val) >= threshold):
         cut = [s] + [k for k in range(s + 1, e) if gap[k]] + [e]

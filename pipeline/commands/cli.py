@@ -16,7 +16,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from pipeline.commands import demo, init, inspect, model, process, query, simulate, view
+from pipeline.commands import demo, init, inspect, model, process, query, simulate, view, watch
 from pipeline.errors import InputError
 from pipeline.versions import railvib_version
 
@@ -162,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
         add(sub)
     inspect.add_parser(sub)
     init.add_parser(sub)
+    watch.add_parser(sub)
     return parser
 
 
