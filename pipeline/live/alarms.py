@@ -146,7 +146,8 @@ class PeakCountWatch:
         self.n += y.size
         self.recent = np.concatenate([self.recent, y])[-int(FREQUENCY_WINDOW_S * self.fs) :]
         self.tail = np.concatenate([self.tail, y])
-        nans = np.flatnonzero(np.isnan(self.tail)) + self.tail0
+        # gaps between peaks: in the tail, and the newest one before it (the tail starts after it)
+        nans = np.concatenate([[self.last_nan], np.flatnonzero(np.isnan(self.tail)) + self.tail0])
         if np.isnan(y).any():
             self.last_nan = max(self.last_nan, int(np.flatnonzero(np.isnan(y))[-1]) + base)
         idx, val = half_cycle_peaks(self.tail, self.hyst)

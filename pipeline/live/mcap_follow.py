@@ -57,7 +57,7 @@ class McapFollower:
 
     def __init__(self, path, topics: Iterable[str], file=None) -> None:
         self.file = file if file is not None else GrowingFile(path)
-        self.path = self.file.path
+        self.path = path
         self.topics = set(topics)
         self.channels: dict[int, object] = {}
         self.schemas: dict[int, object] = {}
