@@ -53,6 +53,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--replay", type=_positive, metavar="SPEED", help="play a finished MCAP file at SPEED x"
     )
+    p.add_argument("--no-report", action="store_true", help="with --out: no report.html")
+    p.add_argument("--no-rerun", action="store_true", help="with --out: no recording.rrd")
     p.set_defaults(func=cmd_watch)
 
 
@@ -95,7 +97,15 @@ def cmd_watch(args: argparse.Namespace) -> int:
         return 0
     from pipeline.commands.process import process_campaign
 
-    return process_campaign([run], args.config, args.out, workers=1, force=True)
+    return process_campaign(
+        [run],
+        args.config,
+        args.out,
+        workers=1,
+        report=not args.no_report,
+        rerun=not args.no_rerun,
+        force=True,
+    )
 
 
 def _say_criteria(cfg) -> None:

@@ -56,6 +56,18 @@ def live_criteria(criterion: str) -> tuple[str, ...]:
     return ("uic515",) if criterion == "both" else ()
 
 
+def warm_up(band_hz: tuple[float, float] = (0.5, 10.0)) -> None:
+    """Import and build what the lane needs now, not when the first data arrive.
+
+    scipy.signal's first import costs about a second (several on a busy
+    machine); paid during the watch it would delay the first alarms.
+    """
+    from pipeline.dsp.decimate import StreamDecimator
+
+    StreamDecimator(2000.0, 500.0).process(np.zeros(64))
+    CausalBandpass(band_hz, 500.0).group_delay_s(5.0)
+
+
 class _Detector:
     """Band-pass and peak count of one channel and criterion."""
 
@@ -117,6 +129,7 @@ class Watch:
 
     def run_until_end(self, idle_timeout_s: float) -> WatchSummary:
         """Poll until the footer, ``idle_timeout_s`` without growth, or SIGINT."""
+        warm_up(tuple(self.cfg.analysis.hunting.band_hz))
         last_growth = time.monotonic()
         last_status = 0.0
         seen = self.follower.bytes_read
@@ -159,6 +172,11 @@ class Watch:
             self.run_t0_ns = int(min(b.t_ns[0] for b in blocks if b.t_ns.size))
         for blk in blocks:
             lane = self.lanes[blk.channel]
+            if blk.channel in self.tracks and blk.t_ns.size:
+                # the raw samples: the grid waits for RATE_PROBE samples to measure a scalar
+                # channel's rate (25 s at 10 Hz), an alarm needs the speed now
+                raw = -blk.values if lane.cfg.invert else blk.values
+                self.tracks[blk.channel].add((blk.t_ns - self.run_t0_ns) / 1e9, raw)
             n_before = lane.n_out
             y = lane.feed(blk)
             self._consume(lane, n_before, y)
@@ -179,13 +197,10 @@ class Watch:
         t_new = float(lane.time_s(lane.n_out - 1, self.run_t0_ns))
         self.newest_s = max(self.newest_s, t_new)
         name = lane.cfg.name
-        if self.listeners or name in self.tracks:
+        if self.listeners:
             t_s = lane.time_s(np.arange(n_before, lane.n_out), self.run_t0_ns) - lane.delay_s
             for listener in self.listeners:
                 listener.samples(name, t_s, y)
-            if name in self.tracks:
-                self.tracks[name].add(t_s, y)
-                return
         if lane.cfg.role not in HUNTING_ROLES or lane.cfg.direction != "lateral":
             return
         if name not in self.detectors:

@@ -8,8 +8,8 @@ the flush and the run time of the newest sample in the file (for latency).
 
 Faults: ``--pause-at S --pause-s P`` (stop writing for P wall seconds at run
 time S), ``--kill-at S`` (at run time S write half of the next write call, then
-SIGKILL itself: killed in the middle of a chunk), ``--late-topic-at S`` (the
-second bogie's topic is announced and written only from run time S),
+SIGKILL itself: killed in the middle of a chunk), ``--late-topic KEY --late-topic-at S``
+(that sensor's topic, e.g. ``bf1``, is announced and written only from run time S),
 ``--no-footer`` (stop after the data, like a logger that lost power at the end).
 
 The run (:func:`signals`): bogie frames 1 and 2 lateral at 2 kHz, an axle box
@@ -154,14 +154,14 @@ class _KillingFile:
         self.fh.flush()
 
 
-def _messages(sig: dict, seconds: float, late_at: float | None):
+def _messages(sig: dict, late: str | None, late_at: float | None):
     """(run time of the newest sample, topic key, payload) in time order."""
     recs = []
     for key, rate in RATES.items():
         step = int(round(BATCH_S * rate))
         for i0 in range(0, sig[key].size, step):
             t0 = i0 / rate
-            if key == "bf2" and late_at is not None and t0 < late_at:
+            if key == late and late_at is not None and t0 < late_at:
                 continue
             chunk = sig[key][i0 : i0 + step]
             msg = {"t0_ns": int(round(t0 * 1e9)), "rate_hz": rate, "y": chunk.tolist()}
@@ -186,14 +186,14 @@ def write_live(args: argparse.Namespace) -> None:
         schema = w.register_schema("railvib.Batch", "jsonschema", b"{}")
         chans = {}
         for key, topic in [*TOPICS.items(), ("odom", SPEED_TOPIC)]:
-            if key == "bf2" and args.late_topic_at is not None:
+            if key == args.late_topic and args.late_topic_at is not None:
                 continue
             chans[key] = w.register_channel(topic, "json", schema)
         raw.flush()
         start = time.time()
         paused = False
         size = raw.tell()
-        for t_new, key, msg in _messages(sig, args.seconds, args.late_topic_at):
+        for t_new, key, msg in _messages(sig, args.late_topic, args.late_topic_at):
             if args.pause_at is not None and not paused and t_new >= args.pause_at:
                 paused = True
                 time.sleep(args.pause_s)
@@ -233,6 +233,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--pause-at", type=float)
     p.add_argument("--pause-s", type=float, default=0.0)
     p.add_argument("--kill-at", type=float)
+    p.add_argument("--late-topic", choices=sorted(RATES))
     p.add_argument("--late-topic-at", type=float)
     p.add_argument("--no-footer", action="store_true")
     write_live(p.parse_args(argv))

@@ -1,0 +1,270 @@
+"""``railvib watch`` on runs written live by a separate process (tests/live/live_writer.py).
+
+The done-when test: a multi-rate run (2 and 5 kHz, 10 Hz speed and position)
+written in 64 KiB zstd chunks with a flush after every message, with two
+hunting events, a near miss and a single impact, one topic that appears only
+after the start and a pause shorter than the idle timeout; the watcher
+follows it from the first byte and must end by itself at the footer, with
+alarms that match ``process`` on the finished file (same count; each alarm at
+most 1 s after the criterion could first be decided, printed at most 1 s after
+the data completing it reached the file) and none for the near miss or the
+impact. Then the faults: a pause longer than the idle timeout, the writer
+killed in the middle of a chunk (then ``--out`` salvages the truncated file),
+the file truncated or replaced while watched, a bad config, a growing CSV
+file, and ``--replay``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+import live_writer as lw
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.commands.cli import main
+from pipeline.live.session import warm_up
+
+# what a watcher started before the logger has already paid: imports (scipy.signal) and
+# filter designs; the writer starts after them, so the latencies are the steady state's
+warm_up()
+
+WRITER = Path(__file__).with_name("live_writer.py")
+HERE = Path(__file__).resolve().parents[2]
+
+
+def _config(tmp_path: Path, extra: str = "") -> Path:
+    p = tmp_path / "c.toml"
+    p.write_text(extra + lw.CHANNELS_TOML)
+    return p
+
+
+def _start_writer(path: Path, log: Path | None = None, *args: str) -> subprocess.Popen:
+    cmd = [sys.executable, str(WRITER), str(path), *args]
+    if log is not None:
+        cmd += ["--log", str(log)]
+    proc = subprocess.Popen(cmd, cwd=HERE)
+    deadline = time.monotonic() + 60
+    while not (path.exists() and path.stat().st_size > 0):
+        assert proc.poll() is None or path.exists(), "the writer died before writing"
+        assert time.monotonic() < deadline, "the writer did not start"
+        time.sleep(0.02)
+    return proc
+
+
+def _watch(capsys, *argv: str) -> tuple[int, list[dict], str]:
+    capsys.readouterr()
+    code = main(["watch", *argv])
+    cap = capsys.readouterr()
+    lines = [json.loads(ln) for ln in cap.out.splitlines()]  # stdout: JSON lines and nothing else
+    return code, lines, cap.err
+
+
+def _wall(line: dict) -> float:
+    return datetime.fromisoformat(line["wall_time_utc"].replace("Z", "+00:00")).timestamp()
+
+
+def _events(out: Path, run: str) -> pd.DataFrame:
+    return pd.read_parquet(out / run / "events.parquet")
+
+
+def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
+    run, log, out = tmp_path / "live.mcap", tmp_path / "log.json", tmp_path / "out"
+    args = ("--seconds", "28", "--speed", "4", "--pause-at", "16", "--pause-s", "1.5")
+    writer = _start_writer(run, log, *args, "--late-topic", "bf1", "--late-topic-at", "2")
+    try:
+        cfg = _config(tmp_path)
+        code, lines, err = _watch(
+            capsys, str(run), "--config", str(cfg), "--idle-timeout", "4", "--out", str(out)
+        )
+    finally:
+        writer.wait(timeout=60)
+    assert code == 0, err
+    assert "stopped (footer)" in err  # ended by itself at the footer, not the idle timeout
+    events = _events(out, "live")
+    events = events[events.criterion == "uic515"]
+    alarms = [ln for ln in lines if ln["state"] == "alarm"]
+    clears = [ln for ln in lines if ln["state"] == "clear"]
+    # the truth: two events on bogie 1; the near miss (bogie 2), the impact and the axle box never
+    assert list(events.channel) == ["bf1_lat", "bf1_lat"]
+    assert [a["channel"] for a in alarms] == list(events.channel)
+    assert [c["channel"] for c in clears] == list(events.channel)
+    n_req = 2 * 6
+    flushes = np.array(json.loads(log.read_text()))  # (wall time, newest sample's run time)
+    for a, c, ev in zip(alarms, clears, events.itertuples(), strict=True):
+        # decided offline at the end of the 12th qualifying half-cycle
+        decided = ev.t_start_s + (n_req - 0.5) / (2 * ev.frequency_hz)
+        assert ev.t_start_s < a["t_s"] <= decided + 1.0
+        assert a["t_start_s"] == pytest.approx(ev.t_start_s, abs=0.1)
+        assert c["t_end_s"] == pytest.approx(ev.t_end_s, abs=0.15)
+        assert a["frequency_hz"] == pytest.approx(ev.frequency_hz, abs=0.1)
+        assert a["speed_kmh"] == pytest.approx(lw.SPEED_KMH) and a["position_km"] > 100.0
+        reached = flushes[np.searchsorted(flushes[:, 1], a["t_s"]), 0]
+        assert 0.0 <= _wall(a) - reached <= 1.0, "alarm printed > 1 s after its data was written"
+    assert not any(abs(a["t_s"] - lw.IMPACT[0] - 1) < 2 for a in alarms)
+
+
+def test_a_pause_longer_than_the_idle_timeout_ends_the_watch(tmp_path, capsys):
+    run = tmp_path / "paused.mcap"
+    writer = _start_writer(
+        run, None, "--seconds", "12", "--speed", "10", "--pause-at", "3", "--pause-s", "6"
+    )
+    try:
+        t0 = time.monotonic()
+        code, lines, err = _watch(
+            capsys, str(run), "--config", str(_config(tmp_path)), "--idle-timeout", "1.5"
+        )
+        took = time.monotonic() - t0
+    finally:
+        writer.kill()
+        writer.wait()
+    assert code == 0 and "stopped (idle timeout)" in err
+    assert lines == [] and took < 6  # stopped during the pause, before any hunting was written
+
+
+def test_writer_killed_mid_chunk_then_out_salvages_the_truncated_run(tmp_path, capsys):
+    run, out = tmp_path / "killed.mcap", tmp_path / "out"
+    writer = _start_writer(run, None, "--seconds", "20", "--speed", "10", "--kill-at", "14")
+    cfg = _config(tmp_path)
+    code, lines, err = _watch(
+        capsys, str(run), "--config", str(cfg), "--idle-timeout", "1.5", "--out", str(out)
+    )
+    assert writer.wait(timeout=30) == -9  # SIGKILL, half-way through a write
+    assert code == 0, err
+    assert "stopped (idle timeout)" in err
+    assert [(ln["state"], ln["channel"]) for ln in lines] == [
+        ("alarm", "bf1_lat"),
+        ("clear", "bf1_lat"),
+    ]
+    ev = _events(out, "killed")
+    assert list(ev.channel) == ["bf1_lat"]
+    assert lines[0]["t_start_s"] == pytest.approx(ev.t_start_s.iloc[0], abs=0.1)
+    quality = pd.read_parquet(out / "killed" / "quality.parquet")
+    assert quality.issues.str.contains("file truncated").all()
+
+
+def _partial_mcap(tmp_path: Path) -> Path:
+    """A run cut before its summary: what a logger leaves mid-run."""
+    done = tmp_path / "done.mcap"
+    proc = subprocess.run(
+        [sys.executable, str(WRITER), str(done), "--seconds", "4", "--speed", "1000"],
+        cwd=HERE,
+        check=True,
+    )
+    assert proc.returncode == 0
+    data = done.read_bytes()
+    part = tmp_path / "part.mcap"
+    part.write_bytes(data[: len(data) * 2 // 3])
+    return part
+
+
+@pytest.mark.parametrize("fault", ["truncate", "replace"])
+def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, fault):
+    part = _partial_mcap(tmp_path)
+
+    def spoil() -> None:
+        if fault == "truncate":
+            os.truncate(part, part.stat().st_size // 2)
+        else:
+            other = tmp_path / "other.mcap"
+            other.write_bytes(part.read_bytes())
+            os.replace(other, part)
+
+    timer = threading.Timer(0.6, spoil)
+    timer.start()
+    try:
+        code, lines, err = _watch(
+            capsys, str(part), "--config", str(_config(tmp_path)), "--idle-timeout", "10"
+        )
+    finally:
+        timer.join()
+    assert code == 2
+    err_lines = [ln for ln in err.splitlines() if ln.startswith("railvib: error:")]
+    word = "truncated" if fault == "truncate" else "replaced"
+    assert (
+        len(err_lines) == 1
+        and str(part) in err_lines[0]
+        and f"{word} while being watched" in err_lines[0]
+    )
+
+
+def test_bad_config_is_exit_2_before_anything_is_watched(tmp_path, capsys):
+    bad = _config(tmp_path, "[analysis.hunting]\npeak_treshold_ms2 = 8.0\n")
+    missing = tmp_path / "not-yet.mcap"  # the config is judged first: the run is never looked at
+    code, lines, err = _watch(capsys, str(missing), "--config", str(bad))
+    assert code == 2 and lines == []
+    assert err.startswith("railvib: error:") and "peak_treshold_ms2" in err and "not-yet" not in err
+    part = _partial_mcap(tmp_path)
+    cfg = _config(tmp_path)
+    cfg.write_text(cfg.read_text().replace('"/bogie2/frame/accel:y"', '"bogie2_y"'))
+    code, lines, err = _watch(capsys, str(part), "--config", str(cfg))
+    assert code == 2 and "bf2_lat" in err and "TOPIC:FIELD" in err
+
+
+def test_a_csv_file_growing_row_by_row(tmp_path, capsys):
+    fs, seconds = 500.0, 14.0
+    t = np.arange(int(seconds * fs)) / fs
+    rng = np.random.default_rng(3)
+    x = 0.3 * rng.standard_normal(t.size) + 10 * np.sin(2 * np.pi * 6 * t) * ((t >= 4) & (t < 8))
+    csv = tmp_path / "growing.csv"
+    csv.write_text("time_s,bf1_lat\n")
+    rows = [f"{ti:.4f},{xi:.5f}\n" for ti, xi in zip(t, x, strict=True)]
+
+    def write() -> None:
+        with open(csv, "a") as fh:
+            for k in range(0, len(rows), 25):
+                block = "".join(rows[k : k + 25])
+                fh.write(block[: len(block) // 2])  # a row cut in two: the watcher must wait
+                fh.flush()
+                fh.write(block[len(block) // 2 :])
+                fh.flush()
+                time.sleep(25 / fs / 20)
+
+    cfg = tmp_path / "csv.toml"
+    cfg.write_text(
+        '[[channels]]\nname = "bf1_lat"\nsource = "bf1_lat"\nrole = "bogie_frame"\n'
+        'direction = "lateral"\nunit = "m/s^2"\nbogie = 1\n'
+    )
+    th = threading.Thread(target=write)
+    th.start()
+    try:
+        code, lines, err = _watch(capsys, str(csv), "--config", str(cfg), "--idle-timeout", "1")
+    finally:
+        th.join()
+    assert code == 0, err
+    assert [ln["state"] for ln in lines] == ["alarm", "clear"]
+    assert lines[0]["t_start_s"] == pytest.approx(4.0, abs=0.1)
+    assert lines[1]["t_end_s"] == pytest.approx(8.0, abs=0.15)
+    assert lines[0]["speed_kmh"] is None  # no speed channel: null, not a guess
+
+
+def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
+    done = tmp_path / "done.mcap"
+    subprocess.run(
+        [sys.executable, str(WRITER), str(done), "--seconds", "13", "--speed", "1000"],
+        cwd=HERE,
+        check=True,
+    )
+    cfg = str(_config(tmp_path))
+    _, whole, _ = _watch(capsys, str(done), "--config", cfg)
+    t0 = time.monotonic()
+    code, replayed, err = _watch(capsys, str(done), "--config", cfg, "--replay", "13")
+    took = time.monotonic() - t0
+    assert code == 0 and "stopped (footer)" in err
+    assert took >= 13 / 13 - 0.1  # paced, not read at once
+    # the same decisions; a clear is taken at the first check after it became decidable
+    # (checks every <= 0.25 s of data), so its t_s may differ by one check
+    assert len(replayed) == len(whole)
+    for r, w in zip(replayed, whole, strict=True):
+        assert r["t_s"] == pytest.approx(w["t_s"], abs=0.26 if w["state"] == "clear" else 1e-9)
+        keep = set(w) - {"wall_time_utc", "t_s", "speed_kmh", "position_km"}
+        assert {k: r[k] for k in keep} == {k: w[k] for k in keep}
+    assert [ln["state"] for ln in whole] == ["alarm", "clear"]
