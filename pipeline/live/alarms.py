@@ -177,20 +177,22 @@ class PeakCountWatch:
     def _alarm(self, sp, done: dict[int, int]) -> Decision:
         k0 = int(np.searchsorted(self.p_idx, sp.i0))
         p = int(self.p_idx[k0 + self.n_req - 1])
+        # the event as it stood when decided (the piece may hold later peaks: they extend it)
         self.in_event = True
-        self.start, self.end = sp.i0, sp.i1
-        self.n_peaks = sp.n_peaks
-        self.peak = float(np.max(np.abs(self.p_val[k0 : k0 + sp.n_peaks])))
-        f = self._frequency()
+        self.start, self.end = sp.i0, p
+        self.n_peaks = self.n_req
+        self.peak = float(np.max(np.abs(self.p_val[k0 : k0 + self.n_req])))
+        f = self._frequency(p)
+        self._extend(sp)
         d = self.delay_s(f) if math.isfinite(f) else 0.0
         return Decision(
             "alarm",
             t_s=self.t(done.get(p, self.n - 1)),
             t_start_s=self.t(self.start) - d,
-            t_end_s=self.t(self.end) - d,
-            peak_ms2=self.peak,
+            t_end_s=self.t(p) - d,
+            peak_ms2=float(np.max(np.abs(self.p_val[k0 : k0 + self.n_req]))),
             frequency_hz=f,
-            n_cycles=self._cycles(),
+            n_cycles=self.n_req // 2 if self.hcfg.count == "cycles" else self.n_req,
         )
 
     def _extend(self, sp) -> None:
