@@ -40,11 +40,11 @@ TOPICS = {
 SPEED_TOPIC = "/vehicle/odom"
 SPEED_KMH = 250.0
 #: (start s, end s, frequency Hz, amplitude m/s^2) of bogie 1's hunting events
-EVENTS = ((6.0, 11.0, 7.0, 11.0), (20.0, 25.0, 6.5, 12.0))
+EVENTS = ((4.0, 8.0, 7.0, 11.0), (14.0, 18.0, 6.5, 12.0))
 #: bogie 2: 5 s of sustained oscillation below the threshold (0.75 x 8 m/s^2)
-NEAR_MISS = (8.0, 13.0, 7.0, 6.0)
-#: bogie 1: a single impact at 15 s, 14 m/s^2, ringing at 9 Hz with 8 % damping
-IMPACT = (15.0, 14.0, 9.0, 0.08)
+NEAR_MISS = (5.0, 10.0, 7.0, 6.0)
+#: bogie 1: a single impact at 11 s, 14 m/s^2, ringing at 9 Hz with 8 % damping
+IMPACT = (11.0, 14.0, 9.0, 0.08)
 BATCH_S = 0.1
 
 CHANNELS_TOML = """

@@ -78,7 +78,7 @@ def _events(out: Path, run: str) -> pd.DataFrame:
 
 def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
     run, log, out = tmp_path / "live.mcap", tmp_path / "log.json", tmp_path / "out"
-    args = ("--seconds", "28", "--speed", "4", "--pause-at", "16", "--pause-s", "1.5")
+    args = ("--seconds", "20", "--speed", "2.5", "--pause-at", "12", "--pause-s", "1.5")
     writer = _start_writer(run, log, *args, "--late-topic", "bf1", "--late-topic-at", "2")
     try:
         cfg = _config(tmp_path)
@@ -108,7 +108,8 @@ def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
         assert a["frequency_hz"] == pytest.approx(ev.frequency_hz, abs=0.1)
         assert a["speed_kmh"] == pytest.approx(lw.SPEED_KMH) and a["position_km"] > 100.0
         reached = flushes[np.searchsorted(flushes[:, 1], a["t_s"]), 0]
-        assert 0.0 <= _wall(a) - reached <= 1.0, "alarm printed > 1 s after its data was written"
+        latency = _wall(a) - reached
+        assert 0.0 <= latency <= 1.0, f"alarm printed {latency:.2f} s after its data was written"
     assert not any(abs(a["t_s"] - lw.IMPACT[0] - 1) < 2 for a in alarms)
 
 
@@ -132,7 +133,7 @@ def test_a_pause_longer_than_the_idle_timeout_ends_the_watch(tmp_path, capsys):
 
 def test_writer_killed_mid_chunk_then_out_salvages_the_truncated_run(tmp_path, capsys):
     run, out = tmp_path / "killed.mcap", tmp_path / "out"
-    writer = _start_writer(run, None, "--seconds", "20", "--speed", "10", "--kill-at", "14")
+    writer = _start_writer(run, None, "--seconds", "14", "--speed", "10", "--kill-at", "11.5")
     cfg = _config(tmp_path)
     code, lines, err = _watch(
         capsys, str(run), "--config", str(cfg), "--idle-timeout", "1.5", "--out", str(out)
@@ -249,17 +250,17 @@ def test_a_csv_file_growing_row_by_row(tmp_path, capsys):
 def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
     done = tmp_path / "done.mcap"
     subprocess.run(
-        [sys.executable, str(WRITER), str(done), "--seconds", "13", "--speed", "1000"],
+        [sys.executable, str(WRITER), str(done), "--seconds", "11", "--speed", "1000"],
         cwd=HERE,
         check=True,
     )
     cfg = str(_config(tmp_path))
     _, whole, _ = _watch(capsys, str(done), "--config", cfg)
     t0 = time.monotonic()
-    code, replayed, err = _watch(capsys, str(done), "--config", cfg, "--replay", "13")
+    code, replayed, err = _watch(capsys, str(done), "--config", cfg, "--replay", "11")
     took = time.monotonic() - t0
     assert code == 0 and "stopped (footer)" in err
-    assert took >= 13 / 13 - 0.1  # paced, not read at once
+    assert took >= 11 / 11 - 0.1  # paced, not read at once
     # the same decisions; a clear is taken at the first check after it became decidable
     # (checks every <= 0.25 s of data), so its t_s may differ by one check
     assert len(replayed) == len(whole)
