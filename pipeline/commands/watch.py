@@ -81,7 +81,14 @@ def cmd_watch(args: argparse.Namespace) -> int:
         if viewer is not None:
             watch.add_listener(viewer)
         _say_criteria(cfg)
-        summary = watch.run_until_end(args.idle_timeout)
+        summary = watch.run_until_end(
+            args.idle_timeout,
+            ready=lambda: print(
+                f"railvib watch: {run}: watching (idle timeout {args.idle_timeout:g} s)",
+                file=sys.stderr,
+                flush=True,
+            ),
+        )
     finally:
         follower.close()
     if tty:

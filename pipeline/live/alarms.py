@@ -23,6 +23,9 @@ States, per channel and criterion:
     The event's last qualifying peak is more than ``merge_gap_s`` in the
     past and no run of qualifying peaks that began within ``merge_gap_s`` of
     it is still going (it could still grow into a merged part of the event).
+    A run with no complete half-cycle for ``merge_gap_s`` counts as ended (the
+    signal went quiet inside the hysteresis band; offline, that half-cycle
+    would stay open until the signal crossed again).
     ``t_s`` is when that was decided; ``t_end_s`` the last qualifying peak.
 
 Times of peaks (``t_start_s``, ``t_end_s``) are corrected for the lane's delay
@@ -49,7 +52,7 @@ from pipeline.config import HuntingConfig
 #: seconds of band-passed signal kept for an event's frequency
 FREQUENCY_WINDOW_S = 20.0
 #: longest piece judged at once, s (a catch-up read is judged in steps of this)
-STEP_S = 0.25
+STEP_S = 0.5
 #: half-cycle peaks kept (the open run and the current event need far fewer)
 MAX_PEAKS = 4096
 
@@ -100,6 +103,7 @@ class PeakCountWatch:
         self.p_idx = np.empty(0, dtype=np.int64)  # complete half-cycle peaks: absolute index,
         self.p_val = np.empty(0)  # signed value,
         self.p_gap = np.empty(0, dtype=bool)  # and whether a gap precedes each
+        self._break_at: int | None = None  # a peak after this index starts a new run (quiet)
         self.in_event = False
         self.start = self.end = -(10**15)  # absolute peak indices of the current/last event
         self.peak = 0.0
@@ -124,6 +128,16 @@ class PeakCountWatch:
     def _step(self, y: np.ndarray) -> list[Decision]:
         done = self._add_peaks(y)
         out: list[Decision] = []
+        while True:  # an event can end and the next start in the same piece
+            found = self._decide(done)
+            if not found:
+                break
+            out += found
+        self._prune(self._trailing_run())
+        return out
+
+    def _decide(self, done: dict[int, int]) -> list[Decision]:
+        """The alarm, extension and clear the peaks so far allow (at most one alarm or clear)."""
         gap = self.p_gap.copy()
         if gap.size:
             gap[0] = True  # peaks dropped before the first kept one: no run reaches past it
@@ -131,14 +145,17 @@ class PeakCountWatch:
             if self.in_event and sp.i0 <= self.end + self.gap and sp.i1 >= self.start:
                 self._extend(sp)
             elif not self.in_event and sp.i0 > self.end + self.gap:
-                out.append(self._alarm(sp, done))
+                return [self._alarm(sp, done)]
         trail = self._trailing_run()
         now = self.n - 1
+        if trail is not None and now - self.p_idx[-1] > self.gap:
+            # no half-cycle completed for merge_gap_s: the signal has gone quiet, the run is over
+            # (offline a half-cycle may span a quiet stretch; live it ends the run)
+            trail, self._break_at = None, now
         if self.in_event and now > self.end + self.gap:
             if trail is None or trail > self.end + self.gap:
-                out.append(self._clear(now))
-        self._prune(trail)
-        return out
+                return [self._clear(now)]
+        return []
 
     def _add_peaks(self, y: np.ndarray) -> dict[int, int]:
         """Append the peaks ``y`` completes; {peak index: index of the sample completing it}."""
@@ -158,6 +175,9 @@ class PeakCountWatch:
             gap = np.searchsorted(nans, a_idx) > np.searchsorted(nans, prev, side="right")
             if not self.p_idx.size:
                 gap[0] = True
+            if self._break_at is not None:  # the quiet stretch the run cannot bridge
+                gap |= (prev < self._break_at) & (a_idx > self._break_at)
+                self._break_at = None
             for k, p in enumerate(idx):
                 nxt = int(idx[k + 1]) if k + 1 < idx.size else self.tail.size
                 done[int(a_idx[k])] = _side_change(self.tail, int(p), nxt, self.hyst) + self.tail0
@@ -233,6 +253,8 @@ class PeakCountWatch:
         first = self.n - self.recent.size
         a = max(self.start, first) - first
         b = (until if until is not None else self.n - 1) - first + 1
+        if b - a < 8:
+            return math.nan
         return dominant_frequency(self.recent[a:b], self.fs, tuple(self.hcfg.band_hz))
 
     def _trailing_run(self) -> int | None:
@@ -245,9 +267,9 @@ class PeakCountWatch:
             return None
         if self.last_nan > self.p_idx[-1]:
             return None
-        k = self.p_idx.size - 1
-        while k > 0 and abs(self.p_val[k - 1]) >= self.thr and not self.p_gap[k]:
-            k -= 1
+        not_q = np.flatnonzero(np.abs(self.p_val) < self.thr)
+        gaps = np.flatnonzero(self.p_gap)
+        k = max(int(not_q[-1]) + 1 if not_q.size else 0, int(gaps[-1]) if gaps.size else 0)
         return int(self.p_idx[k])
 
     def _prune(self, trail: int | None) -> None:

@@ -70,21 +70,16 @@ class BlockMaker:
 
     def blocks(self, records: list[tuple[object, object]], schema_of) -> list[Block]:
         """One block per channel with the samples of ``records`` ((channel, message) pairs)."""
-        times: dict[str, list[np.ndarray]] = {}
-        values: dict[str, list[np.ndarray]] = {}
-        rates: dict[str, float | None] = {}
+        parts: dict[str, _Parts] = {}
         for channel, message in records:
             msg = self._decode(channel, message, schema_of)
             self.seen_topics.add(channel.topic)
             for cfg, fld in self._by_topic[channel.topic]:
-                t, v, rate = self._samples(cfg, fld, channel.topic, msg, message.log_time)
-                times.setdefault(cfg.name, []).append(t)
-                values.setdefault(cfg.name, []).append(v * cfg.to_si if cfg.to_si != 1.0 else v)
-                rates[cfg.name] = rate
-        return [
-            Block(name, np.concatenate(times[name]), np.concatenate(values[name]), rates[name])
-            for name in times
-        ]
+                p = parts.get(cfg.name)
+                if p is None:
+                    p = parts[cfg.name] = _Parts(cfg.to_si)
+                self._samples(p, cfg, fld, channel.topic, msg, message.log_time)
+        return [p.block(name) for name, p in parts.items()]
 
     def _decode(self, channel, message, schema_of) -> object:
         decode = self._decoders.get(channel.id)
@@ -108,9 +103,7 @@ class BlockMaker:
             f"{channel.message_encoding!r}; railvib reads json, protobuf and cdr"
         )
 
-    def _samples(
-        self, cfg, fld, topic, msg, log_time
-    ) -> tuple[np.ndarray, np.ndarray, float | None]:
+    def _samples(self, parts: _Parts, cfg, fld, topic, msg, log_time) -> None:
         value, parent, found = _field(msg, fld)
         if not found:
             raise IngestError(
@@ -119,20 +112,21 @@ class BlockMaker:
             )
         if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__"):
             stamp = message_stamp_ns(msg)
-            t = np.array([stamp if stamp is not None else int(log_time)], dtype=np.int64)
-            return t, np.array([_number(value, cfg, fld, topic)]), None
+            t = stamp if stamp is not None else int(log_time)
+            parts.scalar(t, _number(value, cfg, fld, topic))
+            return
         t0, rate = self._timing(cfg, fld, topic, msg, parent)
-        try:
-            v = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            v = np.empty((0, 0))
-        if v.ndim != 1:
-            raise IngestError(
-                f"{self.path}: channel {cfg.name!r}: field {'.'.join(fld)!r} on topic {topic!r} "
-                "is not a numeric scalar or 1-D array"
-            )
-        t = t0 + np.rint(np.arange(v.size) * (1e9 / rate)).astype(np.int64)
-        return t, v, rate
+        if not isinstance(value, list):
+            try:
+                value = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                value = None
+            if value is None or value.ndim != 1:
+                raise IngestError(
+                    f"{self.path}: channel {cfg.name!r}: field {'.'.join(fld)!r} on topic "
+                    f"{topic!r} is not a numeric scalar or 1-D array"
+                )
+        parts.batch(t0, rate, value)
 
     def _timing(self, cfg, fld, topic, msg, parent) -> tuple[int, float]:
         for holder in (parent, msg):
@@ -147,6 +141,48 @@ class BlockMaker:
             f"{self.path}: channel {cfg.name!r}: array field {'.'.join(fld)!r} on topic "
             f"{topic!r} has no t0_ns and rate_hz beside it"
         )
+
+
+class _Parts:
+    """One channel's samples of one poll: contiguous batches are joined, times made once."""
+
+    __slots__ = ("to_si", "runs", "times", "scalars")
+
+    def __init__(self, to_si: float) -> None:
+        self.to_si = to_si
+        self.runs: list[list] = []  # [t0_ns, rate_hz, n, [values...]] per contiguous run
+        self.times: list[int] = []
+        self.scalars: list[float] = []
+
+    def batch(self, t0: int, rate: float, values) -> None:
+        if self.runs:
+            last = self.runs[-1]
+            expected = last[0] + last[2] * 1e9 / last[1]
+            if rate == last[1] and abs(t0 - expected) <= 0.25e9 / rate:
+                last[3].append(values)
+                last[2] += len(values)
+                return
+        self.runs.append([t0, rate, len(values), [values]])
+
+    def scalar(self, t_ns: int, value: float) -> None:
+        self.times.append(t_ns)
+        self.scalars.append(value)
+
+    def block(self, name: str) -> Block:
+        t_parts, v_parts, rate = [], [], None
+        for t0, r, n, vals in self.runs:
+            t_parts.append(t0 + np.rint(np.arange(n) * (1e9 / r)).astype(np.int64))
+            flat = vals[0] if len(vals) == 1 else [x for v in vals for x in v]
+            v_parts.append(np.asarray(flat, dtype=np.float64))
+            rate = r
+        if self.scalars:
+            t_parts.append(np.asarray(self.times, dtype=np.int64))
+            v_parts.append(np.asarray(self.scalars, dtype=np.float64))
+        t = np.concatenate(t_parts) if len(t_parts) > 1 else t_parts[0]
+        v = np.concatenate(v_parts) if len(v_parts) > 1 else v_parts[0]
+        if v.ndim != 1 or v.size != t.size:
+            raise IngestError(f"channel {name!r}: samples are not numeric scalars or 1-D arrays")
+        return Block(name, t, v * self.to_si if self.to_si != 1.0 else v, rate)
 
 
 def _number(value: object, cfg, fld, topic) -> float:

@@ -127,9 +127,14 @@ class Watch:
         """Also hand ``listener.samples(channel, t_s, y)`` and ``listener.decision(line)`` on."""
         self.listeners.append(listener)
 
-    def run_until_end(self, idle_timeout_s: float) -> WatchSummary:
-        """Poll until the footer, ``idle_timeout_s`` without growth, or SIGINT."""
+    def run_until_end(self, idle_timeout_s: float, ready=None) -> WatchSummary:
+        """Poll until the footer, ``idle_timeout_s`` without growth, or SIGINT.
+
+        ``ready()`` is called once everything is imported and built, just before the first poll.
+        """
         warm_up(tuple(self.cfg.analysis.hunting.band_hz))
+        if ready is not None:
+            ready()
         last_growth = time.monotonic()
         last_status = 0.0
         seen = self.follower.bytes_read

@@ -11,6 +11,9 @@ time S), ``--kill-at S`` (at run time S write half of the next write call, then
 SIGKILL itself: killed in the middle of a chunk), ``--late-topic KEY --late-topic-at S``
 (that sensor's topic, e.g. ``bf1``, is announced and written only from run time S),
 ``--no-footer`` (stop after the data, like a logger that lost power at the end).
+For the benchmark: ``--events-every S`` (bogie 1 hunts for 4 s in every S seconds
+instead of :data:`EVENTS`) and ``--wait-for PATH`` (write the header, then
+wait until PATH exists before the data: a watcher started and ready first).
 
 The run (:func:`signals`): bogie frames 1 and 2 lateral at 2 kHz, an axle box
 lateral at 5 kHz, the car body lateral at 2 kHz, speed and position at 10 Hz.
@@ -105,7 +108,15 @@ def _burst(
     return a * env * np.sin(2 * np.pi * f * (t - t0))
 
 
-def signals(seconds: float, seed: int = 1) -> dict[str, np.ndarray]:
+def periodic_events(seconds: float, every_s: float) -> tuple:
+    """Hunting of 4 s from 2 s into every ``every_s`` seconds, 6.5-7.5 Hz, 11 m/s^2."""
+    n = int((seconds - 2.0) // every_s)
+    return tuple(
+        (2.0 + k * every_s, 6.0 + k * every_s, 6.5 + 0.1 * (k % 10), 11.0) for k in range(n)
+    )
+
+
+def signals(seconds: float, seed: int = 1, events: tuple = EVENTS) -> dict[str, np.ndarray]:
     """Samples of every channel (m/s^2; ``speed`` km/h, ``position`` km at 10 Hz)."""
     rng = np.random.default_rng(seed)
     out = {}
@@ -113,7 +124,7 @@ def signals(seconds: float, seed: int = 1) -> dict[str, np.ndarray]:
         t = np.arange(int(round(seconds * rate))) / rate
         x = 0.3 * rng.standard_normal(t.size)
         if key in ("bf1", "ab1"):
-            for ev in EVENTS:
+            for ev in events:
                 x += _burst(t, *ev) * (0.6 if key == "ab1" else 1.0)
             t_i, a_i, f_i, z = IMPACT
             tau = np.clip(t - t_i, 0.0, None)
@@ -177,7 +188,8 @@ def _messages(sig: dict, late: str | None, late_at: float | None):
 def write_live(args: argparse.Namespace) -> None:
     from mcap.writer import CompressionType, Writer
 
-    sig = signals(args.seconds, args.seed)
+    events = periodic_events(args.seconds, args.events_every) if args.events_every else EVENTS
+    sig = signals(args.seconds, args.seed, events)
     log: list[tuple[float, float]] = []
     with open(args.out, "wb") as raw:
         fh = _KillingFile(raw)
@@ -190,6 +202,8 @@ def write_live(args: argparse.Namespace) -> None:
                 continue
             chans[key] = w.register_channel(topic, "json", schema)
         raw.flush()
+        while args.wait_for and not os.path.exists(args.wait_for):
+            time.sleep(0.01)
         start = time.time()
         paused = False
         size = raw.tell()
@@ -236,6 +250,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--late-topic", choices=sorted(RATES))
     p.add_argument("--late-topic-at", type=float)
     p.add_argument("--no-footer", action="store_true")
+    p.add_argument("--events-every", type=float)
+    p.add_argument("--wait-for")
     write_live(p.parse_args(argv))
 
 

@@ -90,7 +90,7 @@ def test_peak_count_watch_finds_the_offline_events_whatever_the_piece_size(rng, 
         assert d.frequency_hz == pytest.approx(6.0, abs=0.05)
 
 
-STEP_TOL = 0.26  # a clear is decided at the end of a STEP_S piece
+STEP_TOL = 0.51  # a clear is decided at the end of a STEP_S piece
 
 
 def test_a_single_impact_and_a_short_burst_never_alarm(rng):
@@ -188,3 +188,17 @@ def test_bad_magic_is_refused_as_soon_as_seen(tmp_path):
     p.write_bytes(b"PK\x03\x04 not mcap")
     with pytest.raises(IngestError, match="not an MCAP file"):
         McapFollower(p, {"/a"}).poll()
+
+
+def test_a_signal_gone_quiet_clears_the_event_and_the_next_one_alarms_again():
+    # no noise at all: after each burst the signal stays inside the hysteresis band, so no
+    # half-cycle completes; the event must still clear merge_gap_s after its last peak
+    hcfg = HuntingConfig()
+    t = np.arange(int(30 * FS)) / FS
+    x = 10 * np.sin(2 * np.pi * 7 * t) * (((t >= 1) & (t < 4)) | ((t >= 15) & (t < 18)))
+    w = PeakCountWatch(hcfg, FS, 0.0, lambda f: 0.0)
+    got = w.feed(x)
+    assert [d.state for d in got] == ["alarm", "clear", "alarm", "clear"]
+    assert got[1].t_s == pytest.approx(got[1].t_end_s + hcfg.merge_gap_s, abs=STEP_TOL + 0.25)
+    assert got[2].t_start_s == pytest.approx(15.0, abs=0.05)
+    assert all(d.frequency_hz == pytest.approx(7.0, abs=0.05) for d in got)

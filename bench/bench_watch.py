@@ -1,0 +1,204 @@
+"""``railvib watch``: alarm latency on a run written live, and keep-up on one core.
+
+Two figures, each from whole ``railvib watch`` processes as a user types them:
+
+1. **latency** (target p99 <= 1 s, aim 0.3 s): a separate writer process
+   (``tests/live/live_writer.py``: 4 sensors at 2 and 5 kHz, speed and position
+   at 10 Hz, 64 KiB zstd chunks, a flush after every message) writes a run in
+   which bogie 1 hunts for 4 s in every 10 s, at 1x and at 10x real time. The
+   watcher is started first; the writer waits until it says it is watching.
+   Latency of an alarm = the time it was printed (its ``wall_time_utc``)
+   minus the time the writer's flush put the sample that completed the
+   criterion (``t_s``) into the file. p50 and p99 over the alarms of each run.
+2. **keep-up** (target >= 20x real time): ``railvib watch`` on a finished
+   run of 10 channels (8 at 2 kHz, 2 at 5 kHz, JSON batches), pinned to one
+   core (``taskset -c 0`` where available): run duration / wall time,
+   median of 3, against its floor measured in the same run: a bare python
+   process that reads the same file with the mcap reader and decodes every
+   message (``json.loads``), nothing else.
+
+Run: ``python bench/bench_watch.py [--latency-seconds 60] [--keepup-seconds 120]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+WRITER = ROOT / "tests" / "live" / "live_writer.py"
+sys.path.insert(0, str(WRITER.parent))
+import live_writer as lw  # noqa: E402
+
+ONE_CORE = ["taskset", "-c", "0"] if shutil.which("taskset") else []
+
+
+def _wall(line: dict) -> float:
+    return datetime.fromisoformat(line["wall_time_utc"].replace("Z", "+00:00")).timestamp()
+
+
+def latency_run(tmp: Path, seconds: float, speed: float) -> list[float]:
+    """Latencies (s) of every alarm of a run written live at ``speed`` x real time."""
+    run, log, go = (
+        tmp / f"live_{speed:g}x.mcap",
+        tmp / f"log_{speed:g}x.json",
+        tmp / f"go_{speed:g}",
+    )
+    cfg = tmp / "live.toml"
+    cfg.write_text(lw.CHANNELS_TOML)
+    writer = subprocess.Popen(
+        [
+            sys.executable,
+            str(WRITER),
+            str(run),
+            "--seconds",
+            str(seconds),
+            "--speed",
+            str(speed),
+            "--events-every",
+            "10",
+            "--log",
+            str(log),
+            "--wait-for",
+            str(go),
+        ],
+    )
+    while not run.exists():
+        time.sleep(0.01)
+    watcher = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pipeline.commands.cli",
+            "watch",
+            str(run),
+            "--config",
+            str(cfg),
+            "--idle-timeout",
+            "10",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for line in watcher.stderr:  # "railvib watch: RUN: watching (...)" once it is ready
+        if "watching" in line:
+            break
+    go.touch()
+    out, err = watcher.communicate(timeout=seconds / speed + 120)
+    writer.wait(timeout=60)
+    if watcher.returncode != 0:
+        raise SystemExit(f"watch failed: {err}")
+    flushes = np.array(json.loads(log.read_text()))
+    alarms = [json.loads(ln) for ln in out.splitlines() if '"alarm"' in ln]
+    lat = []
+    for a in alarms:
+        k = int(np.searchsorted(flushes[:, 1], a["t_s"]))
+        lat.append(_wall(a) - flushes[k, 0])
+    expected = len(lw.periodic_events(seconds, 10.0))
+    if len(alarms) != expected:
+        raise SystemExit(f"{len(alarms)} alarms, expected {expected}")
+    return lat
+
+
+KEEPUP_TOML = "\n".join(
+    f'[[channels]]\nname = "ch{i}"\nsource = "/s{i}/accel:y"\nrole = "bogie_frame"\n'
+    f'direction = "lateral"\nunit = "m/s^2"\nbogie = {1 + i % 2}\n'
+    for i in range(10)
+)
+
+FLOOR = r"""
+import json, sys
+from mcap.reader import make_reader
+n = 0
+with open(sys.argv[1], "rb") as fh:
+    for _, ch, msg in make_reader(fh).iter_messages(log_time_order=False):
+        n += len(json.loads(msg.data)["y"])
+print(n)
+"""
+
+
+def keepup_file(tmp: Path, seconds: float) -> Path:
+    from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
+
+    rng = np.random.default_rng(5)
+    arrays = []
+    for i in range(10):
+        rate = 5000.0 if i >= 8 else 2000.0
+        t = np.arange(int(seconds * rate)) / rate
+        y = 0.3 * rng.standard_normal(t.size) + 11 * np.sin(2 * np.pi * 7 * t) * ((t % 30) < 5)
+        arrays.append(ArraySeries(f"/s{i}/accel", {"y": y}, rate))
+    return write_mcap_run(tmp / "keepup.mcap", arrays, chunk_size=64 * 1024, compression="zstd")
+
+
+def _timed(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def keepup(tmp: Path, seconds: float) -> tuple[float, float]:
+    """(median wall time of the watch, of the floor), s; whole processes, alternating, 3 each."""
+    run = keepup_file(tmp, seconds)
+    cfg = tmp / "keepup.toml"
+    cfg.write_text(KEEPUP_TOML)
+    watch = [
+        *ONE_CORE,
+        sys.executable,
+        "-m",
+        "pipeline.commands.cli",
+        "watch",
+        str(run),
+        "--config",
+        str(cfg),
+        "--idle-timeout",
+        "5",
+    ]
+    floor = [*ONE_CORE, sys.executable, "-c", FLOOR, str(run)]
+    w, f = [], []
+    for _ in range(3):
+        w.append(_timed(watch))
+        f.append(_timed(floor))
+    return float(np.median(w)), float(np.median(f))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--latency-seconds", type=float, default=60.0)
+    ap.add_argument("--keepup-seconds", type=float, default=120.0)
+    args = ap.parse_args(argv)
+    ok = True
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        for speed in (1.0, 10.0):
+            secs = args.latency_seconds * (1 if speed == 1 else 5)
+            lat = np.array(latency_run(tmp, secs, speed))
+            p50, p99 = np.percentile(lat, 50), np.percentile(lat, 99)
+            ok &= bool(p99 <= 1.0)
+            print(
+                f"latency at {speed:g}x ({len(lat)} alarms, {secs:g} s of run): "
+                f"p50 {p50:.3f} s, p99 {p99:.3f} s, max {lat.max():.3f} s (target p99 <= 1 s)"
+            )
+        w, f = keepup(tmp, args.keepup_seconds)
+        x = args.keepup_seconds / w
+        ok &= bool(x >= 20)
+        print(
+            f"keep-up, 10 channels at 2/5 kHz, {args.keepup_seconds:g} s of run"
+            f"{' on one core' if ONE_CORE else ''}: watch {w:.2f} s = {x:.1f}x real time "
+            f"(target >= 20x); floor (mcap read + json decode) {f:.2f} s; ratio {w / f:.2f}x"
+        )
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
