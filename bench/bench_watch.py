@@ -10,12 +10,14 @@ Two figures, each from whole ``railvib watch`` processes as a user types them:
    Latency of an alarm = the time it was printed (its ``wall_time_utc``)
    minus the time the writer's flush put the sample that completed the
    criterion (``t_s``) into the file. p50 and p99 over the alarms of each run.
-2. **keep-up** (target >= 20x real time): ``railvib watch`` on a finished
-   run of 10 channels (8 at 2 kHz, 2 at 5 kHz, JSON batches), pinned to one
-   core (``taskset -c 0`` where available): run duration / wall time,
-   median of 3, against its floor measured in the same run: a bare python
-   process that reads the same file with the mcap reader and decodes every
-   message (``json.loads``), nothing else.
+2. **keep-up** (target >= 20x real time): ``railvib watch`` on finished runs
+   of 10 channels (8 at 2 kHz, 2 at 5 kHz, JSON batches), pinned to one core
+   (``taskset -c 0`` where available), a long one and one a quarter as long:
+   the steady state is the CPU time (user + system, so other load on the
+   machine does not count) of the long minus the short, for 3/4 of the long
+   run's duration; median of 3, alternating, against its floor measured the
+   same way in the same run: a bare python process that reads the file with
+   the mcap reader and decodes every message (``json.loads``), nothing else.
 
 Run: ``python bench/bench_watch.py [--latency-seconds 60] [--keepup-seconds 120]``.
 """
@@ -24,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -129,6 +133,7 @@ print(n)
 
 
 def keepup_file(tmp: Path, seconds: float) -> Path:
+    """A finished run of 10 channels (8 at 2 kHz, 2 at 5 kHz; hunting 5 s in every 30 s)."""
     from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 
     rng = np.random.default_rng(5)
@@ -138,38 +143,56 @@ def keepup_file(tmp: Path, seconds: float) -> Path:
         t = np.arange(int(seconds * rate)) / rate
         y = 0.3 * rng.standard_normal(t.size) + 11 * np.sin(2 * np.pi * 7 * t) * ((t % 30) < 5)
         arrays.append(ArraySeries(f"/s{i}/accel", {"y": y}, rate))
-    return write_mcap_run(tmp / "keepup.mcap", arrays, chunk_size=64 * 1024, compression="zstd")
+    path = tmp / f"keepup_{seconds:g}s.mcap"
+    return write_mcap_run(path, arrays, chunk_size=64 * 1024, compression="zstd")
 
 
-def _timed(cmd: list[str]) -> float:
+def _timed(cmd: list[str]) -> tuple[float, float]:
+    """(wall time, CPU time user + system) of a child process, s."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-def keepup(tmp: Path, seconds: float) -> tuple[float, float]:
-    """(median wall time of the watch, of the floor), s; whole processes, alternating, 3 each."""
-    run = keepup_file(tmp, seconds)
+def keepup(tmp: Path, seconds: float) -> dict[str, tuple[float, float]]:
+    """Median (wall, CPU) s of the watch and the floor on a short and a long run, alternating.
+
+    Keys ``watch_short``, ``watch_long``, ``floor_short``, ``floor_long``; the
+    short run is a quarter of the long one, so long minus short is the
+    steady-state cost of 3/4 ``seconds`` of data without the start-up.
+    """
     cfg = tmp / "keepup.toml"
     cfg.write_text(KEEPUP_TOML)
-    watch = [
-        *ONE_CORE,
-        sys.executable,
-        "-m",
-        "pipeline.commands.cli",
-        "watch",
-        str(run),
-        "--config",
-        str(cfg),
-        "--idle-timeout",
-        "5",
-    ]
-    floor = [*ONE_CORE, sys.executable, "-c", FLOOR, str(run)]
-    w, f = [], []
+    runs = {"short": keepup_file(tmp, seconds / 4), "long": keepup_file(tmp, seconds)}
+    times: dict[str, list] = {}
     for _ in range(3):
-        w.append(_timed(watch))
-        f.append(_timed(floor))
-    return float(np.median(w)), float(np.median(f))
+        for size, run in runs.items():
+            watch = [*ONE_CORE, sys.executable, "-m", "pipeline.commands.cli", "watch"]
+            watch += [str(run), "--config", str(cfg), "--idle-timeout", "5"]
+            times.setdefault(f"watch_{size}", []).append(_timed(watch))
+            floor = [*ONE_CORE, sys.executable, "-c", FLOOR, str(run)]
+            times.setdefault(f"floor_{size}", []).append(_timed(floor))
+    return {k: tuple(float(v) for v in np.median(np.array(x), axis=0)) for k, x in times.items()}
+
+
+def _say_keepup(k: dict[str, tuple[float, float]], seconds: float) -> bool:
+    steady = 0.75 * seconds
+    w_cpu = k["watch_long"][1] - k["watch_short"][1]
+    f_cpu = k["floor_long"][1] - k["floor_short"][1]
+    x_cpu = steady / w_cpu
+    x_wall = seconds / k["watch_long"][0]
+    core = " on one core" if ONE_CORE else ""
+    print(
+        f"keep-up, 10 channels at 2/5 kHz{core}: {x_cpu:.1f}x real time in the steady state "
+        f"({w_cpu:.2f} s CPU for {steady:g} s of run: long run minus short run) (target >= 20x); "
+        f"whole process incl. start-up {seconds / k['watch_long'][1]:.1f}x per CPU second, "
+        f"{x_wall:.1f}x by the wall clock (load {os.getloadavg()[0]:.1f}); floor (mcap read + "
+        f"json decode) {f_cpu:.2f} s CPU: ratio {w_cpu / f_cpu:.2f}x"
+    )
+    return x_cpu >= 20
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,14 +212,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"latency at {speed:g}x ({len(lat)} alarms, {secs:g} s of run): "
                 f"p50 {p50:.3f} s, p99 {p99:.3f} s, max {lat.max():.3f} s (target p99 <= 1 s)"
             )
-        w, f = keepup(tmp, args.keepup_seconds)
-        x = args.keepup_seconds / w
-        ok &= bool(x >= 20)
-        print(
-            f"keep-up, 10 channels at 2/5 kHz, {args.keepup_seconds:g} s of run"
-            f"{' on one core' if ONE_CORE else ''}: watch {w:.2f} s = {x:.1f}x real time "
-            f"(target >= 20x); floor (mcap read + json decode) {f:.2f} s; ratio {w / f:.2f}x"
-        )
+        ok &= _say_keepup(keepup(tmp, args.keepup_seconds), args.keepup_seconds)
     return 0 if ok else 1
 
 

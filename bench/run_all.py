@@ -24,6 +24,13 @@ def main(argv: list[str] | None = None) -> int:
         ["bench_ingest.py", "--minutes", "2" if q else "6"],
         ["bench_analysis.py", "--minutes", "5" if q else "20"],
         ["bench_model.py"],
+        [
+            "bench_watch.py",
+            "--latency-seconds",
+            "30" if q else "60",
+            "--keepup-seconds",
+            "60" if q else "120",
+        ],
         ["bench_query.py", "--runs", "200" if q else "1000"],
         ["bench_readers.py", "--minutes", "5" if q else "60"],
         ["bench_inspect.py", "--minutes", "5" if q else "60"],

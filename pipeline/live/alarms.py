@@ -52,7 +52,7 @@ from pipeline.config import HuntingConfig
 #: seconds of band-passed signal kept for an event's frequency
 FREQUENCY_WINDOW_S = 20.0
 #: longest piece judged at once, s (a catch-up read is judged in steps of this)
-STEP_S = 0.5
+STEP_S = 1.0
 #: half-cycle peaks kept (the open run and the current event need far fewer)
 MAX_PEAKS = 4096
 

@@ -90,7 +90,7 @@ def test_peak_count_watch_finds_the_offline_events_whatever_the_piece_size(rng, 
         assert d.frequency_hz == pytest.approx(6.0, abs=0.05)
 
 
-STEP_TOL = 0.51  # a clear is decided at the end of a STEP_S piece
+STEP_TOL = 1.01  # a clear is decided at the end of a STEP_S piece
 
 
 def test_a_single_impact_and_a_short_burst_never_alarm(rng):

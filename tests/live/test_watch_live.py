@@ -262,10 +262,10 @@ def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
     assert code == 0 and "stopped (footer)" in err
     assert took >= 11 / 11 - 0.1  # paced, not read at once
     # the same decisions; a clear is taken at the first check after it became decidable
-    # (checks every <= 0.5 s of data), so its t_s may differ by one check
+    # (checks every <= 1 s of data), so its t_s may differ by one check
     assert len(replayed) == len(whole)
     for r, w in zip(replayed, whole, strict=True):
-        assert r["t_s"] == pytest.approx(w["t_s"], abs=0.51 if w["state"] == "clear" else 1e-9)
+        assert r["t_s"] == pytest.approx(w["t_s"], abs=1.01 if w["state"] == "clear" else 1e-9)
         keep = set(w) - {"wall_time_utc", "t_s", "speed_kmh", "position_km"}
         assert {k: r[k] for k in keep} == {k: w[k] for k in keep}
     assert [ln["state"] for ln in whole] == ["alarm", "clear"]
