@@ -91,6 +91,8 @@ def cmd_watch(args: argparse.Namespace) -> int:
         )
     finally:
         follower.close()
+        if viewer is not None:
+            viewer.close()
     if tty:
         sys.stderr.write("\n")
     print(
@@ -129,6 +131,6 @@ def _say_criteria(cfg) -> None:
 def _viewer(args: argparse.Namespace, cfg, run: str):
     if not (args.viewer or args.connect):
         return None
-    from pipeline.live.view import LiveView
+    from pipeline.commands.watch_view import LiveView
 
     return LiveView(run, cfg, spawn=args.viewer, connect=args.connect)

@@ -175,7 +175,8 @@ class Watch:
         """Feed one poll's blocks through the lane and the detectors."""
         if blocks and self.run_t0_ns is None:
             self.run_t0_ns = int(min(b.t_ns[0] for b in blocks if b.t_ns.size))
-        for blk in blocks:
+        # speed and position first: an alarm decided in this poll takes them at its t_s
+        for blk in sorted(blocks, key=lambda b: b.channel not in self.tracks):
             lane = self.lanes[blk.channel]
             if blk.channel in self.tracks and blk.t_ns.size:
                 # the raw samples: the grid waits for RATE_PROBE samples to measure a scalar

@@ -202,3 +202,45 @@ def test_a_signal_gone_quiet_clears_the_event_and_the_next_one_alarms_again():
     assert got[1].t_s == pytest.approx(got[1].t_end_s + hcfg.merge_gap_s, abs=STEP_TOL + 0.25)
     assert got[2].t_start_s == pytest.approx(15.0, abs=0.05)
     assert all(d.frequency_hz == pytest.approx(7.0, abs=0.05) for d in got)
+
+
+def test_live_view_streams_the_recordings_entities_and_each_alarm(tmp_path):
+    from pipeline.commands.watch_view import LiveView
+    from pipeline.config import load_config
+    from pipeline.io.mcap.writer import ScalarSeries
+    from pipeline.live.follower import open_follower
+    from pipeline.live.session import Watch
+    from pipeline.outputs.recording import rows_by_entity
+
+    rate = 2000.0
+    t = np.arange(int(8 * rate)) / rate
+    y = 10 * np.sin(2 * np.pi * 7 * t) * ((t >= 2) & (t < 5))
+    t_slow = np.arange(80) / 10
+    run = write_mcap_run(
+        tmp_path / "v.mcap",
+        [ArraySeries("/bf1", {"y": y}, rate)],
+        [ScalarSeries("/odom", "speed_kmh", (t_slow * 1e9).astype(np.int64), np.full(80, 200.0))],
+    )
+    cfg_path = tmp_path / "v.toml"
+    cfg_path.write_text(
+        '[[channels]]\nname = "bf1_lat"\nsource = "/bf1:y"\nrole = "bogie_frame"\n'
+        'direction = "lateral"\nunit = "m/s^2"\nbogie = 1\n\n'
+        '[[channels]]\nname = "speed"\nsource = "/odom:speed_kmh"\nrole = "speed"\nunit = "km/h"\n'
+    )
+    cfg = load_config(cfg_path)
+    rrd = tmp_path / "live.rrd"
+    view = LiveView("v", cfg, save=rrd)
+    lines: list[dict] = []
+    watch = Watch(open_follower(run, cfg), cfg, "v", lines.append)
+    watch.add_listener(view)
+    watch.run_until_end(idle_timeout_s=1.0)
+    view.close()
+    view.rec.disconnect()
+    assert [ln["state"] for ln in lines] == ["alarm", "clear"]
+    assert lines[0]["speed_kmh"] == pytest.approx(200.0)
+    rows = rows_by_entity(rrd)
+    assert rows["/events/log"] == 2  # the alarm and the clear
+    assert rows["/events/hunting/bf1_lat"] == 4  # the range's two edges
+    # 8 s of the lane, min/max-binned to 20 ms: at most 2 points per bin, at least one
+    assert 400 <= rows["/bogie/bf1_lat"] <= 800
+    assert rows["/track/speed_kmh"] > 0
