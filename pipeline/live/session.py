@@ -133,13 +133,13 @@ class Watch:
         ``ready()`` is called once everything is imported and built, just before the first poll.
         """
         warm_up(tuple(self.cfg.analysis.hunting.band_hz))
-        if ready is not None:
-            ready()
         last_growth = time.monotonic()
         last_status = 0.0
         seen = self.follower.bytes_read
         ended_by = "idle timeout"
         try:
+            if ready is not None:
+                ready()
             while True:
                 self.process(self.follower.poll())
                 now = time.monotonic()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -269,3 +270,20 @@ def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
         keep = set(w) - {"wall_time_utc", "t_s", "speed_kmh", "position_km"}
         assert {k: r[k] for k in keep} == {k: w[k] for k in keep}
     assert [ln["state"] for ln in whole] == ["alarm", "clear"]
+
+
+def test_sigint_stops_the_watch_cleanly(tmp_path):
+    part = _partial_mcap(tmp_path)
+    cmd = [sys.executable, "-m", "pipeline.commands.cli", "watch", str(part)]
+    cmd += ["--config", str(_config(tmp_path)), "--idle-timeout", "60"]
+    proc = subprocess.Popen(
+        cmd, cwd=HERE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    for line in proc.stderr:  # ready: everything imported, the file open
+        if "watching" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "stopped (interrupted)" in err and "Traceback" not in err
+    assert out == ""  # the 2.7 s written hold no hunting: nothing on stdout
