@@ -113,7 +113,6 @@ def cmd_watch(args: argparse.Namespace) -> int:
         workers=1,
         report=not args.no_report,
         rerun=not args.no_rerun,
-        force=True,
     )
 
 
