@@ -91,6 +91,8 @@ class _Stage:
         return level * self.dc_gain
 
     def run(self, x: np.ndarray) -> np.ndarray:
+        if x.size == 0:  # a short finite stretch can leave an earlier stage no output
+            return np.empty(0)
         y, self.zi = signal.sosfilt(self.sos, x, zi=self.zi)
         first = (-self.count) % self.factor
         self.count += x.size

@@ -20,6 +20,18 @@ counting what was wrong with the timestamps. Its policy, stated once:
   reconstructed from the sample index at the true rate when the stamps are
   those of a constant-rate clock, and the quality table says so; otherwise the
   channel is refused (:mod:`pipeline.dsp.timebase`, the same for every format);
+- **clock jumps** (a logger's clock stepped at a GPS sync or a reboot: a
+  forward step longer than :data:`CLOCK_JUMP_FORWARD_S`, or a backward one
+  longer than :data:`CLOCK_JUMP_BACKWARD_S`, e.g. a reset to 1970) are not
+  elapsed time: the timeline is closed up to a :data:`CLOCK_JUMP_GAP_S` gap
+  (NaN, so filters restart and no Welch segment spans it), every later
+  time is shifted by the same amount on every channel of the run
+  (:class:`ClockJumps`), and the quality table records the jump. So no
+  array is ever sized from a jumped timestamp;
+- **rows slightly out of order** (a block whose backward steps are all within
+  :data:`REORDER_INTERVALS` sample intervals and at most
+  :data:`REORDER_FRACTION` of its steps, e.g. swapped CSV rows) are put
+  back in time order and counted;
 - **duplicated or decreasing timestamps** drop the offending sample and are
   counted; when more than :data:`MAX_BACKWARDS_FRACTION` of a channel's
   samples go backwards the input is rejected (the file is not in time order).
@@ -27,7 +39,7 @@ counting what was wrong with the timestamps. Its policy, stated once:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +49,49 @@ RATE_PROBE = 256
 GAP_FACTOR = 3.0
 ON_GRID_TOL = 0.25
 MAX_BACKWARDS_FRACTION = 0.01
+#: A forward timestamp step longer than this is a clock jump, not a gap, s (bounds a gap's array).
+CLOCK_JUMP_FORWARD_S = 600.0
+#: A backward timestamp step longer than this is a clock jump (a reset), not disorder, s.
+CLOCK_JUMP_BACKWARD_S = 10.0
+#: The gap a clock jump is closed up to, s.
+CLOCK_JUMP_GAP_S = 1.0
+#: Backward steps within this many sample intervals are re-sorted, not dropped.
+REORDER_INTERVALS = 4.0
+#: Largest fraction of a block's steps that may go backward for the block to be re-sorted.
+REORDER_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class ClockJump:
+    """One clock jump: the raw times either side of it and the shift applied after it, ns."""
+
+    before_ns: int
+    after_ns: int
+    shift_ns: int
+
+
+class ClockJumps:
+    """A run's clock jumps, shared by its channels' regridders.
+
+    The channels of a run share a clock, so they see a jump between (nearly)
+    the same raw times; the first channel to meet it fixes the shift and the
+    others reuse it, which keeps their samples aligned across the jump.
+    """
+
+    def __init__(self) -> None:
+        self.jumps: list[ClockJump] = []
+
+    def shift_ns(self, before_ns: int, after_ns: int) -> int:
+        """The shift (subtracted from raw times from ``after_ns`` on) that closes the jump, ns."""
+        gap = int(CLOCK_JUMP_GAP_S * 1e9)
+        for j in self.jumps:
+            near = abs(j.before_ns - before_ns) <= 2 * gap and abs(j.after_ns - after_ns) <= 2 * gap
+            if near and after_ns - j.shift_ns > before_ns:
+                return j.shift_ns
+        # whole seconds: every whole-Hz grid maps onto itself, so the channels stay in step
+        shift = (after_ns - before_ns - gap) // 1_000_000_000 * 1_000_000_000
+        self.jumps.append(ClockJump(before_ns, after_ns, shift))
+        return shift
 
 
 @dataclass
@@ -53,6 +108,10 @@ class GridStats:
     dt_sum_ns: float = 0.0
     dt_count: int = 0
     coarse_time: str | None = None  # how coarse stamps were replaced, in words
+    n_reordered: int = 0  # samples put back in time order
+    clock_jumps: list[tuple[int, int]] = field(
+        default_factory=list
+    )  # (corrected ns before, raw step ns)
 
 
 class Regridder:
@@ -64,9 +123,16 @@ class Regridder:
         Channel name (for messages).
     rate_hz : float or None
         Nominal rate when known, else measured from the first samples.
+    jumps : ClockJumps, optional
+        The run's clock jumps, shared by its channels (a private one when omitted).
     """
 
-    def __init__(self, name: str, rate_hz: float | None = None) -> None:
+    def __init__(
+        self, name: str, rate_hz: float | None = None, jumps: ClockJumps | None = None
+    ) -> None:
+        self.jumps = jumps if jumps is not None else ClockJumps()
+        self._offset_ns = 0  # subtracted from raw times: the clock jumps closed so far
+        self._last_raw: int | None = None
         self.name = name
         self.rate_hz = rate_hz
         self.t0_ns: int | None = None
@@ -137,9 +203,11 @@ class Regridder:
 
     def _place(self, t: np.ndarray, v: np.ndarray) -> np.ndarray:
         self.stats.n_received += t.size
+        t = self._close_jumps(np.asarray(t, np.int64))
         if self._clock is not None:
-            t = self._clock.times(np.asarray(t, np.int64))
-        t, v = self._drop_unordered(np.asarray(t, np.int64), np.asarray(v, np.float64))
+            t = self._clock.times(t)
+        t, v = self._reorder(t, np.asarray(v, np.float64))
+        t, v = self._drop_unordered(t, v)
         if t.size == 0:
             return np.empty(0)
         if self.t0_ns is None:
@@ -152,6 +220,46 @@ class Regridder:
         out = self._interpolate(k, v) if off.any() else self._direct(ki.astype(np.int64), v)
         self._last_t, self._last_v = int(t[-1]), float(v[-1])
         return out
+
+    def _close_jumps(self, raw: np.ndarray) -> np.ndarray:
+        """Raw times with every clock jump closed up (see the module docstring), ns."""
+        if raw.size == 0:
+            return raw
+        prev = raw[0] if self._last_raw is None else self._last_raw
+        step = np.diff(raw, prepend=prev)
+        fwd, back = int(CLOCK_JUMP_FORWARD_S * 1e9), int(CLOCK_JUMP_BACKWARD_S * 1e9)
+        at = np.flatnonzero((step > fwd) | (step < -back))
+        self._last_raw = int(raw[-1])
+        if at.size == 0:
+            return raw - self._offset_ns if self._offset_ns else raw
+        shift = np.zeros(raw.size, np.int64)
+        for i in at:
+            before = int(raw[i - 1]) if i else int(prev)
+            s = self._snapped(self.jumps.shift_ns(before, int(raw[i])), int(raw[i]), raw[0])
+            shift[i] += s
+            self.stats.clock_jumps.append((before - self._offset_ns, int(step[i])))
+            self._offset_ns += s
+        return raw - (np.cumsum(shift) + (self._offset_ns - int(shift.sum())))
+
+    def _snapped(self, shift: int, after_raw: int, first_raw: int) -> int:
+        """``shift`` nudged (by under half a sample) to put the sample after the jump on the grid."""
+        t0 = self.t0_ns if self.t0_ns is not None else int(first_raw) - self._offset_ns
+        k = (after_raw - self._offset_ns - shift - t0) * self.rate_hz / 1e9
+        return shift + int(round((k - round(k)) * 1e9 / self.rate_hz))
+
+    def _reorder(self, t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A block whose backward steps are all short put back in time order (stable)."""
+        if t.size < 2:
+            return t, v
+        dt = np.diff(t)
+        n_back = int(np.count_nonzero(dt < 0))
+        if not n_back or n_back > REORDER_FRACTION * dt.size:
+            return t, v  # in order, or not locally disordered (a reversed file is refused)
+        if dt.min() < -REORDER_INTERVALS * 1e9 / self.rate_hz:
+            return t, v
+        order = np.argsort(t, kind="stable")
+        self.stats.n_reordered += int(np.count_nonzero(order != np.arange(t.size)))
+        return t[order], v[order]
 
     def _interval_stats(self, t: np.ndarray) -> None:
         dt = np.diff(t) if self._last_t is None else np.diff(t, prepend=self._last_t)

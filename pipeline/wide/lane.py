@@ -33,7 +33,7 @@ from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
 from pipeline.types import Channel, Run
 from pipeline.wide.axes import axis_issues
-from pipeline.wide.grid import MAX_BACKWARDS_FRACTION, Regridder
+from pipeline.wide.grid import MAX_BACKWARDS_FRACTION, ClockJumps, Regridder
 from pipeline.wide.quality import IMPLAUSIBLE_SI, QualityAccumulator
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
@@ -98,11 +98,17 @@ class _EnvelopeAcc:
 class _ChannelLane:
     """Everything the wide lane keeps for one channel."""
 
-    def __init__(self, cfg: ChannelConfig, analysis_rate_hz: float, wide_bin_hz: float) -> None:
+    def __init__(
+        self,
+        cfg: ChannelConfig,
+        analysis_rate_hz: float,
+        wide_bin_hz: float,
+        jumps: ClockJumps | None = None,
+    ) -> None:
         self.cfg = cfg
         self.analysis_rate_hz = analysis_rate_hz
         self.wide_bin_hz = wide_bin_hz
-        self.grid = Regridder(cfg.name)
+        self.grid = Regridder(cfg.name, jumps=jumps)
         self.quality = QualityAccumulator(
             cfg.range * cfg.to_si if cfg.range else None, IMPLAUSIBLE_SI.get(cfg.role)
         )
@@ -192,7 +198,9 @@ def read_run(
         first sample) with its quality rows, raw-rate spectra and envelopes.
     """
     rate_an = cfg.analysis.rate_hz
-    lanes = {c.name: _ChannelLane(c, rate_an, cfg.analysis.wide_bin_width_hz) for c in cfg.channels}
+    jumps = ClockJumps()  # one clock per run: every channel closes a jump up alike
+    wide_bin = cfg.analysis.wide_bin_width_hz
+    lanes = {c.name: _ChannelLane(c, rate_an, wide_bin, jumps) for c in cfg.channels}
     for i, blk in enumerate(source.blocks(), start=1):
         lane = lanes[blk.channel]
         try:

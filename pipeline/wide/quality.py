@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from pipeline.tables import make_table
 from pipeline.types import QualityRow, Run
-from pipeline.wide.grid import ON_GRID_TOL, Regridder
+from pipeline.wide.grid import CLOCK_JUMP_GAP_S, ON_GRID_TOL, Regridder
 
 CLIP_MARGIN = 1e-6  # |x| >= range * (1 - margin) counts as clipped
 #: |x| beyond which a sample cannot be a measurement, by role (SI units): 10 000 g for
@@ -77,6 +77,7 @@ class QualityAccumulator:
         nan_cells = max(self.n_nan - st.gap_samples, 0)
         clipped = self.n_clipped / self.n_finite if self.n_finite else 0.0
         issues = list(extra_issues or [])
+        issues += [_jump_issue(before - run_t0_ns, step) for before, step in st.clock_jumps]
         issues += self._issues(st, gap_s, nan_cells, clipped, nominal)
         return QualityRow(
             channel=name,
@@ -111,6 +112,8 @@ class QualityAccumulator:
                 f"{st.n_duplicate} sample(s) with a duplicated timestamp dropped "
                 "(the first sample at each time kept)"
             )
+        if st.n_reordered:
+            out.append(f"{st.n_reordered} sample(s) out of time order put back in order")
         if st.n_backwards:
             out.append(f"{st.n_backwards} non-monotonic timestamp(s) dropped")
         if st.n_received and st.n_off_grid / st.n_received > IRREGULAR_FRACTION:
@@ -120,6 +123,13 @@ class QualityAccumulator:
                 f"{ON_GRID_TOL:g} interval): resampled linearly to {rate:.6g} Hz"
             )
         return out
+
+
+def _jump_issue(at_ns: int, step_ns: int) -> str:
+    return (
+        f"clock jump of {step_ns / 1e9:+.6g} s after t={at_ns / 1e9:.6g} s: not elapsed time; "
+        f"closed up to a {CLOCK_JUMP_GAP_S:g} s gap (later times shifted alike on every channel)"
+    )
 
 
 def quality_table(run: Run, extra: dict[str, list[str]] | None = None) -> pa.Table:
