@@ -53,6 +53,25 @@ NonNegative = Annotated[float, BeforeValidator(_real), Field(ge=0, allow_inf_nan
 Ratio = Annotated[float, BeforeValidator(_real), Field(ge=0, lt=1)]
 Integer = Annotated[int, BeforeValidator(_integer)]
 
+
+def _bounded(lo: float, hi: float) -> object:
+    """A positive real in ``[lo, hi]``: a value that sizes an array, an FFT or a loop."""
+    return Annotated[float, BeforeValidator(_real), Field(ge=lo, le=hi, allow_inf_nan=False)]
+
+
+#: Bounds of the values that size arrays, FFTs and loops (docs/config.md, "Bounds").
+MAX_MASS_KG = 1e6  # 1000 t: above any rail vehicle; larger overflows the model's matrices
+MAX_INERTIA_KG_M2 = 1e9
+BIN_WIDTH_HZ = (1e-3, 10.0)  # a 0.001 Hz bin is a 1000 s segment (500 k samples at 500 Hz)
+WIDE_BIN_WIDTH_HZ = (1e-2, 100.0)  # a 0.01 Hz bin is 1 M samples at 10 kHz
+COMFORT_BLOCK_S = (5.0, 86400.0)  # EN 12299 builds its blocks from 5 s intervals
+SPERLING_WINDOW_S = (1.0, 3600.0)
+Mass = Annotated[float, BeforeValidator(_real), Field(gt=0, le=MAX_MASS_KG, allow_inf_nan=False)]
+Inertia = Annotated[
+    float, BeforeValidator(_real), Field(gt=0, le=MAX_INERTIA_KG_M2, allow_inf_nan=False)
+]
+WideBinWidth = _bounded(*WIDE_BIN_WIDTH_HZ)
+
 G0 = 9.80665  # standard gravity, m/s^2
 
 #: Default excitation frequency of each equipment excitation kind, Hz.
@@ -94,15 +113,15 @@ CONTACT_HALF_DISTANCE_M = 0.7465
 class VehicleConfig(_Strict):
     """Vehicle parameters; distances are full distances (see docs/model.md, "Geometry")."""
 
-    carbody_mass_kg: Positive
+    carbody_mass_kg: Mass
     carbody_length_m: Positive
-    carbody_pitch_inertia_kg_m2: Positive | None = None
-    carbody_yaw_inertia_kg_m2: Positive | None = None
+    carbody_pitch_inertia_kg_m2: Inertia | None = None
+    carbody_yaw_inertia_kg_m2: Inertia | None = None
     bogie_centre_distance_m: Positive
     wheelbase_m: Positive
-    bogie_mass_kg: Positive
-    bogie_pitch_inertia_kg_m2: Positive
-    wheelset_mass_kg: Positive
+    bogie_mass_kg: Mass
+    bogie_pitch_inertia_kg_m2: Inertia
+    wheelset_mass_kg: Mass
     primary_vertical_stiffness_n_per_m: Positive
     primary_vertical_damping_ns_per_m: NonNegative
     secondary_vertical_stiffness_n_per_m: Positive
@@ -142,11 +161,11 @@ class EquipmentConfig(_Strict):
     """One piece of car-body suspended equipment on front and back mount lines."""
 
     name: str
-    mass_kg: Positive
+    mass_kg: Mass
     position_m: NonNegative
     length_m: Positive
-    pitch_inertia_kg_m2: Positive | None = None
-    yaw_inertia_kg_m2: Positive | None = None
+    pitch_inertia_kg_m2: Inertia | None = None
+    yaw_inertia_kg_m2: Inertia | None = None
     mount_count: Annotated[Integer, Field(ge=1)]
     mount_stiffness_n_per_mm: Positive
     lateral_mount_stiffness_n_per_mm: Positive | None = None
@@ -272,14 +291,16 @@ class HuntingConfig(_Strict):
 class AnalysisConfig(_Strict):
     band_hz: tuple[Positive, Positive] = (0.5, 15.0)
     rate_hz: Positive = 500.0  # divides 1/2/2.5/5/10 kHz; see pipeline.dsp.decimate
-    bin_width_hz: Positive = 0.1
-    wide_bin_width_hz: Positive = 0.25  # raw-rate (wide-band) Welch PSD bin width
+    bin_width_hz: _bounded(*BIN_WIDTH_HZ) = 0.1
+    wide_bin_width_hz: WideBinWidth = 0.25  # raw-rate (wide-band) Welch PSD bin width
     peak_count: Annotated[Integer, Field(ge=1, le=50)] = 5  # peaks per channel in peaks.parquet
     peak_prominence_db: Positive = 6.0  # minimum PSD peak prominence
     label_tolerance_hz: Positive = 0.3  # a peak within this of a known frequency gets its label
     min_event_segments: Annotated[Integer, Field(ge=1)] = 3  # Welch segments per event spectrum
-    comfort_block_s: Positive = 300.0  # EN 12299 evaluation block
-    sperling_window_s: Positive = 5.0  # GB/T 5599-2019; 18 for the classic evaluation
+    comfort_block_s: _bounded(*COMFORT_BLOCK_S) = 300.0  # EN 12299 evaluation block
+    sperling_window_s: _bounded(*SPERLING_WINDOW_S) = (
+        5.0  # GB/T 5599-2019; 18 for the classic evaluation
+    )
     hunting: HuntingConfig = Field(default_factory=HuntingConfig)
 
     @model_validator(mode="after")
