@@ -87,6 +87,10 @@ class FrfEstimate:
         return np.rint(self.freqs_hz / self.bin_width_hz).astype(int)
 
 
+class SegmentError(ValueError):
+    """Too few gap-free Welch segments for an estimate (NaN gaps, a dead channel, a short record)."""
+
+
 def finest_bin_width(n_samples: int, fs: float, min_segments: int) -> float:
     """Finest bin width (Hz) that still gives ``min_segments`` 50 %-overlap segments."""
     nperseg = max(8, (2 * n_samples) // (min_segments + 1))
@@ -144,7 +148,7 @@ def welch_frf(
     spec, freqs, window, scale = multichannel_ffts([*inputs, output], fs, nperseg, band_hz)
     n, q = spec.shape[0], len(inputs)
     if n <= q:
-        raise ValueError(f"only {n} gap-free Welch segments of {nperseg} samples; need > {q}")
+        raise SegmentError(f"only {n} gap-free Welch segments of {nperseg} samples; need > {q}")
     x, y = spec[:, :q, :], spec[:, q, :]
     s_in = np.einsum("iaf,ibf->fab", np.conj(x), x) / n * scale[:, None, None]
     s_io = np.einsum("iaf,if->fa", np.conj(x), y) / n * scale[:, None]
@@ -182,7 +186,7 @@ def csd_matrix(
     nperseg = segment_length(fs, bin_width_hz)
     spec, freqs, _, scale = multichannel_ffts(channels, fs, nperseg, band_hz)
     if spec.shape[0] == 0:
-        raise ValueError("no gap-free Welch segment in the channels")
+        raise SegmentError(f"no gap-free Welch segment of {nperseg} samples in the channels")
     s = np.einsum("iaf,ibf->fab", np.conj(spec), spec) / spec.shape[0] * scale[:, None, None]
     return freqs, s, int(spec.shape[0])
 

@@ -124,6 +124,8 @@ def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: l
             part = ch if w.event == 0 else ch.slice_time(w.t_start_s, w.t_end_s)
             nmin = 1 if w.event == 0 else an.min_event_segments
             sp = spectra.channel_spectrum(part, w.event, an.bin_width_hz, nmin)
+            if w.event == 0 and sp.n_segments == 0:
+                problems.append(_no_segment(ch, an.bin_width_hz))
             specs[(ch.name, w.event)] = sp
             cands = spectra.label_candidates(ch, cfg, w.hunting_hz)
             peaks[(ch.name, w.event)] = tuple(
@@ -137,6 +139,18 @@ def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: l
                 )
             )
     return specs, peaks
+
+
+def _no_segment(ch: Channel, bin_width_hz: float) -> str:
+    """The problem of a channel without one gap-free Welch segment (dead, or gaps throughout)."""
+    from pipeline.dsp.gaps import finite_runs
+
+    longest = max((b - a for a, b in finite_runs(ch.samples)), default=0) / ch.rate_hz
+    return (
+        f"channel {ch.name!r}: no usable segment: its longest gap-free stretch is {longest:.3g} s, "
+        f"one Welch segment at bin_width_hz={bin_width_hz:g} needs {1 / bin_width_hz:.3g} s; "
+        "no spectra, peaks, coupling or fit on it"
+    )
 
 
 def _couplings(

@@ -30,6 +30,7 @@ import numpy as np
 
 from model.design import EquipmentDesign, design_equipment
 from model.identify import FitResult, identify_suspension
+from model.identify.estimate import SegmentError
 from model.params import EquipmentParams, VehicleParams
 from pipeline.analysis.coupling import EquipmentPair, equipment_pairs
 from pipeline.analysis.hunting import HuntingEvent
@@ -117,7 +118,12 @@ def equipment_fits(
             d, cb, ch = pair.direction, pair.car_body, pair.equipment
             (x, y), fs, t0 = aligned([cb, ch])
             corr = (corrections or {}).get((eq.name, d))
-            fit = identify_suspension(x, y, fs, band, correction=corr)
+            try:
+                fit = identify_suspension(x, y, fs, band, correction=corr)
+            except SegmentError as exc:  # gaps or a dead channel: skipped, with the reason
+                reason = f"{cb.name!r} with {ch.name!r}: {exc} (NaN gaps or a dead channel)"
+                skipped.append({"equipment": eq.name, "direction": d, "reason": reason})
+                continue
             polarity = _polarity(x, y, fs, cfg, eq, d, fit)
             if polarity.suspect:  # not usable by the later fits, nor reported as identified
                 fit = replace(fit, status="polarity_suspect")
@@ -193,15 +199,19 @@ def _event_fits(
             skipped.append({"event": ev.event, "reason": f"shorter than {MIN_EVENT_S:g} s"})
             continue
         x, y = time_slice(arrays, fs, t0, ev.t_start_s, ev.t_end_s)
-        fit = identify_suspension(
-            x,
-            y,
-            fs,
-            band,
-            min_segments=EVENT_MIN_SEGMENTS,
-            max_bin_width_hz=EVENT_MAX_BIN_WIDTH_HZ,
-            correction=corr,
-        )
+        try:
+            fit = identify_suspension(
+                x,
+                y,
+                fs,
+                band,
+                min_segments=EVENT_MIN_SEGMENTS,
+                max_bin_width_hz=EVENT_MAX_BIN_WIDTH_HZ,
+                correction=corr,
+            )
+        except SegmentError as exc:
+            skipped.append({"event": ev.event, "reason": f"{exc} (NaN gaps)"})
+            continue
         if fit.status == "too_short":
             skipped.append({"event": ev.event, "reason": "too few gap-free samples"})
             continue

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from model.identify import rounded
+from model.identify.estimate import SegmentError
 from pipeline.analysis.en14363 import psd_peak_frequency
 from pipeline.analysis.hunting import HuntingEvent
 from pipeline.analysis.stage import AnalysisResult
@@ -82,11 +83,14 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
     vehicle, equipment = model_params(cfg)
     args = (run, cfg, vehicle, equipment, events, hunting_hz)
     rows, skipped, identified = equipment_fits(*args)
-    modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
-    corrections = base_motion_corrections(run, cfg, vehicle_id, equipment, identified)
-    if corrections:  # second pass: the flexible car body's motion at the mount lines
-        rows, skipped, identified = equipment_fits(*args, corrections)
+    try:
         modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
+        corrections = base_motion_corrections(run, cfg, vehicle_id, equipment, identified)
+        if corrections:  # second pass: the flexible car body's motion at the mount lines
+            rows, skipped, identified = equipment_fits(*args, corrections)
+            modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
+    except SegmentError as exc:  # NaN gaps or a dead channel: no mode fit, said why
+        modes, mskipped, vehicle_id = [], [{"reason": f"no car-body mode fit: {exc}"}], vehicle
     out["equipment"], out["carbody_modes"] = rows, modes
     out["skipped"] = skipped + mskipped
     out["model_vs_measurement"] = model_vs_measurement(run, cfg, vehicle_id, equipment, identified)

@@ -22,6 +22,7 @@ from model.identify import (
     predicted_csd,
     validation_metrics,
 )
+from model.identify.estimate import SegmentError
 from model.params import EquipmentParams, VehicleParams
 from pipeline.config import Config
 from pipeline.fit.curves import comparison_curves
@@ -65,9 +66,12 @@ def model_vs_measurement(
         if isinstance(setup, str):
             out[d] = {"skipped": setup}
             continue
-        out[d] = _compare(
-            setup, cfg, vehicle, identified_equipment(equipment, fits, d), cbs, eqs, d
-        )
+        try:
+            out[d] = _compare(
+                setup, cfg, vehicle, identified_equipment(equipment, fits, d), cbs, eqs, d
+            )
+        except SegmentError as exc:  # NaN gaps or a dead channel in one of them
+            out[d] = {"skipped": f"{exc} (NaN gaps or a dead channel)"}
     return out
 
 
