@@ -38,6 +38,9 @@ class Block:
     time_name : str or None
         What the file calls these times (a CSV time column, a master channel),
         named by messages about them (a coarse or inconsistent time column).
+    origin : str or None
+        The file the samples come from when a run has several (a CSV directory's
+        file name), named by messages about the run's time bases.
     """
 
     channel: str
@@ -45,6 +48,7 @@ class Block:
     values: np.ndarray
     rate_hz: float | None = None
     time_name: str | None = None
+    origin: str | None = None
 
 
 @dataclass

@@ -33,7 +33,12 @@ from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
 from pipeline.types import Channel, Run
 from pipeline.wide.axes import axis_issues
-from pipeline.wide.grid import MAX_BACKWARDS_FRACTION, ClockJumps, Regridder
+from pipeline.wide.grid import (
+    CLOCK_JUMP_FORWARD_S,
+    MAX_BACKWARDS_FRACTION,
+    ClockJumps,
+    Regridder,
+)
 from pipeline.wide.quality import IMPLAUSIBLE_SI, QualityAccumulator
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
@@ -119,6 +124,7 @@ class _ChannelLane:
         self.out_rate_hz: float | None = None
         self.steps: list[str] = []
         self.time_name: str | None = None  # the file's name for the times, for messages
+        self.origin: str | None = None  # the file of a several-file run, for messages
         if cfg.invert:
             self.steps.append("inverted by config (invert = true: samples negated)")
 
@@ -143,6 +149,7 @@ class _ChannelLane:
         # the readers already gather samples into large blocks (MCAP batches into
         # ~32k-sample blocks, CSV in 64 MB chunks), so each stage runs per block
         self.time_name = blk.time_name or self.time_name
+        self.origin = blk.origin or self.origin
         values = np.negative(blk.values) if self.cfg.invert else blk.values
         self._consume(self.grid.push(blk.t_ns, values, blk.rate_hz))
 
@@ -217,8 +224,41 @@ def read_run(
     empty = [n for n, ln in lanes.items() if ln.grid.t0_ns is None]
     if empty:
         raise IngestError(f"{source.path}: channel {empty[0]!r}: no samples")
+    check_time_bases(source, lanes)
     t0_run = min(ln.grid.t0_ns for ln in lanes.values())
     return _assemble(source, lanes, t0_run, rate_an)
+
+
+def check_time_bases(source: RunSource, lanes: dict[str, _ChannelLane]) -> None:
+    """Refuse a run whose channels' time spans lie further apart than a clock jump.
+
+    Files of one run on different time bases (one in epoch ns, the others in
+    seconds from 0) would put decades between its channels; every analysis
+    window and comfort block over that span would never end.
+
+    Raises
+    ------
+    IngestError
+        Naming both channels and, for a several-file run, both files.
+    """
+
+    def end(ln: _ChannelLane) -> int:
+        return ln.grid.t0_ns + int(max(ln.grid.n_emitted - 1, 0) * 1e9 / ln.grid.rate_hz)
+
+    first = min(lanes.values(), key=end)
+    last = max(lanes.values(), key=lambda ln: ln.grid.t0_ns)
+    apart_s = (last.grid.t0_ns - end(first)) / 1e9
+    if apart_s <= CLOCK_JUMP_FORWARD_S:
+        return
+
+    def name(ln: _ChannelLane) -> str:
+        return f"channel {ln.cfg.name!r}" + (f" (file {ln.origin!r})" if ln.origin else "")
+
+    raise IngestError(
+        f"{source.path}: {name(first)} ends {apart_s:.6g} s before {name(last)} starts: "
+        "the files are on different time bases (epoch and logger time?); give every file "
+        "of a run the same clock"
+    )
 
 
 def _assemble(
