@@ -142,14 +142,16 @@ def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: l
 
 
 def _no_segment(ch: Channel, bin_width_hz: float) -> str:
-    """The problem of a channel without one gap-free Welch segment (dead, or gaps throughout)."""
+    """The problem of a channel without one whole-run Welch segment (dead, or gaps throughout)."""
     from pipeline.dsp.gaps import finite_runs
 
     longest = max((b - a for a, b in finite_runs(ch.samples)), default=0) / ch.rate_hz
+    if longest == 0:
+        return f"channel {ch.name!r}: no usable segment: no finite sample (a dead channel)"
     return (
-        f"channel {ch.name!r}: no usable segment: its longest gap-free stretch is {longest:.3g} s, "
-        f"one Welch segment at bin_width_hz={bin_width_hz:g} needs {1 / bin_width_hz:.3g} s; "
-        "no spectra, peaks, coupling or fit on it"
+        f"channel {ch.name!r}: no whole-run spectrum: its longest gap-free stretch, "
+        f"{longest:.3g} s, is shorter than one Welch segment ({1 / bin_width_hz:.3g} s at "
+        f"bin_width_hz={bin_width_hz:g})"
     )
 
 

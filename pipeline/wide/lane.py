@@ -272,8 +272,14 @@ def _assemble(
         noted = source.notes.channel_issues.get(name, [])
         if ln.cfg.invert:
             noted = ["inverted by config (invert = true: samples negated)", *noted]
-        quality.append(ln.quality.row(name, ln.grid, t0_run, noted))
         channels[name] = _analysis_channel(ln, t0_s, rate_an)
+        if ln.decimator is None and channels[name].rate_hz != rate:  # a 512 Hz logger
+            noted = [
+                *noted,
+                f"resampled {rate:.6g} Hz -> {rate_an:g} Hz (polyphase) onto the "
+                "analysis grid, for coupling and fits with the other channels",
+            ]
+        quality.append(ln.quality.row(name, ln.grid, t0_run, noted))
         envelopes[name] = ln.envelope.result(t0_s, rate)
         if ln.welch is not None and ln.cfg.role not in TRACK_ROLES:
             f, p, n = ln.welch.result()
@@ -306,10 +312,12 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
         t0_s -= ln.decimator.delay_s
         skip = max(0, math.ceil(-t0_s * rate - 1e-9))
         x, t0_s = x[skip:], t0_s + skip / rate
-    if ln.decimator is not None and abs(rate - rate_an) > 1e-9 * rate_an:
+    # a rate just above the analysis rate (512 Hz beside 2 kHz) is not decimated but resampled
+    near = ln.decimator is None and c.role not in TRACK_ROLES and rate > rate_an
+    if (ln.decimator is not None or near) and abs(rate - rate_an) > 1e-9 * rate_an:
         x, rate = _resample(x, rate, rate_an)
         steps.append(f"polyphase resampling -> {rate:g} Hz")
-    if ln.decimator is not None:
+    if ln.decimator is not None or near:
         x, t0_s, shift = to_common_grid(x, t0_s, rate)
         if shift:
             steps.append(
