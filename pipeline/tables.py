@@ -61,6 +61,7 @@ COLUMNS: dict[str, ColumnSpec] = {
         ("f0_hz", "float64"),
         ("band_clipped", "bool"),
         ("non_standard", "bool"),
+        ("unreliable", "string"),
     ),
     "coupling": (
         ("run", "string"),
@@ -74,6 +75,7 @@ COLUMNS: dict[str, ColumnSpec] = {
         ("ratio", "float64"),
         ("phase_deg", "float64"),
         ("coherence", "float64"),
+        ("unreliable", "string"),
     ),
     "peaks": (
         ("run", "string"),

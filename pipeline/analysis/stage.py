@@ -38,6 +38,7 @@ from pipeline.analysis.stability import (
 from pipeline.config import CONTACT_HALF_DISTANCE_M, WHEEL_RADIUS_M, Config
 from pipeline.tables import make_table
 from pipeline.types import Channel, Run
+from pipeline.wide.quality import unreliable_channels
 
 
 @dataclass(frozen=True)
@@ -206,6 +207,7 @@ def _conicity_columns(e: HuntingEvent, r0: float, b0: float) -> dict[str, float 
 
 def _event_rows(run: Run, events: list[HuntingEvent], cfg: Config) -> list[dict[str, object]]:
     r0, b0 = _wheel_geometry(cfg)
+    clipped = unreliable_channels(run)
     return [
         {
             "run": run.name,
@@ -229,6 +231,7 @@ def _event_rows(run: Run, events: list[HuntingEvent], cfg: Config) -> list[dict[
             "f0_hz": e.f0_hz,
             "band_clipped": e.band_clipped,
             "non_standard": e.non_standard,
+            "unreliable": clipped.get(e.channel),
         }
         for e in events
     ]
@@ -253,12 +256,21 @@ def _peak_rows(run: Run, peaks: Mapping[tuple[str, int], tuple[spectra.Peak, ...
 def _coupling_rows(run: Run, rows: list[coupling.Coupling]) -> list[dict[str, object]]:
     keys = ("equipment", "direction", "event", "label", "frequency_hz", "cb_amplitude_ms2")
     keys += ("equipment_amplitude_ms2", "ratio", "phase_deg", "coherence")
+    clipped = unreliable_channels(run)
+    pairs, _ = coupling.coupling_pairs(run)
+    why = {
+        (p.equipment.equipment or p.equipment.name, p.equipment.direction or ""): "; ".join(
+            clipped[c.name] for c in (p.car_body, p.equipment) if c.name in clipped
+        )
+        for p in pairs
+    }
     out = []
     for r in rows:
         d: dict[str, object] = {"run": run.name}
         for k in keys:
             v = getattr(r, k)
             d[k] = _nan_to_none(v) if isinstance(v, float) else v
+        d["unreliable"] = why.get((r.equipment, r.direction)) or None
         out.append(d)
     return out
 

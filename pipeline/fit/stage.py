@@ -38,7 +38,7 @@ from pipeline.fit.validation import model_vs_measurement
 from pipeline.params import model_params
 from pipeline.tables import FIT_JSON, write_json_atomic
 from pipeline.types import Run
-from pipeline.wide.quality import add_issues
+from pipeline.wide.quality import add_issues, unreliable_channels
 
 
 def fit_stage(ctx: RunContext) -> RunContext:
@@ -91,6 +91,11 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
             modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
     except SegmentError as exc:  # NaN gaps or a dead channel: no mode fit, said why
         modes, mskipped, vehicle_id = [], [{"reason": f"no car-body mode fit: {exc}"}], vehicle
+    clipped = unreliable_channels(run)
+    for row in rows:  # a clipped channel's fit is marked, not dropped
+        why = [clipped[c] for c in (row.get("carbody_channel"), row.get("channel")) if c in clipped]
+        if why:
+            row["unreliable"] = "; ".join(why)
     out["equipment"], out["carbody_modes"] = rows, modes
     out["skipped"] = skipped + mskipped
     out["model_vs_measurement"] = model_vs_measurement(run, cfg, vehicle_id, equipment, identified)

@@ -29,6 +29,7 @@ EVENT_COLUMNS = (
     "position_km",
     "equivalent_conicity",
     "non_standard",
+    "unreliable",
 )
 #: ``fit.json`` ``equipment`` entries: the identified suspension
 FIT_COLUMNS = (
@@ -41,6 +42,7 @@ FIT_COLUMNS = (
     "nominal_frequency_hz",
     "nrmse",
     "status",
+    "unreliable",
 )
 #: ``fit.json`` ``carbody_modes`` entries
 MODE_COLUMNS = (

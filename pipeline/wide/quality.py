@@ -28,6 +28,9 @@ IMPLAUSIBLE_SI = {
     "seat": 1e5,
     "speed": 200.0,
 }
+#: A channel clipped at full scale on more than this fraction of its samples gives
+#: unreliable results: its events, coupling and fits say so (column/key ``unreliable``).
+CLIPPED_UNRELIABLE_FRACTION = 0.01
 IRREGULAR_FRACTION = 0.05  # more off-grid samples than this: the channel is irregular
 
 
@@ -123,6 +126,18 @@ class QualityAccumulator:
                 f"{ON_GRID_TOL:g} interval): resampled linearly to {rate:.6g} Hz"
             )
         return out
+
+
+def unreliable_channels(run: Run) -> dict[str, str]:
+    """Why each channel clipped beyond :data:`CLIPPED_UNRELIABLE_FRACTION` is unreliable, by name."""
+    return {
+        q.channel: (
+            f"channel {q.channel!r} clipped at full scale on {100 * q.clipped_fraction:.3g} % "
+            f"of its samples (over {100 * CLIPPED_UNRELIABLE_FRACTION:g} %): range too small?"
+        )
+        for q in run.quality
+        if q.clipped_fraction > CLIPPED_UNRELIABLE_FRACTION
+    }
 
 
 def _jump_issue(at_ns: int, step_ns: int) -> str:

@@ -244,7 +244,9 @@ class CsvRunSource(RunSource):
                 for col, ch in cols.items():
                     vals = table.column(col).to_numpy()
                     k = factors[ch]
-                    yield Block(ch, t_ns, vals * k if k != 1.0 else vals, time_name=tcol, origin=f.name)
+                    yield Block(
+                        ch, t_ns, vals * k if k != 1.0 else vals, time_name=tcol, origin=f.name
+                    )
         except pa.ArrowInvalid as exc:
             raise IngestError(f"{f}: {_arrow_msg(exc)}") from None
 
