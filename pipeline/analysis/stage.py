@@ -148,7 +148,10 @@ def _no_segment(ch: Channel, bin_width_hz: float) -> str:
 
     longest = max((b - a for a, b in finite_runs(ch.samples)), default=0) / ch.rate_hz
     if longest == 0:
-        return f"channel {ch.name!r}: no usable segment: no finite sample (a dead channel)"
+        return (
+            f"channel {ch.name!r}: no usable segment: no finite sample on the analysis lane "
+            "(a dead channel, or gaps throughout)"
+        )
     return (
         f"channel {ch.name!r}: no whole-run spectrum: its longest gap-free stretch, "
         f"{longest:.3g} s, is shorter than one Welch segment ({1 / bin_width_hz:.3g} s at "

@@ -216,3 +216,42 @@ class ClockReconstructor:
             )
         self.index += max(1, math.floor(residual_ns / dt_ns + 0.5))
         self.gaps += 1
+
+
+#: Relative disagreement between a stated rate and the batches' own above which it is reported.
+STATED_RATE_TOLERANCE = 0.01
+
+
+def batch_starts(t_ns: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Indices where a new batch starts in times stepped at ``rate_hz`` within each batch.
+
+    A step that differs from ``1 / rate_hz`` by more than a quarter interval
+    starts a batch (index 0 always does).
+    """
+    nominal = 1e9 / rate_hz
+    dt = np.diff(np.asarray(t_ns, np.int64))
+    return np.concatenate(([0], np.flatnonzero(np.abs(dt - nominal) > 0.25 * nominal) + 1))
+
+
+def batch_rate_hz(t_ns: np.ndarray, rate_hz: float) -> float | None:
+    """The rate the batches' own start times imply: samples per batch over their spacing, Hz.
+
+    The median over consecutive batches (a missing batch does not move it);
+    None when fewer than three batch starts are seen (nothing to tell).
+    """
+    starts = batch_starts(t_ns, rate_hz)
+    if starts.size < 3:
+        return None
+    spans = np.diff(np.asarray(t_ns, np.int64)[starts]).astype(np.float64)
+    ok = spans > 0
+    if not ok.any():
+        return None
+    return float(np.median(np.diff(starts)[ok] * 1e9 / spans[ok]))
+
+
+def retime_batches(t_ns: np.ndarray, stated_hz: float, true_hz: float) -> np.ndarray:
+    """Times of samples stepped at ``stated_hz`` from each batch's start, re-stepped at ``true_hz``."""
+    t = np.asarray(t_ns, np.int64)
+    starts = batch_starts(t, stated_hz)
+    first = t[starts][np.searchsorted(starts, np.arange(t.size), side="right") - 1]
+    return first + np.rint((t - first) * (stated_hz / true_hz)).astype(np.int64)

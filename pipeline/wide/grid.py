@@ -43,7 +43,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.dsp.timebase import ClockReconstructor, coarse_clock, wants_longer_probe
+from pipeline.dsp.timebase import (
+    STATED_RATE_TOLERANCE,
+    ClockReconstructor,
+    batch_rate_hz,
+    coarse_clock,
+    retime_batches,
+    wants_longer_probe,
+)
 
 RATE_PROBE = 256
 GAP_FACTOR = 3.0
@@ -59,6 +66,8 @@ CLOCK_JUMP_GAP_S = 1.0
 REORDER_INTERVALS = 4.0
 #: Largest fraction of a block's steps that may go backward for the block to be re-sorted.
 REORDER_FRACTION = 0.1
+#: Samples (or 3 batches) held to check a stated rate against the batches' spacing.
+STATED_PROBE = 4096
 
 
 @dataclass(frozen=True)
@@ -109,6 +118,7 @@ class GridStats:
     dt_count: int = 0
     coarse_time: str | None = None  # how coarse stamps were replaced, in words
     n_reordered: int = 0  # samples put back in time order
+    stated_rate: str | None = None  # how a stated rate disagreed with the timestamps, in words
     clock_jumps: list[tuple[int, int]] = field(
         default_factory=list
     )  # (corrected ns before, raw step ns)
@@ -143,6 +153,9 @@ class Regridder:
         self._pending: list[tuple[np.ndarray, np.ndarray]] = []
         self._n_pending = 0
         self._clock: ClockReconstructor | None = None
+        self._stated_hz: float | None = None  # the rate the file states
+        self._retime_hz: float | None = None  # the batches' own rate, when the stated one is wrong
+        self._stated_probe = False  # holding the first batches to check the stated rate
 
     @property
     def n_emitted(self) -> int:
@@ -153,7 +166,16 @@ class Regridder:
     ) -> np.ndarray:
         """Add samples; returns the grid samples now complete (possibly empty)."""
         if self.rate_hz is None and rate_hz is not None:
-            self.rate_hz = float(rate_hz)
+            self.rate_hz = self._stated_hz = float(rate_hz)
+            self._stated_probe = True
+        if self._stated_probe:  # hold the first batches until the stated rate is checked
+            self._pending.append((t_ns, values))
+            self._n_pending += t_ns.size
+            if len(self._pending) < 3 and self._n_pending < STATED_PROBE:
+                return np.empty(0)
+            return self._release_stated()
+        if self._retime_hz is not None:
+            t_ns = retime_batches(t_ns, self._stated_hz, self._retime_hz)
         if self.rate_hz is None:
             self._pending.append((t_ns, values))
             self._n_pending += t_ns.size
@@ -162,8 +184,46 @@ class Regridder:
             return self._release()
         return self._place(t_ns, values)
 
+    def _check_stated(self, t: np.ndarray) -> np.ndarray:
+        """Check the file's stated rate against its batches' spacing (once); re-time if it must.
+
+        Batches that overlap the next one cannot be: the stated rate is too low,
+        and the samples are re-timed at the batches' own rate. Batches that cover
+        less than their spacing may have lost samples: kept at the stated rate
+        (the rest is gaps) and said so.
+        """
+        measured = batch_rate_hz(t, self._stated_hz)
+        if measured is None or abs(measured / self._stated_hz - 1) <= STATED_RATE_TOLERANCE:
+            return t
+        snapped = (
+            float(round(measured))
+            if abs(round(measured) - measured) < 1e-3 * measured
+            else measured
+        )
+        if measured > self._stated_hz:
+            self.stats.stated_rate = (
+                f"stated rate_hz {self._stated_hz:g} disagrees with the batches' timestamps "
+                f"({snapped:.6g} Hz: batches would overlap): timed at {snapped:.6g} Hz"
+            )
+            self._retime_hz = self.rate_hz = snapped
+            return retime_batches(t, self._stated_hz, snapped)
+        self.stats.stated_rate = (
+            f"batches hold fewer samples than their stated rate_hz {self._stated_hz:g} fills "
+            f"({snapped:.6g} Hz from their spacing): kept at the stated rate, the rest is gaps"
+        )
+        return t
+
+    def _release_stated(self) -> np.ndarray:
+        self._stated_probe = False
+        t, v = self._joined()
+        self._pending.clear()
+        self._n_pending = 0
+        return self._place(self._check_stated(np.asarray(t, np.int64)), v)
+
     def finish(self) -> np.ndarray:
         """Emit what is still pending at the end of the stream."""
+        if self._stated_probe and self._pending:
+            return self._release_stated()
         if self.rate_hz is None and self._pending:
             return self._release()
         return np.empty(0)

@@ -110,6 +110,8 @@ class QualityAccumulator:
             out.append(f"clipped at full scale {self.range_si:g}: {100 * clipped:.3g} % of samples")
         if st.coarse_time:
             out.append(st.coarse_time)
+        if st.stated_rate:
+            out.append(st.stated_rate)
         if st.n_duplicate:
             out.append(
                 f"{st.n_duplicate} sample(s) with a duplicated timestamp dropped "
