@@ -96,8 +96,8 @@ def test_two_percent_of_rows_swapped_are_put_back_in_order(tmp_path, capsys):
     i = rng.choice(np.arange(0, t.size - 1, 2), int(0.02 * t.size), replace=False)
     t[i], t[i + 1] = t[i + 1].copy(), t[i].copy()
     # the values travel with their rows: the swapped file is the same signal
-    order = np.argsort(np.argsort(t))
-    cols = {k: s[k][np.argsort(t)][order] for k in ("bf1", "bf2", "cb")}
+    idx = np.rint(t * RATE_HZ).astype(int)
+    cols = {k: s[k][idx] for k in ("bf1", "bf2", "cb")}
     run = csv_run(tmp_path / "swap", {**s, **cols}, t=t)
     rc, err = in_process(
         run, write_base_config(tmp_path / "c.toml", CSV_CHANNELS), tmp_path / "o", capsys
