@@ -211,7 +211,9 @@ def test_day_jump_and_1970_reset_are_bounded_and_mixed_time_bases_refused(tmp_pa
 # --- stated rates --------------------------------------------------------------------------
 
 
-def _mcap_batches(path: Path, x: np.ndarray, stated_hz: float, spacing_s: float, n: int) -> Path:
+def _mcap_batches(
+    path: Path, x: np.ndarray, stated_hz: float, spacing_s: float, n: int, jump_ns: int = 0
+) -> Path:
     """JSON MCAP: ``/bogie1/frame/accel:y`` in batches of ``n`` samples every ``spacing_s``,
     each saying ``rate_hz = stated_hz``; the other base topics at 2 kHz, 0.1 s batches."""
     from mcap.writer import Writer
@@ -230,12 +232,14 @@ def _mcap_batches(path: Path, x: np.ndarray, stated_hz: float, spacing_s: float,
             cid = w.register_channel(topic, "json", sid)
             for k, i0 in enumerate(range(0, v.size, size)):
                 t0 = int(round(k * spacing * 1e9))
+                t0 += jump_ns if t0 >= 5 * 10**9 else 0  # the clock synced at 5 s
                 msg = {"t0_ns": t0, "rate_hz": rate, "y": v[i0 : i0 + size].tolist()}
                 recs.append((t0, cid, json.dumps(msg).encode()))
         spid = w.register_schema("railvib.Scalar", "jsonschema", schema)
         cid = w.register_channel("/vehicle/speed", "json", spid)
         for t, v in zip(s["t_speed"], s["speed"], strict=True):
             t_ns = int(round(t * 1e9))
+            t_ns += jump_ns if t_ns >= 5 * 10**9 else 0
             msg = {
                 "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9}},
                 "speed_kmh": v,
@@ -264,6 +268,17 @@ def test_batches_shorter_than_stated_are_gaps_and_said(tmp_path, capsys):
     assert rc == 0, err
     row = quality_issue(tmp_path / "o", "short", "bf1_lat", "fewer samples than their stated")
     assert row["gap_count"] == 99 and row["gap_total_s"] == pytest.approx(99 * 0.025, rel=1e-3)
+
+
+def test_mcap_logger_clock_from_1970_synced_to_gps_is_closed_up(tmp_path, capsys):
+    # the logger boots at 1970 and its clock is set to 2023 at 5 s: a 53-year forward jump
+    s = base_signals()
+    jump = 1_700_000_000 * 10**9
+    run = _mcap_batches(tmp_path / "boot.mcap", s["bf1"], RATE_HZ, 0.1, 200, jump_ns=jump)
+    rc, err = in_process(run, write_base_config(tmp_path / "c.toml"), tmp_path / "o", capsys)
+    assert rc == 0, err
+    _assert_closed_up(tmp_path / "o", "boot", "clock jump of +1.7e+09")
+    assert abs(bf1_event(tmp_path / "o", "boot")["frequency_hz"] - HUNT_HZ) < 0.2
 
 
 # --- config bounds -------------------------------------------------------------------------
