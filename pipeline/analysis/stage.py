@@ -38,6 +38,7 @@ from pipeline.analysis.stability import (
 from pipeline.config import CONTACT_HALF_DISTANCE_M, WHEEL_RADIUS_M, Config
 from pipeline.tables import make_table
 from pipeline.types import Channel, Run
+from pipeline.wide.quality import unreliable_channels
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,8 @@ def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: l
             part = ch if w.event == 0 else ch.slice_time(w.t_start_s, w.t_end_s)
             nmin = 1 if w.event == 0 else an.min_event_segments
             sp = spectra.channel_spectrum(part, w.event, an.bin_width_hz, nmin)
+            if w.event == 0 and sp.n_segments == 0:
+                problems.append(_no_segment(ch, an.bin_width_hz))
             specs[(ch.name, w.event)] = sp
             cands = spectra.label_candidates(ch, cfg, w.hunting_hz)
             peaks[(ch.name, w.event)] = tuple(
@@ -137,6 +140,23 @@ def _spectra_and_peaks(run: Run, cfg: Config, windows: list[Window], problems: l
                 )
             )
     return specs, peaks
+
+
+def _no_segment(ch: Channel, bin_width_hz: float) -> str:
+    """The problem of a channel without one whole-run Welch segment (dead, or gaps throughout)."""
+    from pipeline.dsp.gaps import finite_runs
+
+    longest = max((b - a for a, b in finite_runs(ch.samples)), default=0) / ch.rate_hz
+    if longest == 0:
+        return (
+            f"channel {ch.name!r}: no usable segment: no finite sample on the analysis lane "
+            "(a dead channel, or gaps throughout)"
+        )
+    return (
+        f"channel {ch.name!r}: no whole-run spectrum: its longest gap-free stretch, "
+        f"{longest:.3g} s, is shorter than one Welch segment ({1 / bin_width_hz:.3g} s at "
+        f"bin_width_hz={bin_width_hz:g})"
+    )
 
 
 def _couplings(
@@ -190,6 +210,7 @@ def _conicity_columns(e: HuntingEvent, r0: float, b0: float) -> dict[str, float 
 
 def _event_rows(run: Run, events: list[HuntingEvent], cfg: Config) -> list[dict[str, object]]:
     r0, b0 = _wheel_geometry(cfg)
+    clipped = unreliable_channels(run)
     return [
         {
             "run": run.name,
@@ -213,6 +234,7 @@ def _event_rows(run: Run, events: list[HuntingEvent], cfg: Config) -> list[dict[
             "f0_hz": e.f0_hz,
             "band_clipped": e.band_clipped,
             "non_standard": e.non_standard,
+            "unreliable": clipped.get(e.channel),
         }
         for e in events
     ]
@@ -237,12 +259,21 @@ def _peak_rows(run: Run, peaks: Mapping[tuple[str, int], tuple[spectra.Peak, ...
 def _coupling_rows(run: Run, rows: list[coupling.Coupling]) -> list[dict[str, object]]:
     keys = ("equipment", "direction", "event", "label", "frequency_hz", "cb_amplitude_ms2")
     keys += ("equipment_amplitude_ms2", "ratio", "phase_deg", "coherence")
+    clipped = unreliable_channels(run)
+    pairs, _ = coupling.coupling_pairs(run)
+    why = {
+        (p.equipment.equipment or p.equipment.name, p.equipment.direction or ""): "; ".join(
+            clipped[c.name] for c in (p.car_body, p.equipment) if c.name in clipped
+        )
+        for p in pairs
+    }
     out = []
     for r in rows:
         d: dict[str, object] = {"run": run.name}
         for k in keys:
             v = getattr(r, k)
             d[k] = _nan_to_none(v) if isinstance(v, float) else v
+        d["unreliable"] = why.get((r.equipment, r.direction)) or None
         out.append(d)
     return out
 

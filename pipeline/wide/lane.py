@@ -33,7 +33,12 @@ from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
 from pipeline.types import Channel, Run
 from pipeline.wide.axes import axis_issues
-from pipeline.wide.grid import MAX_BACKWARDS_FRACTION, Regridder
+from pipeline.wide.grid import (
+    CLOCK_JUMP_FORWARD_S,
+    MAX_BACKWARDS_FRACTION,
+    ClockJumps,
+    Regridder,
+)
 from pipeline.wide.quality import IMPLAUSIBLE_SI, QualityAccumulator
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
@@ -98,11 +103,17 @@ class _EnvelopeAcc:
 class _ChannelLane:
     """Everything the wide lane keeps for one channel."""
 
-    def __init__(self, cfg: ChannelConfig, analysis_rate_hz: float, wide_bin_hz: float) -> None:
+    def __init__(
+        self,
+        cfg: ChannelConfig,
+        analysis_rate_hz: float,
+        wide_bin_hz: float,
+        jumps: ClockJumps | None = None,
+    ) -> None:
         self.cfg = cfg
         self.analysis_rate_hz = analysis_rate_hz
         self.wide_bin_hz = wide_bin_hz
-        self.grid = Regridder(cfg.name)
+        self.grid = Regridder(cfg.name, jumps=jumps)
         self.quality = QualityAccumulator(
             cfg.range * cfg.to_si if cfg.range else None, IMPLAUSIBLE_SI.get(cfg.role)
         )
@@ -113,6 +124,7 @@ class _ChannelLane:
         self.out_rate_hz: float | None = None
         self.steps: list[str] = []
         self.time_name: str | None = None  # the file's name for the times, for messages
+        self.origin: str | None = None  # the file of a several-file run, for messages
         if cfg.invert:
             self.steps.append("inverted by config (invert = true: samples negated)")
 
@@ -137,6 +149,7 @@ class _ChannelLane:
         # the readers already gather samples into large blocks (MCAP batches into
         # ~32k-sample blocks, CSV in 64 MB chunks), so each stage runs per block
         self.time_name = blk.time_name or self.time_name
+        self.origin = blk.origin or self.origin
         values = np.negative(blk.values) if self.cfg.invert else blk.values
         self._consume(self.grid.push(blk.t_ns, values, blk.rate_hz))
 
@@ -192,7 +205,9 @@ def read_run(
         first sample) with its quality rows, raw-rate spectra and envelopes.
     """
     rate_an = cfg.analysis.rate_hz
-    lanes = {c.name: _ChannelLane(c, rate_an, cfg.analysis.wide_bin_width_hz) for c in cfg.channels}
+    jumps = ClockJumps()  # one clock per run: every channel closes a jump up alike
+    wide_bin = cfg.analysis.wide_bin_width_hz
+    lanes = {c.name: _ChannelLane(c, rate_an, wide_bin, jumps) for c in cfg.channels}
     for i, blk in enumerate(source.blocks(), start=1):
         lane = lanes[blk.channel]
         try:
@@ -209,8 +224,41 @@ def read_run(
     empty = [n for n, ln in lanes.items() if ln.grid.t0_ns is None]
     if empty:
         raise IngestError(f"{source.path}: channel {empty[0]!r}: no samples")
+    check_time_bases(source, lanes)
     t0_run = min(ln.grid.t0_ns for ln in lanes.values())
     return _assemble(source, lanes, t0_run, rate_an)
+
+
+def check_time_bases(source: RunSource, lanes: dict[str, _ChannelLane]) -> None:
+    """Refuse a run whose channels' time spans lie further apart than a clock jump.
+
+    Files of one run on different time bases (one in epoch ns, the others in
+    seconds from 0) would put decades between its channels; every analysis
+    window and comfort block over that span would never end.
+
+    Raises
+    ------
+    IngestError
+        Naming both channels and, for a several-file run, both files.
+    """
+
+    def end(ln: _ChannelLane) -> int:
+        return ln.grid.t0_ns + int(max(ln.grid.n_emitted - 1, 0) * 1e9 / ln.grid.rate_hz)
+
+    first = min(lanes.values(), key=end)
+    last = max(lanes.values(), key=lambda ln: ln.grid.t0_ns)
+    apart_s = (last.grid.t0_ns - end(first)) / 1e9
+    if apart_s <= CLOCK_JUMP_FORWARD_S:
+        return
+
+    def name(ln: _ChannelLane) -> str:
+        return f"channel {ln.cfg.name!r}" + (f" (file {ln.origin!r})" if ln.origin else "")
+
+    raise IngestError(
+        f"{source.path}: {name(first)} ends {apart_s:.6g} s before {name(last)} starts: "
+        "the files are on different time bases (epoch and logger time?); give every file "
+        "of a run the same clock"
+    )
 
 
 def _assemble(
@@ -224,8 +272,14 @@ def _assemble(
         noted = source.notes.channel_issues.get(name, [])
         if ln.cfg.invert:
             noted = ["inverted by config (invert = true: samples negated)", *noted]
-        quality.append(ln.quality.row(name, ln.grid, t0_run, noted))
         channels[name] = _analysis_channel(ln, t0_s, rate_an)
+        if ln.decimator is None and channels[name].rate_hz != rate:  # a 512 Hz logger
+            noted = [
+                *noted,
+                f"resampled {rate:.6g} Hz -> {rate_an:g} Hz (polyphase) onto the "
+                "analysis grid, for coupling and fits with the other channels",
+            ]
+        quality.append(ln.quality.row(name, ln.grid, t0_run, noted))
         envelopes[name] = ln.envelope.result(t0_s, rate)
         if ln.welch is not None and ln.cfg.role not in TRACK_ROLES:
             f, p, n = ln.welch.result()
@@ -258,10 +312,12 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
         t0_s -= ln.decimator.delay_s
         skip = max(0, math.ceil(-t0_s * rate - 1e-9))
         x, t0_s = x[skip:], t0_s + skip / rate
-    if ln.decimator is not None and abs(rate - rate_an) > 1e-9 * rate_an:
+    # a rate just above the analysis rate (512 Hz beside 2 kHz) is not decimated but resampled
+    near = ln.decimator is None and c.role not in TRACK_ROLES and rate > rate_an
+    if (ln.decimator is not None or near) and abs(rate - rate_an) > 1e-9 * rate_an:
         x, rate = _resample(x, rate, rate_an)
         steps.append(f"polyphase resampling -> {rate:g} Hz")
-    if ln.decimator is not None:
+    if ln.decimator is not None or near:
         x, t0_s, shift = to_common_grid(x, t0_s, rate)
         if shift:
             steps.append(

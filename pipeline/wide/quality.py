@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from pipeline.tables import make_table
 from pipeline.types import QualityRow, Run
-from pipeline.wide.grid import ON_GRID_TOL, Regridder
+from pipeline.wide.grid import CLOCK_JUMP_GAP_S, ON_GRID_TOL, Regridder
 
 CLIP_MARGIN = 1e-6  # |x| >= range * (1 - margin) counts as clipped
 #: |x| beyond which a sample cannot be a measurement, by role (SI units): 10 000 g for
@@ -28,6 +28,9 @@ IMPLAUSIBLE_SI = {
     "seat": 1e5,
     "speed": 200.0,
 }
+#: A channel clipped at full scale on more than this fraction of its samples gives
+#: unreliable results: its events, coupling and fits say so (column/key ``unreliable``).
+CLIPPED_UNRELIABLE_FRACTION = 0.01
 IRREGULAR_FRACTION = 0.05  # more off-grid samples than this: the channel is irregular
 
 
@@ -77,6 +80,7 @@ class QualityAccumulator:
         nan_cells = max(self.n_nan - st.gap_samples, 0)
         clipped = self.n_clipped / self.n_finite if self.n_finite else 0.0
         issues = list(extra_issues or [])
+        issues += [_jump_issue(before - run_t0_ns, step) for before, step in st.clock_jumps]
         issues += self._issues(st, gap_s, nan_cells, clipped, nominal)
         return QualityRow(
             channel=name,
@@ -106,11 +110,15 @@ class QualityAccumulator:
             out.append(f"clipped at full scale {self.range_si:g}: {100 * clipped:.3g} % of samples")
         if st.coarse_time:
             out.append(st.coarse_time)
+        if st.stated_rate:
+            out.append(st.stated_rate)
         if st.n_duplicate:
             out.append(
                 f"{st.n_duplicate} sample(s) with a duplicated timestamp dropped "
                 "(the first sample at each time kept)"
             )
+        if st.n_reordered:
+            out.append(f"{st.n_reordered} sample(s) out of time order put back in order")
         if st.n_backwards:
             out.append(f"{st.n_backwards} non-monotonic timestamp(s) dropped")
         if st.n_received and st.n_off_grid / st.n_received > IRREGULAR_FRACTION:
@@ -120,6 +128,25 @@ class QualityAccumulator:
                 f"{ON_GRID_TOL:g} interval): resampled linearly to {rate:.6g} Hz"
             )
         return out
+
+
+def unreliable_channels(run: Run) -> dict[str, str]:
+    """Why each channel clipped beyond :data:`CLIPPED_UNRELIABLE_FRACTION` is unreliable, by name."""
+    return {
+        q.channel: (
+            f"channel {q.channel!r} clipped at full scale on {100 * q.clipped_fraction:.3g} % "
+            f"of its samples (over {100 * CLIPPED_UNRELIABLE_FRACTION:g} %): range too small?"
+        )
+        for q in run.quality
+        if q.clipped_fraction > CLIPPED_UNRELIABLE_FRACTION
+    }
+
+
+def _jump_issue(at_ns: int, step_ns: int) -> str:
+    return (
+        f"clock jump of {step_ns / 1e9:+.6g} s after t={at_ns / 1e9:.6g} s: not elapsed time; "
+        f"closed up to a {CLOCK_JUMP_GAP_S:g} s gap (later times shifted alike on every channel)"
+    )
 
 
 def quality_table(run: Run, extra: dict[str, list[str]] | None = None) -> pa.Table:
