@@ -143,7 +143,7 @@ def segment_ffts(
     for i0 in range(0, total, SEGMENT_BATCH):
         part = segs[:, i0 : i0 + SEGMENT_BATCH]
         ok = np.isfinite(part).all(axis=(0, 2))
-        sel = part[:, ok]
+        sel = part[:, ok].astype(np.float64, copy=False)  # float32 records: float64 per batch
         centred = sel - sel.mean(axis=2, keepdims=True)
         spec = np.fft.rfft(centred * win, n=nfft, axis=2)
         if bins is not None:
@@ -234,9 +234,9 @@ def welch(
         ``x`` and ``y`` differ in length (a caller's error); a
         :class:`SpectralParameterError` when the bin width is too coarse for ``fs``.
     """
-    x = np.asarray(x, dtype=np.float64)
+    x = _record(x)
     if y is not None:
-        y = np.asarray(y, dtype=np.float64)
+        y = _record(y)
         if y.size != x.size:
             raise ValueError(f"x has {x.size} samples but y has {y.size}")
     nseg, nfft = segment_plan(x.size, fs, bin_width_hz, min_segments)
@@ -256,6 +256,16 @@ def welch(
         sums.n_used,
         fs / nseg,
     )
+
+
+def _record(x: np.ndarray) -> np.ndarray:
+    """``x`` as float64, except that a float32 record stays float32 (no whole-record copy).
+
+    The segments are converted to float64 batch by batch in :func:`segment_ffts`, so a
+    float32 record gives the float64 result of its float64 copy.
+    """
+    arr = np.asarray(x)
+    return arr if arr.dtype == np.float32 else np.asarray(arr, dtype=np.float64)
 
 
 def _empty(freqs: np.ndarray, cross: bool, resolution_hz: float) -> WelchEstimate:

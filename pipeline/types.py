@@ -36,7 +36,10 @@ class Channel:
     role : str
         One of :data:`ROLES`.
     samples : numpy.ndarray
-        float64 samples in SI units (:data:`SI_UNIT` of the role); NaN marks a gap.
+        Samples in SI units (:data:`SI_UNIT` of the role); NaN marks a gap.
+        float32 samples stay float32 (the wide lane stores the analysis lane's
+        accelerations so, see :data:`pipeline.wide.lane.LANE_DTYPE`); anything
+        else is stored as float64. Read-only.
     rate_hz : float
         Sample rate in Hz.
     t0_s : float
@@ -81,7 +84,9 @@ class Channel:
             raise ValueError(f"{self.role=} must be one of {ROLES}")
         if not (self.rate_hz > 0 and np.isfinite(self.rate_hz)):
             raise ValueError(f"{self.rate_hz=} must be a positive finite rate")
-        arr = np.asarray(self.samples, dtype=np.float64)
+        arr = np.asarray(self.samples)
+        if arr.dtype != np.float32:  # float32 is kept: half the memory of a long lane
+            arr = np.asarray(arr, dtype=np.float64)
         if arr.ndim != 1:
             raise ValueError(f"samples of {self.name!r} must be 1-D, got shape {arr.shape}")
         arr.setflags(write=False)

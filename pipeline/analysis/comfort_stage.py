@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
@@ -69,19 +70,54 @@ def channel_weighting(ch: Channel) -> str:
     return "Wd"
 
 
-def _weighted(run: Run, problems: list[str]) -> dict[str, Channel]:
-    out = {}
+@dataclass(frozen=True)
+class _Part:
+    """One weighted channel over one evaluation block: its span and statistics."""
+
+    t0_s: float
+    t_end_s: float
+    duration_s: float
+    rate_hz: float
+    stats: WeightedStats
+
+
+def _weighted_parts(
+    run: Run, blocks: list[tuple[float, float, bool]], problems: list[str]
+) -> tuple[dict[str, list[_Part | None]], list[dict[str, object]]]:
+    """Per comfort channel, its weighted statistics in each block; and the ``comfort_cc`` rows.
+
+    Channel by channel: each is weighted once over its whole length, cut into
+    the blocks and reduced to their statistics, then let go, so one weighted
+    channel at a time is in memory, not all of them for the whole run.
+    """
+    parts: dict[str, list[_Part | None]] = {}
+    cc: list[dict[str, object]] = []
     for ch in sorted(run, key=lambda c: c.name):
         if ch.role not in COMFORT_ROLES or ch.direction is None:
             continue
         name = channel_weighting(ch)
         try:
-            out[ch.name] = ch.evolve(
-                f"weighted {name}", samples=comfort.weight(ch.samples, ch.rate_hz, name)
-            )
+            w = ch.evolve(f"weighted {name}", samples=comfort.weight(ch.samples, ch.rate_hz, name))
         except InputError as exc:
             problems.append(f"channel {ch.name!r}: no weighted comfort values: {exc}")
-    return out
+            continue
+        cuts = (_cut(w, b0, b1, last) for b0, b1, last in blocks)
+        parts[ch.name] = [
+            _Part(
+                p.t0_s,
+                p.t_end_s,
+                p.duration_s,
+                p.rate_hz,
+                comfort.weighted_stats(p.samples, p.rate_hz),
+            )
+            if p.n_samples > 0
+            else None
+            for p in cuts
+        ]
+        if w.role == "car_body":
+            cc += _cc_rows(run, w)
+        del w
+    return parts, cc
 
 
 def _location(ch: Channel) -> object:
@@ -197,27 +233,24 @@ def _sperling(ch: Channel, window_s: float, problems: list[str]) -> float | None
 def _block_rows(
     run: Run,
     cfg: Config,
-    wtd: dict[str, Channel],
+    weighted: dict[str, list[_Part | None]],
+    i_block: int,
     block: tuple[float, float, bool],
     problems: list[str],
 ) -> list[dict[str, object]]:
     b0, b1, last = block
-    parts = {n: _cut(w, b0, b1, last) for n, w in wtd.items()}
-    parts = {n: p for n, p in parts.items() if p.n_samples > 0}
-    st = {n: comfort.weighted_stats(p.samples, p.rate_hz) for n, p in parts.items()}
+    parts = {n: ps[i_block] for n, ps in weighted.items() if ps[i_block] is not None}
+    st = {n: p.stats for n, p in parts.items()}
     floors, seats = _groups(run, set(parts), problems)
     idx = _indices(floors, seats, st)
-    limited = {
-        n: comfort.is_band_limited(channel_weighting(p), p.rate_hz) for n, p in parts.items()
-    }
+    wname = {n: channel_weighting(run[n]) for n in parts}
+    limited = {n: comfort.is_band_limited(wname[n], p.rate_hz) for n, p in parts.items()}
     rows = []
     for n, p in parts.items():
         raw = _cut(run[n], b0, b1, last)
         got = idx.get(n, {"from": set()})
         bl = limited[n] or any(limited.get(m, False) for m in got["from"])
-        upper = min(
-            comfort.upper_band_hz(channel_weighting(p), parts[m].rate_hz) for m in {n, *got["from"]}
-        )
+        upper = min(comfort.upper_band_hz(wname[n], parts[m].rate_hz) for m in {n, *got["from"]})
         short = p.duration_s < EN12299_BLOCK_S * (1 - 1e-9)
         s = st[n]
         rows.append(
@@ -228,7 +261,7 @@ def _block_rows(
                 "t_end_s": p.t_end_s,
                 "sperling_wz": _sperling(raw, cfg.analysis.sperling_window_s, problems),
                 "nmv": _none(got.get("nmv")),
-                "weighting": channel_weighting(p),
+                "weighting": wname[n],
                 "a_w_rms_ms2": _none(s.a_w_rms),
                 "a_w95_ms2": _none(s.a_w95),
                 "mtvv_ms2": _none(s.mtvv),
@@ -245,17 +278,13 @@ def _block_rows(
     return rows
 
 
-def _cc_rows(run: Run, wtd: dict[str, Channel]) -> list[dict[str, object]]:
-    rows = []
-    for n, w in wtd.items():
-        if w.role != "car_body":
-            continue
-        t, cc = comfort.trailing_rms(w.samples, w.rate_hz)
-        rows += [
-            {"run": run.name, "channel": n, "t_s": w.t0_s + ti, "cc_ms2": _none(ci)}
-            for ti, ci in zip(t.tolist(), cc.tolist(), strict=True)
-        ]
-    return rows
+def _cc_rows(run: Run, w: Channel) -> list[dict[str, object]]:
+    """The ``comfort_cc`` rows of one weighted car-body channel."""
+    t, cc = comfort.trailing_rms(w.samples, w.rate_hz)
+    return [
+        {"run": run.name, "channel": w.name, "t_s": w.t0_s + ti, "cc_ms2": _none(ci)}
+        for ti, ci in zip(t.tolist(), cc.tolist(), strict=True)
+    ]
 
 
 def _en14363_rows(run: Run, blocks: list[tuple[float, float, bool]], problems: list[str]):
@@ -323,10 +352,12 @@ def comfort_tables(run: Run, cfg: Config, problems: list[str]) -> dict[str, pa.T
     t0 = min(c.t0_s for c in run)
     edges = comfort_blocks(t0, run.t_end_s, cfg.analysis.comfort_block_s)
     blocks = [(b0, b1, i == len(edges) - 1) for i, (b0, b1) in enumerate(edges)]
-    wtd = _weighted(run, problems)
-    rows = [r for b in blocks for r in _block_rows(run, cfg, wtd, b, problems)]
+    weighted, cc = _weighted_parts(run, blocks, problems)
+    rows = [
+        r for i, b in enumerate(blocks) for r in _block_rows(run, cfg, weighted, i, b, problems)
+    ]
     return {
         "comfort": build("comfort", rows),
-        "comfort_cc": build("comfort_cc", _cc_rows(run, wtd)),
+        "comfort_cc": build("comfort_cc", cc),
         "carbody_en14363": build("carbody_en14363", _en14363_rows(run, blocks, problems)),
     }

@@ -37,6 +37,14 @@ from pipeline.wide.grid import MAX_BACKWARDS_FRACTION, Regridder
 from pipeline.wide.quality import IMPLAUSIBLE_SI, QualityAccumulator
 
 ENVELOPE_S = 0.05  # min/max envelope bin, s
+#: dtype of the analysis lane's accelerations (but see :func:`lane_dtype`). float32 keeps
+#: 24 bits (7.2 significant digits): a decimated accelerometer signal carries at most ~5
+#: (a 24-bit logger's noise floor is ~1e-5 of full scale), and a 10-h lane of 6 channels
+#: at 500 Hz is 0.43 GB instead of 0.86 GB. Every filter, spectrum and statistic still
+#: computes in float64, one channel (or one batch of segments) at a time.
+LANE_DTYPE = np.float32
+#: samples interpolated per step of :func:`to_common_grid` (bounds its float64 temporaries)
+GRID_CHUNK = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -113,6 +121,7 @@ class _ChannelLane:
         self.out_rate_hz: float | None = None
         self.steps: list[str] = []
         self.time_name: str | None = None  # the file's name for the times, for messages
+        self.dtype = lane_dtype(cfg)
         if cfg.invert:
             self.steps.append("inverted by config (invert = true: samples negated)")
 
@@ -149,7 +158,8 @@ class _ChannelLane:
         self.envelope.update(grid, self.grid.rate_hz)
         if self.cfg.role not in TRACK_ROLES:
             self.welch.update(grid)
-        self.out.append(self.decimator.process(grid) if self.decimator else grid)
+        y = self.decimator.process(grid) if self.decimator else grid
+        self.out.append(y.astype(self.dtype, copy=False))
 
     def finish(self) -> None:
         try:
@@ -245,7 +255,7 @@ def _assemble(
 
 def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
     c = ln.cfg
-    x = np.concatenate(ln.out) if ln.out else np.empty(0)
+    x = np.concatenate(ln.out) if ln.out else np.empty(0, dtype=ln.dtype)
     ln.out.clear()  # the parts are not needed once joined: peak memory stays one run, not two
     release_freed_memory()
     steps = [f"read {c.source!r} in {c.unit}, converted to SI ({c.to_si:g} x)"]
@@ -260,6 +270,7 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
         x, t0_s = x[skip:], t0_s + skip / rate
     if ln.decimator is not None and abs(rate - rate_an) > 1e-9 * rate_an:
         x, rate = _resample(x, rate, rate_an)
+        x = x.astype(ln.dtype, copy=False)
         steps.append(f"polyphase resampling -> {rate:g} Hz")
     if ln.decimator is not None:
         x, t0_s, shift = to_common_grid(x, t0_s, rate)
@@ -283,6 +294,23 @@ def _analysis_channel(ln: _ChannelLane, t0_s: float, rate_an: float) -> Channel:
         source=c.source,
         provenance=tuple(steps),
     )
+
+
+def lane_dtype(cfg: ChannelConfig) -> type[np.floating]:
+    """The dtype a channel's analysis-lane samples are stored in.
+
+    float32 (:data:`LANE_DTYPE`) for accelerations, except those that may enter
+    the coupling table (``equipment`` channels and ``car_body`` channels at an
+    equipment): a phase near 0 deg there is resolved to 1e-8 deg, and float32
+    rounding of the samples moves it by ~3e-8 deg, beyond the 1e-6 relative
+    agreement the sample campaign's reference tables are held to. float64 for
+    those and for speed and position (500 km of position to the mm needs 9 digits).
+    """
+    if cfg.role in TRACK_ROLES or cfg.role == "equipment":
+        return np.float64
+    if cfg.role == "car_body" and cfg.at_equipment is not None:
+        return np.float64
+    return LANE_DTYPE
 
 
 def to_common_grid(x: np.ndarray, t0_s: float, rate_hz: float) -> tuple[np.ndarray, float, float]:
@@ -315,7 +343,14 @@ def to_common_grid(x: np.ndarray, t0_s: float, rate_hz: float) -> tuple[np.ndarr
         (mu + 1) * mu * (mu - 1) / 6,
     )
     n = x.size - 3
-    y = h[0] * x[0:n] + h[1] * x[1 : n + 1] + h[2] * x[2 : n + 2] + h[3] * x[3 : n + 3]
+    y = np.empty(n, dtype=x.dtype)
+    for i0 in range(0, n, GRID_CHUNK):  # in float64, a chunk at a time (x may be float32)
+        i1 = min(n, i0 + GRID_CHUNK)
+        xs = np.asarray(x[i0 : i1 + 3], dtype=np.float64)
+        m = i1 - i0
+        y[i0:i1] = (
+            h[0] * xs[0:m] + h[1] * xs[1 : m + 1] + h[2] * xs[2 : m + 2] + h[3] * xs[3 : m + 3]
+        )
     # y[i] is the value at sample position i + 1 + mu
     return y, (k0 + 1) / rate_hz, mu / rate_hz
 
