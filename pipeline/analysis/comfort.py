@@ -163,8 +163,11 @@ def sperling(
 def _window_sums(y: np.ndarray, n: int, step: int, first_end: int) -> tuple[np.ndarray, np.ndarray]:
     """``(end indices, sum of y over the n samples ending there)`` every ``step``; NaN with a gap."""
     ok = np.isfinite(y)
-    c = np.concatenate(([0.0], np.cumsum(np.where(ok, y, 0.0))))
-    bad = np.concatenate(([0], np.cumsum(~ok)))
+    # running sums written in place (the values of concatenate((0, cumsum))): fewer copies
+    c = np.zeros(y.size + 1)
+    np.cumsum(np.where(ok, y, 0.0), out=c[1:])
+    bad = np.zeros(y.size + 1, dtype=np.int32 if y.size < 2**31 else np.int64)
+    np.cumsum(~ok, out=bad[1:])
     ends = np.arange(first_end, y.size, step)
     ends = ends[ends >= n - 1]
     s = c[ends + 1] - c[ends + 1 - n]

@@ -180,7 +180,7 @@ def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.n
             continue
         starts, stops = edges[:-1], edges[1:]
         mag = np.abs(seg)
-        mag[np.sign(seg).astype(np.int8) != side] = 0.0
+        mag[(seg > 0).view(np.int8) - (seg < 0).view(np.int8) != side] = 0.0
         peak_at = np.array(
             [s + int(np.argmax(mag[s:e])) for s, e in zip(starts, stops, strict=True)]
         )
@@ -199,8 +199,11 @@ def peak_count_spans(x_bp: np.ndarray, threshold: float, n_peaks: int) -> list[_
     # successive peaks must belong to one finite stretch: break the runs at gaps
     gap = np.zeros(idx.size, dtype=bool)
     if idx.size > 1:
-        between = np.add.reduceat(np.isnan(x_bp).astype(np.int64), idx[:-1])
-        gap[1:] = between[: idx.size - 1] > 0
+        # NaN samples from each peak to the next, counted from the NaN positions (no
+        # whole-run int64 copy); the last count runs to the record's end, as reduceat's does
+        nan_at = np.flatnonzero(np.isnan(x_bp))
+        ends = np.append(idx[1:-1], x_bp.size)
+        gap[1:] = np.searchsorted(nan_at, ends) - np.searchsorted(nan_at, idx[:-1]) > 0
     spans = []
     for s, e in true_runs(np.abs(val) >= threshold):
         cut = [s] + [k for k in range(s + 1, e) if gap[k]] + [e]

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.dsp.filters import FILTER_CHUNK
 from pipeline.dsp.gaps import finite_runs
 from pipeline.errors import InputError, check_option
 
@@ -197,7 +198,7 @@ def weighting_sos(name: str, fs: float) -> np.ndarray:
 
 
 def _initial_level(x: np.ndarray, fs: float) -> float:
-    return float(np.mean(x[: max(1, int(round(INITIAL_LEVEL_S * fs)))]))
+    return float(np.mean(np.asarray(x[: max(1, int(round(INITIAL_LEVEL_S * fs)))], np.float64)))
 
 
 def _weight_fft(x: np.ndarray, fs: float, name: str) -> np.ndarray:
@@ -244,7 +245,9 @@ def weight(x: np.ndarray, fs: float, name: str) -> np.ndarray:
     """
     from scipy import signal
 
-    arr = np.asarray(x, dtype=np.float64)
+    arr = np.asarray(x)
+    if arr.dtype != np.float32:  # a float32 lane is filtered in float64 chunks, not copied
+        arr = np.asarray(arr, dtype=np.float64)
     if arr.ndim != 1:
         raise InputError(f"x must be a 1-D array, got shape {arr.shape}")
     get_weighting(name)
@@ -259,8 +262,10 @@ def weight(x: np.ndarray, fs: float, name: str) -> np.ndarray:
     for a, b in finite_runs(arr):
         seg = arr[a:b]
         if sos is None:
-            out[a:b] = _weight_fft(seg, fs, name)
-        else:
-            zi = signal.sosfilt_zi(sos) * _initial_level(seg, fs)
-            out[a:b] = signal.sosfilt(sos, seg, zi=zi)[0]
+            out[a:b] = _weight_fft(np.asarray(seg, dtype=np.float64), fs, name)
+            continue
+        z = signal.sosfilt_zi(sos) * _initial_level(seg, fs)
+        for i in range(a, b, FILTER_CHUNK):  # the state carries over: the values of one call
+            j = min(b, i + FILTER_CHUNK)
+            out[i:j], z = signal.sosfilt(sos, np.asarray(arr[i:j], dtype=np.float64), zi=z)
     return out

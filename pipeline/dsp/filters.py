@@ -12,6 +12,9 @@ from pipeline.dsp.checks import as_1d
 from pipeline.dsp.gaps import finite_runs
 from pipeline.errors import InputError
 
+#: samples per ``sosfilt`` call of :func:`sosfiltfilt_into` (bounds its float64 temporaries)
+FILTER_CHUNK = 1 << 18
+
 
 def check_band(
     band_hz: Sequence[float], rate_hz: float, what: str = "band_hz"
@@ -85,7 +88,9 @@ def bandpass(x: np.ndarray, rate_hz: float, band_hz: Sequence[float], order: int
     InputError
         The band is malformed or reaches the Nyquist frequency.
     """
-    arr = as_1d("x", x)
+    arr = np.asarray(x)
+    if not (arr.dtype == np.float32 and arr.ndim == 1):  # float32 is filtered in float64 chunks
+        arr = as_1d("x", x)
     sos = bandpass_sos(band_hz, rate_hz, order)
     return filtfilt_runs(arr, sos, padlen=int(math.ceil(3 * rate_hz / float(band_hz[0]))))
 
@@ -102,5 +107,39 @@ def filtfilt_runs(x: np.ndarray, sos: np.ndarray, padlen: int | None = None) -> 
     pad = min_len if padlen is None else max(int(padlen), min_len)
     for a, b in finite_runs(x):
         if b - a > min_len:
-            out[a:b] = signal.sosfiltfilt(sos, x[a:b], padlen=min(pad, b - a - 1))
+            sosfiltfilt_into(sos, x[a:b], out[a:b], padlen=min(pad, b - a - 1))
     return out
+
+
+def sosfiltfilt_into(sos: np.ndarray, x: np.ndarray, out: np.ndarray, padlen: int) -> None:
+    """``scipy.signal.sosfiltfilt(sos, x, padlen=padlen)`` (odd extension) written into ``out``.
+
+    The same forward-backward recursion as scipy's, with the same odd
+    extension and initial states, run :data:`FILTER_CHUNK` samples at a time
+    with the filter state carried across chunks, so the values are scipy's
+    while the memory is ``out`` plus one chunk instead of about five float64
+    copies of ``x`` (the extended record, the forward pass, its reversal, the
+    backward pass, the result). ``x`` may be float32; it is filtered in float64.
+    """
+    n = x.size
+    zi = signal.sosfilt_zi(sos)
+    left = 2 * float(x[0]) - np.asarray(x[padlen:0:-1], dtype=np.float64)
+    right = 2 * float(x[-1]) - np.asarray(x[-2 : -(padlen + 2) : -1], dtype=np.float64)
+    # forward over the left extension (its outputs are cut off), the record, the right one
+    z = zi * (left[0] if padlen else float(x[0]))
+    if padlen:
+        z = signal.sosfilt(sos, left, zi=z)[1]
+    for i in range(0, n, FILTER_CHUNK):
+        out[i : i + FILTER_CHUNK], z = signal.sosfilt(
+            sos, np.asarray(x[i : i + FILTER_CHUNK], dtype=np.float64), zi=z
+        )
+    # backward from the end of the right extension
+    if padlen:
+        y_right = signal.sosfilt(sos, right, zi=z)[0]
+        z = signal.sosfilt(sos, y_right[::-1], zi=zi * y_right[-1])[1]
+    else:
+        z = zi * out[n - 1]
+    for j in range(n, 0, -FILTER_CHUNK):
+        i = max(0, j - FILTER_CHUNK)
+        y, z = signal.sosfilt(sos, out[i:j][::-1], zi=z)
+        out[i:j] = y[::-1]

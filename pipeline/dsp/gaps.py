@@ -23,8 +23,10 @@ def finite_runs(x: np.ndarray) -> list[tuple[int, int]]:
     list of (int, int)
         The stretches in order; empty when ``x`` has no finite sample.
     """
-    ok = np.isfinite(np.asarray(x, dtype=np.float64))
-    return true_runs(ok)
+    arr = np.asarray(x)
+    if arr.dtype.kind != "f":  # a float32 lane is tested as it is, without a float64 copy
+        arr = arr.astype(np.float64)
+    return true_runs(np.isfinite(arr))
 
 
 def runs_with_flag(ok: np.ndarray) -> list[tuple[int, int, bool]]:
