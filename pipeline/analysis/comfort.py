@@ -160,6 +160,10 @@ def sperling(
 # --------------------------------------------------------------------------- ISO 2631-1
 
 
+#: samples per stretch of :func:`trailing_rms`
+TRAILING_CHUNK = 1 << 18
+
+
 def _window_sums(y: np.ndarray, n: int, step: int, first_end: int) -> tuple[np.ndarray, np.ndarray]:
     """``(end indices, sum of y over the n samples ending there)`` every ``step``; NaN with a gap."""
     ok = np.isfinite(y)
@@ -198,7 +202,18 @@ def trailing_rms(
     """
     n = _window_samples(window_s, fs, "window_s")
     step = _window_samples(step_s, fs, "step_s")
-    ends, s = _window_sums(np.asarray(aw, dtype=np.float64) ** 2, n, step, n)
+    arr = np.asarray(aw)
+    # a few thousand windows at a time: the float64 squares and running sums of one
+    # stretch, not of the whole record (a 10-h channel)
+    span = step * max(1, TRAILING_CHUNK // step)
+    ends_all, s_all = [np.empty(0, dtype=np.int64)], [np.empty(0)]
+    for e0 in range(n, arr.size, span):
+        lo = e0 + 1 - n  # the stretch's first sample: window ending at e0 starts there
+        seg = np.asarray(arr[lo : min(arr.size, e0 + span)], dtype=np.float64) ** 2
+        ends, s = _window_sums(seg, n, step, n - 1)
+        ends_all.append(ends + lo)
+        s_all.append(s)
+    ends, s = np.concatenate(ends_all), np.concatenate(s_all)
     return ends / fs, np.sqrt(np.maximum(s, 0.0) / n)
 
 
