@@ -1,0 +1,137 @@
+"""Long runs in bounded memory: the analysis lane is stored once, float32, and analysed per channel.
+
+The bound tested: the memory the analysis stage allocates beyond its input
+grows, per sample of the run, by at most :data:`COPIES_BOUND` float64 copies of
+*one* channel (a whole-run float64 copy of every channel, as the stage made
+before it worked channel by channel, is one copy per channel: 7 here; that
+stage grew by 6.3 copies, this one by 1.2). The
+figures a user sees (peak RSS of ``railvib process`` on 6-min, 1-h and 10-h
+runs) are ``bench/bench_memory.py``'s.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from pipeline.analysis import comfort
+from pipeline.analysis.stage import analyse_run
+from pipeline.config import parse_config
+from pipeline.dsp.filters import FILTER_CHUNK, bandpass_sos, sosfiltfilt_into
+from pipeline.types import Channel, Run
+from pipeline.wide.lane import LANE_DTYPE, lane_dtype
+
+FS = 500.0
+#: float64 copies of one channel the analysis stage may hold at once beyond its input
+COPIES_BOUND = 3.0
+ACCEL = (
+    ("bf1_lat", "bogie_frame", "lateral", {"bogie": 1}),
+    ("bf2_lat", "bogie_frame", "lateral", {"bogie": 2}),
+    ("ab1_lat", "axle_box", "lateral", {"bogie": 1}),
+    ("cb_lat", "car_body", "lateral", {"position_m": 12.0}),
+    ("cb_vert", "car_body", "vertical", {"position_m": 12.0}),
+    ("cb_long", "car_body", "longitudinal", {"position_m": 12.0}),
+    ("seat_x", "seat", "longitudinal", {"position_m": 12.0, "seat_part": "back"}),
+)
+
+
+def _config():
+    chans = [
+        {"name": n, "source": n, "role": r, "unit": "m/s^2", "direction": d, **kw}
+        for n, r, d, kw in ACCEL
+    ]
+    chans.append({"name": "speed", "source": "speed", "role": "speed", "unit": "m/s"})
+    return parse_config({"channels": chans})
+
+
+def _run(seconds: float) -> Run:
+    """7 float32 channels at 500 Hz: noise, and 3 hunting-like 7 Hz bursts of 10 m/s^2 (5 s each).
+
+    The bursts (the events, whose spectra are results) are the same in every
+    run length, so what grows with the length is the stage's working memory.
+    """
+    rng = np.random.default_rng(11)
+    t = np.arange(int(seconds * FS)) / FS
+    burst = 10.0 * np.sin(2 * np.pi * 7.0 * t) * ((t % 100.0) < 5.0) * (t < 300.0)
+    chans = {}
+    for name, role, direction, kw in ACCEL:
+        x = 0.3 * rng.standard_normal(t.size) + (burst if role == "bogie_frame" else 0.0)
+        chans[name] = Channel(name, role, x.astype(np.float32), FS, direction=direction, **kw)
+    chans["speed"] = Channel("speed", "speed", np.full(int(seconds), 60.0), 1.0)
+    return Run("r", "r.mcap", chans)
+
+
+def _analysis_peak_bytes(seconds: float) -> int:
+    run, cfg = _run(seconds), _config()
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        result = analyse_run(run, cfg)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert len(result.events) == (6 if seconds > 300 else 2), "bursts found on both frames"
+    return peak - base
+
+
+def test_analysis_memory_per_sample_is_a_few_copies_of_one_channel():
+    short_s, long_s = 400.0, 800.0  # both hold full batches of Welch segments
+    _analysis_peak_bytes(60.0)  # first-call costs (imports, filter designs) out of the way
+    grow = _analysis_peak_bytes(long_s) - _analysis_peak_bytes(short_s)
+    per_channel_copy = 8 * (long_s - short_s) * FS  # one float64 channel's growth, bytes
+    copies = grow / per_channel_copy
+    assert copies <= COPIES_BOUND, f"analysis grows by {copies:.1f} float64 copies of a channel"
+
+
+def test_lane_dtype_float32_but_coupling_and_track_channels():
+    cfg = parse_config(
+        {
+            "channels": [
+                {"name": "bf", "source": "bf", "role": "bogie_frame", "unit": "m/s^2",
+                 "direction": "lateral", "bogie": 1},
+                {"name": "cb", "source": "cb", "role": "car_body", "unit": "m/s^2",
+                 "direction": "lateral"},
+                {"name": "v", "source": "v", "role": "speed", "unit": "m/s"},
+            ]
+        }
+    )  # fmt: skip
+    got = {c.name: lane_dtype(c) for c in cfg.channels}
+    assert got == {"bf": LANE_DTYPE, "cb": LANE_DTYPE, "v": np.float64}
+    assert np.dtype(LANE_DTYPE).itemsize == 4
+    # channels that may enter the coupling table keep float64 (their phases near 0 deg)
+    cb = cfg.channels[1]
+    assert lane_dtype(cb.model_copy(update={"at_equipment": "conv"})) == np.float64
+    assert (
+        lane_dtype(cb.model_copy(update={"role": "equipment", "equipment": "conv"})) == np.float64
+    )
+    assert Channel("x", "car_body", np.zeros(3, np.float32), FS).samples.dtype == np.float32
+    assert Channel("x", "car_body", np.zeros(3, np.int16), FS).samples.dtype == np.float64
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("n, pad", [(3 * FILTER_CHUNK + 17, 3000), (5000, 300), (40, 1)])
+def test_chunked_zero_phase_filter_is_scipys(dtype, n, pad):
+    x = np.random.default_rng(2).standard_normal(n).astype(dtype)
+    sos = bandpass_sos((0.5, 10.0), FS)
+    out = np.empty(n)
+    sosfiltfilt_into(sos, x, out, pad)
+    ref = signal.sosfiltfilt(sos, x.astype(np.float64), padlen=pad)
+    np.testing.assert_array_equal(out, ref)
+
+
+def test_trailing_rms_by_stretches_is_the_whole_record_rms():
+    """EN 12299 C_C over 5-s windows every 1 s, against a direct rms of each window."""
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal(int(2.3 * comfort.TRAILING_CHUNK))
+    x[123_456] = np.nan
+    t, cc = comfort.trailing_rms(x.astype(np.float32), FS)
+    n = int(5 * FS)
+    ends = np.arange(n, x.size, int(FS))
+    np.testing.assert_array_equal(np.round(t * FS).astype(int), ends)
+    x32 = x.astype(np.float32).astype(np.float64)
+    direct = np.array([np.sqrt(np.mean(x32[e + 1 - n : e + 1] ** 2)) for e in ends])
+    np.testing.assert_allclose(cc, direct, rtol=1e-9)  # NaN where the window holds the gap
+    assert np.isnan(cc).sum() == 5
