@@ -2,7 +2,8 @@
 
 Each benchmark prints its figures as ratios to a floor or baseline measured in
 the same run; ``--quick`` shortens the runs (6 -> 2 minutes of data, 60 -> 20
-minutes for the memory figure) for a smoke check.
+minutes for the memory figures; ``bench_memory.py`` then skips its 10-h run)
+for a smoke check.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ def main(argv: list[str] | None = None) -> int:
         ["bench_query.py", "--runs", "200" if q else "1000"],
         ["bench_readers.py", "--minutes", "5" if q else "60"],
         ["bench_inspect.py", "--minutes", "5" if q else "60"],
+        ["bench_memory.py", *(["--quick"] if q else [])],
         [
             "bench_scale.py",
             "--short-minutes",
