@@ -19,6 +19,8 @@ about 4.4 GB). ``--quick`` writes 2 and 20 minutes and skips the 10-h run;
 prints the peak RSS per stage (where the MB go).
 
 Run: ``python bench/bench_memory.py [--quick] [--repeat 3] [--no-day] [--profile]``.
+``railvib`` is the console script on PATH: it runs the ``pipeline`` that Python
+imports (``pip install -e .`` of this checkout, or ``PYTHONPATH`` set to it).
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ weighted channel is then cut into evaluation blocks of ``[analysis]
 comfort_block_s`` (300 s, EN 12299's 5 min; a trailing block shorter than 60 s
 joins the one before; a shorter run is one block). Weighting each block on its
 own would restart the filter at every block start (the start-up transient this
-layout avoids).
+layout avoids). The channels are weighted one at a time, each reduced to its blocks'
+statistics before the next (one weighted whole-run channel in memory, not all).
 
 Locations: car-body channels with the same ``position_m`` (or, without one,
 the same ``at_equipment``) are a floor location; seat channels likewise a seat.
