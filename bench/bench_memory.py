@@ -232,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="2 and 20 minutes, no 10-h run")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-day", action="store_true", help="skip the 10-h run")
+    ap.add_argument("--day-only", action="store_true", help="only the 10-h run")
     ap.add_argument("--profile", action="store_true", help="RSS by stage on the long run")
     args = ap.parse_args(argv)
     short_s, long_s = (120, 1200) if args.quick else (360, 3600)
@@ -242,6 +243,9 @@ def main(argv: list[str] | None = None) -> int:
         from bench_scale import _config_file
 
         cfg = _config_file(root, "mcap")
+        if args.day_only:
+            results |= day_peak(root, cfg)
+            return 0
         short = write_day(root / "short.mcap", short_s)
         long = write_day(root / "long.mcap", long_s)
         pairs = []
@@ -265,17 +269,26 @@ def main(argv: list[str] | None = None) -> int:
             print("profile " + ", ".join(f"{k} {v:.0f} MB" for k, v in peaks.items()), flush=True)
         long.unlink()
         if not (args.quick or args.no_day):
-            day = write_day(root / "day.mcap", 36000)
-            mb, sec = process_peak(day, cfg, root / "out")
-            results |= {"day_mb": mb, "day_s": sec}
-            verdict = "met" if mb < 2048 else "NOT met"
-            print(f"memory  10-h run peak {mb:.0f} MB (target < 2 GB: {verdict}) in {sec:.0f} s")
+            results |= day_peak(root, cfg)
     finally:
         shutil.rmtree(root, ignore_errors=True)
-    out = Path(__file__).parent / "out" / "memory.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(results, indent=2))
+        out = Path(__file__).parent / "out" / "memory.json"
+        out.parent.mkdir(exist_ok=True)
+        out.write_text(json.dumps(results, indent=2))
     return 0
+
+
+def day_peak(root: Path, cfg: Path) -> dict[str, float]:
+    """Peak RSS (MB) and wall time (s) of processing a 10-h run written into ``root``."""
+    day = write_day(root / "day.mcap", 36000)
+    print(f"wrote the 10-h run ({day.stat().st_size / 1e9:.1f} GB)", flush=True)
+    mb, sec = process_peak(day, cfg, root / "out")
+    day.unlink()
+    verdict = "met" if mb < 2048 else "NOT met"
+    print(
+        f"memory  10-h run peak {mb:.0f} MB (target < 2 GB: {verdict}) in {sec:.0f} s", flush=True
+    )
+    return {"day_mb": mb, "day_s": sec}
 
 
 if __name__ == "__main__":
