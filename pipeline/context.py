@@ -9,14 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pyarrow as pa
-
-from pipeline.analysis.stage import AnalysisResult
 from pipeline.config import Config
 from pipeline.types import Run
-from pipeline.wide.lane import WideResult
+
+if TYPE_CHECKING:  # types only: importing the stages here would load scipy before it is needed
+    import pyarrow as pa
+
+    from pipeline.analysis.stage import AnalysisResult
+    from pipeline.wide.lane import WideResult
 
 
 @dataclass(frozen=True)

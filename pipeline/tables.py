@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import json
+import operator
 import os
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
@@ -189,13 +190,66 @@ def make_table(name: str, rows: Iterable[Mapping[str, object]]) -> pa.Table:
             raise KeyError(f"table {name!r} has no column(s) {sorted(unknown)}")
         for k in cols:
             cols[k].append(r.get(k))
-    return pa.table(
-        {k: pa.array(v, type=schema.field(k).type) for k, v in cols.items()}, schema=schema
-    )
+    kinds = dict(COLUMNS[name])
+    return pa.table({k: column_array(v, kinds[k]) for k, v in cols.items()}, schema=schema)
+
+
+def column_array(values: Sequence[object], kind: str) -> pa.Array:
+    """``values`` (None for null) as a pyarrow array of column type ``kind``.
+
+    Built from buffers rather than with ``pyarrow.array``, which imports pandas
+    (about 0.5 s) on its first call to ask whether the values are a pandas
+    object. A float column keeps NaN as NaN; a value of the wrong type raises
+    ``TypeError`` as ``pyarrow.array`` would.
+    """
+    import numpy as np
+    import pyarrow as pa
+
+    n = len(values)
+    valid = np.fromiter((v is not None for v in values), dtype=bool, count=n)
+    nulls = n - int(np.count_nonzero(valid))
+    validity = pa.py_buffer(np.packbits(valid, bitorder="little")) if nulls else None
+    if kind == "string":
+        data = [_text(v).encode() for v in values]
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.fromiter(map(len, data), dtype=np.int64, count=n), out=offsets[1:])
+        if offsets[-1] < 2**31:  # pa.string() has int32 offsets
+            bufs = [validity, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(data))]
+            return pa.Array.from_buffers(pa.string(), n, bufs, null_count=nulls)
+        raise ValueError("a string column of more than 2 GiB")
+    if kind == "bool":
+        bits = np.fromiter((bool(_typed(v, bool, np.bool_)) for v in values), bool, count=n)
+        data = pa.py_buffer(np.packbits(bits, bitorder="little"))
+        return pa.Array.from_buffers(pa.bool_(), n, [validity, data], null_count=nulls)
+    if kind in ("float64", "int64"):
+        dtype = np.float64 if kind == "float64" else np.int64
+        cast = float if kind == "float64" else _integer
+        data = np.fromiter((0 if v is None else cast(v) for v in values), dtype=dtype, count=n)
+        typ = arrow_type(kind)
+        return pa.Array.from_buffers(typ, n, [validity, pa.py_buffer(data)], null_count=nulls)
+    return pa.array(list(values), type=arrow_type(kind))
+
+
+def _text(v: object) -> str:
+    if v is None or isinstance(v, str):
+        return v or ""
+    raise TypeError(f"expected a str, got {type(v).__name__} {v!r}")
+
+
+def _integer(v: object) -> int:
+    if isinstance(v, float):  # 2.0 is not an integer column's value; pyarrow refuses it too
+        raise TypeError(f"expected an integer, got float {v!r}")
+    return operator.index(v)
+
+
+def _typed(v: object, *types: type) -> object:
+    if v is None or isinstance(v, types):
+        return v or False
+    raise TypeError(f"expected a bool, got {type(v).__name__} {v!r}")
 
 
 def empty_table(name: str) -> pa.Table:
-    return _schemas()[name].empty_table()
+    return make_table(name, ())  # Schema.empty_table would import pandas
 
 
 def _umask() -> int:

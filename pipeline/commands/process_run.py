@@ -25,20 +25,21 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline import tables
-from pipeline.commands.progress import Progress
+from pipeline.commands.progress import Progress, StageTimer, peak_rss_mb
 from pipeline.config import Config, load_config
-from pipeline.context import RunContext
 from pipeline.errors import InputError
 from pipeline.io.registry import open_run
 from pipeline.tables import MANIFEST
 from pipeline.types import Run
 from pipeline.versions import railvib_version
-from pipeline.wide.lane import read_run
-from pipeline.wide.quality import quality_table
+
+if TYPE_CHECKING:
+    from pipeline.context import RunContext
 
 #: imported before a local pool forks its workers (they share them)
 PRELOAD = (
@@ -78,29 +79,47 @@ class RunOutcome:
     stages: tuple[str, ...] = field(default_factory=tuple)
 
 
-def input_hash(path: Path, cfg_text: str) -> str:
-    """SHA-256 over the run's files (names, sizes, contents), the config text and railvib's version."""
+def _header(cfg_text: str) -> Any:
     h = hashlib.sha256()
-    h.update(HASH_VERSION.encode())
-    h.update(railvib_version().encode())
-    h.update(cfg_text.encode())
+    for part in (HASH_VERSION, railvib_version(), cfg_text):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h
+
+
+def input_key(path: Path, cfg_text: str) -> str:
+    """The skip key, known before reading: SHA-256 over version, config text, files' names, sizes, mtimes.
+
+    ``run.json`` records it beside :func:`input_hash`; a run whose key is
+    unchanged is skipped without reading its files.
+    """
+    h = _header(cfg_text)
     files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
     for f in files:
-        h.update(f.name.encode())
-        h.update(str(f.stat().st_size).encode())
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
+        st = f.stat()
+        h.update(f"{f.name}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
     return h.hexdigest()
 
 
-def _is_current(run_dir: Path, digest: str) -> bool:
-    """Whether ``run_dir`` holds a complete processing of inputs hashing to ``digest``."""
+def input_hash(digests: Sequence[tuple[str, int, str]], cfg_text: str) -> str:
+    """The content hash: SHA-256 over version, config text and each file's name, size and SHA-256.
+
+    ``digests`` come from the reader (:meth:`pipeline.io.base.RunSource.file_digests`),
+    hashed from the bytes ingest read.
+    """
+    h = _header(cfg_text)
+    for name, size, sha in digests:
+        h.update(f"{name}\0{size}\0{sha}\0".encode())
+    return h.hexdigest()
+
+
+def _is_current(run_dir: Path, key: str) -> bool:
+    """Whether ``run_dir`` holds a complete processing of inputs with the skip key ``key``."""
     try:
         man = json.loads((run_dir / MANIFEST).read_text())
     except (OSError, ValueError):
         return False
-    return man.get("input_hash") == digest and man.get("status") == "done"
+    return man.get("input_key") == key and man.get("status") == "done"
 
 
 def process_run(
@@ -125,10 +144,12 @@ def process_run(
         cfg = load_config(cfg_path)
         if not path.exists():
             raise InputError(f"{path}: no such file or directory")
-        digest = input_hash(path, cfg_text)
-        if not opts.force and _is_current(out / name, digest):
+        key = input_key(path, cfg_text)
+        if not opts.force and _is_current(out / name, key):
             return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
-        stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
+        timer = StageTimer(t_start)
+        timer.lap("setup")
+        stages = _run_stages(path, cfg, cfg_path, out, name, (cfg_text, key, timer), opts)
     except InputError as exc:
         return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
     except OSError as exc:  # unreadable input, unwritable output, a full disk
@@ -142,15 +163,32 @@ def process_run(
 
 
 def _run_stages(
-    path: Path, cfg: Config, cfg_path: str, out: Path, name: str, digest: str, opts: RunOptions
+    path: Path,
+    cfg: Config,
+    cfg_path: str,
+    out: Path,
+    name: str,
+    keys: tuple[str, str, StageTimer],
+    opts: RunOptions,
 ) -> tuple[str, ...]:
-    """Ingest, analyse and write one run into a staging folder, then swap it into place."""
+    """Ingest, analyse and write one run into a staging folder, then swap it into place.
+
+    ``keys`` is (config text, skip key, the run's stage timer).
+    """
+    from pipeline.context import RunContext
+    from pipeline.wide.lane import read_run
+    from pipeline.wide.quality import quality_table
+
+    cfg_text, key, timer = keys
     progress = Progress(name, quiet=opts.quiet)
     source = open_run(path, cfg)
+    source.start_hashing()
     progress.stage("ingest")
     with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
         wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
     wide = replace(wide, run=replace(wide.run, name=name))
+    digest = input_hash(source.file_digests(), cfg_text)
+    timer.lap("ingest")
     staging = out / f".{name}.partial-{os.getpid()}"
     if staging.exists():
         shutil.rmtree(staging)
@@ -161,10 +199,13 @@ def _run_stages(
         for stage, func in _later_stages(opts):
             progress.stage(stage)
             ctx = func(ctx)
+            timer.lap(stage)
         for tname in tables.TABLE_NAMES:
             table = ctx.tables.get(tname, tables.empty_table(tname))
             tables.write_table(table, staging / f"{tname}.parquet")
-        tables.write_json_atomic(_manifest(ctx, path, digest), staging / MANIFEST)
+        timer.lap("outputs")
+        manifest = _manifest(ctx, path, digest, key, timer.rounded())
+        tables.write_json_atomic(manifest, staging / MANIFEST)
         _swap_into_place(staging, out / name)
     finally:
         if staging.exists():
@@ -173,7 +214,9 @@ def _run_stages(
     return ctx.stages
 
 
-def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
+def _manifest(
+    ctx: RunContext, path: Path, digest: str, key: str, timings: dict[str, float]
+) -> dict:
     """The run's ``run.json``: with the run's start (UTC, from the logger's clock) and duration (s)."""
     start = ctx.run.start_utc
     return {
@@ -182,18 +225,22 @@ def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
         "duration_s": ctx.run.t_end_s,
         "source": str(path),
         "input_hash": digest,
+        "input_key": key,
         "status": "done",
         "stages": list(ctx.stages),
         "railvib_version": railvib_version(),
         "python": sys.version.split()[0],
         "issues": list(ctx.run.issues),
         "problems": list(ctx.analysis.problems) if ctx.analysis is not None else [],
+        "timings_s": timings,
+        "peak_rss_mb": round(peak_rss_mb(), 1),
     }
 
 
 def analysis_stage(ctx: RunContext) -> RunContext:
     """Hunting, spectra, coupling and comfort on the analysis lane (:mod:`pipeline.analysis`)."""
     from pipeline.analysis.stage import analyse_run
+    from pipeline.wide.quality import quality_table
 
     with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
         result = analyse_run(ctx.run, ctx.cfg)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import Config
+from pipeline.io.hashing import RunHashes
 
 
 @dataclass(frozen=True)
@@ -62,14 +63,42 @@ class SourceNotes:
 
 
 class RunSource:
-    """A run on disk, read block by block. Subclasses implement :meth:`blocks`."""
+    """A run on disk, read block by block. Subclasses implement :meth:`blocks`.
+
+    A reader that opens its files with :meth:`open_input` and reads them
+    mostly in order sets :attr:`hashes_on_read`: the run's content hash then
+    comes from the bytes it reads (:mod:`pipeline.io.hashing`). Other readers'
+    files are hashed on a background thread from :meth:`start_hashing`.
+    """
 
     kind = "run"
+    hashes_on_read = False
 
     def __init__(self, path: Path, cfg: Config) -> None:
         self.path = path
         self.cfg = cfg
         self.notes = SourceNotes()
+        self.hashes = RunHashes()
+
+    def input_files(self) -> list[Path]:
+        """The run's files: the file, or a directory's ``*.csv`` files in name order."""
+        return sorted(self.path.glob("*.csv")) if self.path.is_dir() else [self.path]
+
+    def open_input(self, path: Path):
+        """``path`` opened for binary reading, its bytes hashed as they are read."""
+        return self.hashes.open(path)
+
+    def start_hashing(self) -> None:
+        """Begin hashing the files this reader does not hash while it reads them."""
+        if not self.hashes_on_read:
+            self.hashes.in_background(self.input_files())
+
+    def file_digests(self) -> list[tuple[str, int, str]]:
+        """(name, size in bytes, SHA-256 hex) of every input file, after :meth:`blocks`."""
+        try:
+            return [(f.name, f.stat().st_size, self.hashes.sha256(f)) for f in self.input_files()]
+        finally:
+            self.hashes.close()
 
     @property
     def name(self) -> str:

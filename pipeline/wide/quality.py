@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from pipeline.tables import make_table
+from pipeline.tables import column_array, make_table
 from pipeline.types import QualityRow, Run
 from pipeline.wide.grid import ON_GRID_TOL, Regridder
 
@@ -155,4 +155,4 @@ def add_issues(table: pa.Table, extra: dict[str, list[str]]) -> pa.Table:
         for ch, old in zip(channels, issues, strict=True)
     ]
     idx = table.schema.get_field_index("issues")
-    return table.set_column(idx, table.schema.field(idx), pa.array(merged, pa.string()))
+    return table.set_column(idx, table.schema.field(idx), column_array(merged, "string"))

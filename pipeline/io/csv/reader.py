@@ -26,6 +26,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -155,7 +156,7 @@ def time_scale_ns(name: str, sample: np.ndarray, unit: str | None = None) -> int
 
 
 def _to_ns(col: pa.ChunkedArray | pa.Array, scale: int, path: Path, name: str) -> np.ndarray:
-    arr = col.to_numpy()
+    arr = to_numpy(col)
     if arr.dtype.kind in "iu":
         out = arr.astype(np.int64)
         out *= scale
@@ -167,10 +168,36 @@ def _to_ns(col: pa.ChunkedArray | pa.Array, scale: int, path: Path, name: str) -
     return x.astype(np.int64)
 
 
+_NUMPY_TYPES = {"double": np.float64, "int64": np.int64, "float": np.float32, "int32": np.int32}
+
+
+def to_numpy(col: pa.ChunkedArray | pa.Array) -> np.ndarray:
+    """A numeric column as numpy, null cells NaN (an integer column with nulls becomes float64).
+
+    Read from the column's buffers: pyarrow's own ``to_numpy`` imports pandas
+    (about 0.5 s) the first time it converts a column with nulls or several
+    chunks, which a CSV run would pay on every ``process``.
+    """
+    arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
+    dtype = _NUMPY_TYPES.get(str(arr.type))
+    if dtype is None:  # another type (rare): pyarrow's conversion
+        return arr.to_numpy(zero_copy_only=False)
+    n = len(arr)
+    data = np.frombuffer(arr.buffers()[1], dtype=dtype, count=n, offset=arr.offset * dtype().nbytes)
+    if not arr.null_count:
+        return data
+    bits = np.frombuffer(arr.buffers()[0], dtype=np.uint8)
+    valid = np.unpackbits(bits, bitorder="little", count=arr.offset + n)[arr.offset :]
+    out = data.astype(np.float64)
+    out[valid == 0] = np.nan
+    return out
+
+
 class CsvRunSource(RunSource):
     """A run in one CSV file or a directory of CSV files."""
 
     kind = "csv"
+    hashes_on_read = True  # every file is read in order through open_input
 
     def __init__(self, path: Path, cfg: Config) -> None:
         super().__init__(path, cfg)
@@ -210,7 +237,6 @@ class CsvRunSource(RunSource):
     def _file_blocks(
         self, f: Path, lay: CsvLayout, tcol: str, cols: dict[str, str]
     ) -> Iterator[Block]:
-        factors = {c.name: c.to_si for c in self.cfg.channels}
         types = {c: pa.float64() for c in cols}
         # our own (stripped) names, so headers with spaces or units still match
         parse = pacsv.ParseOptions(delimiter=lay.delimiter)
@@ -220,33 +246,44 @@ class CsvRunSource(RunSource):
             strings_can_be_null=True,
             decimal_point=lay.decimal_point,
         )
-        scale = None
         read = pacsv.ReadOptions(column_names=lay.names, use_threads=True)
         try:
-            for chunk in _text_chunks(f, lay.skip_rows):
-                table = pacsv.read_csv(
-                    pa.py_buffer(chunk),
-                    read_options=read,
-                    parse_options=parse,
-                    convert_options=conv,
-                )
-                if table.num_rows == 0:
-                    continue
-                # one contiguous chunk per column: ChunkedArray.to_numpy over many chunks
-                # is ten times slower than joining them once
-                table = table.combine_chunks()
-                tcol_arr = table.column(tcol)
-                if scale is None:
-                    t_raw = _numeric_time(tcol_arr, f, tcol)
-                    scale = time_scale_ns(tcol, t_raw, lay.units.get(tcol))
-                    _check_time_unit(self.cfg, f, tcol, t_raw, scale, lay, cols)
-                t_ns = _to_ns(tcol_arr, scale, f, tcol)
-                for col, ch in cols.items():
-                    vals = table.column(col).to_numpy()
-                    k = factors[ch]
-                    yield Block(ch, t_ns, vals * k if k != 1.0 else vals, time_name=tcol)
+            with self.open_input(f) as fh:
+                yield from self._parse_chunks(fh, f, lay, tcol, cols, (read, parse, conv))
         except pa.ArrowInvalid as exc:
             raise IngestError(f"{f}: {_arrow_msg(exc)}") from None
+
+    def _parse_chunks(
+        self,
+        fh: BinaryIO,
+        f: Path,
+        lay: CsvLayout,
+        tcol: str,
+        cols: dict[str, str],
+        options: tuple[pacsv.ReadOptions, pacsv.ParseOptions, pacsv.ConvertOptions],
+    ) -> Iterator[Block]:
+        factors = {c.name: c.to_si for c in self.cfg.channels}
+        read, parse, conv = options
+        scale = None
+        for chunk in _text_chunks(fh, lay.skip_rows):
+            table = pacsv.read_csv(
+                pa.py_buffer(chunk), read_options=read, parse_options=parse, convert_options=conv
+            )
+            if table.num_rows == 0:
+                continue
+            # one contiguous chunk per column: ChunkedArray.to_numpy over many chunks
+            # is ten times slower than joining them once
+            table = table.combine_chunks()
+            tcol_arr = table.column(tcol)
+            if scale is None:
+                t_raw = _numeric_time(tcol_arr, f, tcol)
+                scale = time_scale_ns(tcol, t_raw, lay.units.get(tcol))
+                _check_time_unit(self.cfg, f, tcol, t_raw, scale, lay, cols)
+            t_ns = _to_ns(tcol_arr, scale, f, tcol)
+            for col, ch in cols.items():
+                vals = to_numpy(table.column(col))
+                k = factors[ch]
+                yield Block(ch, t_ns, vals * k if k != 1.0 else vals, time_name=tcol)
 
 
 def _check_time_unit(
@@ -272,7 +309,7 @@ def _check_time_unit(
         )
 
 
-def _text_chunks(path: Path, skip_lines: int) -> Iterator[bytes | memoryview]:
+def _text_chunks(fh: BinaryIO, skip_lines: int) -> Iterator[bytes | memoryview]:
     """The file's data lines in chunks of about :data:`BLOCK_BYTES`, each ending at a line end.
 
     Each chunk is parsed by pyarrow's multi-threaded ``read_csv`` (its streaming
@@ -280,25 +317,24 @@ def _text_chunks(path: Path, skip_lines: int) -> Iterator[bytes | memoryview]:
     ``read_csv`` while only one chunk is ever in memory. Sensor CSVs have no
     quoted line breaks, which this splitting relies on.
     """
-    with open(path, "rb") as fh:
-        skipped = 0
-        while skipped < skip_lines:
-            line = fh.readline()
-            if not line:
-                return
-            skipped += bool(line.strip())
-        while True:
-            buf = bytearray(fh.read(BLOCK_BYTES))
-            if not buf:
-                return
-            buf += fh.readline()  # complete the last line (grows in place, no copy of the chunk)
-            yield memoryview(buf)  # blank lines parse to no rows
+    skipped = 0
+    while skipped < skip_lines:
+        line = fh.readline()
+        if not line:
+            return
+        skipped += bool(line.strip())
+    while True:
+        buf = bytearray(fh.read(BLOCK_BYTES))
+        if not buf:
+            return
+        buf += fh.readline()  # complete the last line (grows in place, no copy of the chunk)
+        yield memoryview(buf)  # blank lines parse to no rows
 
 
 def _numeric_time(col: pa.Array, f: Path, name: str) -> np.ndarray:
     if not (pa.types.is_integer(col.type) or pa.types.is_floating(col.type)):
         raise IngestError(f"{f}: time column {name!r} is not numeric (type {col.type})")
-    return col.to_numpy(zero_copy_only=False)
+    return to_numpy(col)
 
 
 def _arrow_msg(exc: Exception) -> str:

@@ -210,6 +210,7 @@ class McapRunSource(RunSource):
     """A run in one MCAP file."""
 
     kind = "mcap"
+    hashes_on_read = True  # blocks() opens the file through open_input
 
     def __init__(self, path: Path, cfg: Config) -> None:
         super().__init__(path, cfg)
@@ -279,7 +280,7 @@ class McapRunSource(RunSource):
         pending: dict[str, _Pending] = {}
         seen: set[str] = set()
         try:
-            fh = open(self.path, "rb")
+            fh = self.open_input(self.path)
         except OSError as exc:
             raise IngestError(f"{self.path}: cannot open: {exc.strerror}") from None
         with fh:
