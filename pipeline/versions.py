@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import platform
-from importlib.metadata import PackageNotFoundError, version
+from functools import cache
 
 #: distributions whose versions a report lists (results depend on them)
 PACKAGES = (
@@ -19,8 +19,12 @@ PACKAGES = (
 )
 
 
+@cache
 def version_of(dist: str, missing: str = "not installed") -> str:
     """The installed version of distribution ``dist``, else ``missing``."""
+    # importlib.metadata (about 0.05 s) only when a version is asked for, not by `railvib --help`
+    from importlib.metadata import PackageNotFoundError, version
+
     try:
         return version(dist)
     except PackageNotFoundError:

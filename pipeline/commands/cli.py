@@ -30,6 +30,18 @@ class _Parser(argparse.ArgumentParser):
         raise InputError(f"{self.prog}: {message}")
 
 
+class _Version(argparse.Action):
+    """``--version``: the installed version, looked up only when asked (importlib.metadata)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        kwargs.pop("default", None)
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:  # type: ignore[override]
+        print(f"{parser.prog} {railvib_version()}")
+        parser.exit()
+
+
 def _non_negative_int(text: str) -> int:
     try:
         value = int(text)
@@ -145,8 +157,7 @@ def _add_query(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Railway vehicle on-track vibration analysis.")
-    ver = railvib_version()
-    parser.add_argument("--version", action="version", version=f"%(prog)s {ver}")
+    parser.add_argument("--version", action=_Version, help="show railvib's version and exit")
     sub = parser.add_subparsers(
         dest="command", metavar="COMMAND", required=True, parser_class=_Parser
     )
