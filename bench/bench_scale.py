@@ -1,37 +1,137 @@
-"""Scale: bounded memory, process throughput against its floor, campaign speed-up.
+"""Scale: ``railvib process`` as a user types it, against its floor, and the campaign speed-up.
 
-Three figures, each against a baseline measured in the same run:
+Figures, each against a floor measured in the same run:
 
-1. **memory**: peak RSS of processing (``--no-report --no-rerun``) a 60-minute
-   run against a 6-minute run of the same 7 channels at 2/5 kHz (protobuf
-   batches); target <= 2x (the raw data is only ever held block by block).
-2. **throughput**: ``process --no-report --no-rerun`` on a 6-minute run against
-   its floor: the mcap reader, decode into numpy and one zero-phase band-pass
-   per channel (``sosfiltfilt``), nothing else (for CSV: ``read_csv`` plus the
-   band-pass); target <= 1.5x for JSON-batch MCAP.
-3. **campaign**: 4 runs on 2 workers against the same 4 on 1 worker;
-   target >= 1.6x faster.
+1. **whole process**: ``railvib process RUN --config C --out DIR --no-report
+   --no-rerun`` on a 6-minute, 7-channel run (2 kHz frames and car body, a
+   5 kHz axle box, 10 Hz speed), timed as a whole process (start-up, imports,
+   config, ingest, analysis, fit, tables, campaign tables), against the naive
+   whole-process script a user would write: the mcap reader, ``json.loads``
+   (protobuf: mcap-protobuf's decoder; CSV: ``pyarrow.csv.read_csv``), the
+   samples into numpy and one zero-phase band-pass per channel
+   (``sosfiltfilt``). Targets: JSON-batch MCAP <= 1.3x (goal < 1.0x),
+   protobuf MCAP <= 1.3x, CSV directory <= 1.5x. Floor and railvib alternate,
+   median of ``--repeat`` (3) each, after one untimed warm-up of each (page
+   cache, ``__pycache__``).
+2. **in process**: the same two inside a warm interpreter (imports outside
+   the timing), for information: what the work costs without start-up.
+3. **where the seconds go**: the stage timings railvib wrote to ``run.json``
+   (``timings_s``) of the median run, and the rest of the whole process
+   (interpreter start-up, imports, config, campaign tables).
+4. **campaign**: 4 runs on 2 workers against the same 4 on 1; target >= 1.6x.
 
-Run: ``python bench/bench_scale.py [--long-minutes 60] [--short-minutes 6]``.
-Each measurement runs in a fresh interpreter so peak RSS is its own.
+The load average is printed beside the figures (the machine is shared).
+Peak memory is ``bench_memory.py``'s.
+
+Run: ``python bench/bench_scale.py [--minutes 6] [--repeat 3] [--only whole|inprocess|campaign]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 import bench_ingest as bi  # noqa: E402
 
-from pipeline.config import parse_config
+TARGETS = {"json-mcap": 1.3, "protobuf-mcap": 1.3, "csv": 1.5}
+
+#: the naive whole-process script: read, decode, numpy, one band-pass per channel
+FLOOR = r"""
+import sys, time
+T0 = time.perf_counter()
+import numpy as np
+from scipy.signal import butter, sosfiltfilt
+kind, path = sys.argv[1], sys.argv[2]
+RATES = {"/bogie1/axlebox/accel": 5000.0, "ab1_lat": 5000.0, "speed": 10.0}
+chans = []
+if kind == "csv":
+    import pyarrow.csv as pacsv
+    from pathlib import Path
+    for f in sorted(Path(path).glob("*.csv")):
+        t = pacsv.read_csv(f)
+        for name in t.column_names[1:]:
+            chans.append((t.column(name).to_numpy(), RATES.get(name, 2000.0)))
+else:
+    import json
+    from mcap.reader import make_reader
+    class Json:
+        def decoder_for(self, encoding, schema):
+            return json.loads if encoding == "json" else None
+    factories = [Json()]
+    if kind == "protobuf-mcap":
+        from mcap_protobuf.decoder import DecoderFactory
+        factories.append(DecoderFactory())
+    parts = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, validate_crcs=True, decoder_factories=factories)
+        for _, ch, _, msg in reader.iter_decoded_messages():
+            for fld in ("y", "z", "speed_kmh"):
+                v = msg.get(fld) if isinstance(msg, dict) else getattr(msg, fld, None)
+                if v is not None and (fld == "speed_kmh" or len(v)):
+                    parts.setdefault((ch.topic, fld), []).append(np.asarray(v, dtype=np.float64))
+    for (topic, fld), v in parts.items():
+        chans.append((np.concatenate(v) if v[0].ndim else np.array(v), RATES.get(topic, 2000.0)))
+if "--in-process" in sys.argv:
+    T0 = time.perf_counter()  # imports done; time the work only (never in the whole-process figure)
+for x, fs in chans:
+    if fs < 100:  # the speed channel is not band-passed
+        continue
+    sosfiltfilt(butter(4, [0.5, 15.0], btype="bandpass", fs=fs, output="sos"), x)
+print(time.perf_counter() - T0)
+"""
+
+#: railvib's process_run in a warm interpreter (imports outside the timing)
+IN_PROCESS = r"""
+import sys, time
+from pipeline.commands.process_run import RunOptions, process_run
+import pipeline.commands.process_run as pr
+for m in pr.PRELOAD:
+    __import__(m)
+import pipeline.context, pipeline.campaign  # noqa: F401
+t0 = time.perf_counter()
+o = process_run(sys.argv[1], sys.argv[2], sys.argv[3], "run", RunOptions(False, False, force=True))
+assert o.status == "done", o
+print(time.perf_counter() - t0)
+"""
+
+
+def _env() -> dict[str, str]:
+    """The environment of the timed processes: ``__pycache__`` written, as a user's install has."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    root = str(HERE.parent)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _wall(cmd: list[str]) -> tuple[float, float]:
+    """(wall s, CPU s: user + system of the process and its threads) of ``cmd``."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env()
+    )
+    err = proc.stderr.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    dt = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{cmd[:3]} failed: {err.strip().splitlines()[-1:]}")
+    return dt, usage.ru_utime + usage.ru_stime
+
+
+def _printed(cmd: list[str]) -> float:
+    out = subprocess.run(cmd, capture_output=True, text=True, env=_env())
+    if out.returncode != 0:
+        raise RuntimeError(f"{cmd[:3]} failed: {out.stderr.strip().splitlines()[-1:]}")
+    return float(out.stdout.strip().splitlines()[-1])
 
 
 def _config_file(root: Path, kind: str) -> Path:
@@ -39,199 +139,125 @@ def _config_file(root: Path, kind: str) -> Path:
     lines = []
     for ch in cfg["channels"]:
         lines.append("[[channels]]")
-        for k, v in ch.items():
-            lines.append(f"{k} = {json.dumps(v)}")
-    path = root / f"{kind}.toml"
+        lines += [f"{k} = {json.dumps(v)}" for k, v in ch.items()]
+    path = root / f"{'csv' if kind == 'csv' else 'mcap'}.toml"
     path.write_text("\n".join(lines) + "\n")
-    parse_config(cfg)  # validates
     return path
 
 
-_PEAK = r"""
-def peak_mb():
-    # VmHWM is this process's own peak; ru_maxrss would carry the parent's peak over
-    # fork and exec on Linux (the parent held the generated signals)
-    try:
-        for line in open("/proc/self/status"):
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-"""
-
-_CHILD = r"""
-import json, resource, sys, time
-from pipeline.commands.process_run import RunOptions, process_run
-import pipeline.analysis.stage, pipeline.io.mcap.reader, pipeline.io.csv.reader, pipeline.dsp.decimate  # noqa: F401
-import mcap.reader, mcap_protobuf.decoder, mcap_ros2.decoder, pyarrow.parquet, pyarrow.csv  # noqa: F401
-t0 = time.perf_counter()  # imports are outside the timing, as in the floor
-o = process_run(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], RunOptions(report=False, rerun=False, force=True))
-dt = time.perf_counter() - t0
-assert o.status == "done", o
-print(json.dumps({"seconds": dt, "maxrss_mb": peak_mb()}))
-"""
-
-_FLOOR = r"""
-import json, resource, sys, time
-import numpy as np
-from scipy.signal import butter, sosfiltfilt
-sys.path.insert(0, sys.argv[3])
-import bench_ingest as bi
-import mcap.reader, mcap_protobuf.decoder, pyarrow.csv, pipeline.io.mcap.reader  # noqa: F401
-RATES = {c[0]: c[3] for c in bi.CHANNELS} | {(c[1], c[2]): c[3] for c in bi.CHANNELS}
-t0 = time.perf_counter()
-kind, path = sys.argv[1], sys.argv[2]
-chans = {}
-if kind == "csv":
-    import pyarrow.csv as pacsv
-    from pathlib import Path
-    for f in sorted(Path(path).glob("*.csv")):
-        t = pacsv.read_csv(f)
-        for name in t.column_names[1:]:
-            chans[name] = (t.column(name).to_numpy(), RATES.get(name, 10.0))
-else:
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
-    from pipeline.io.mcap.reader import JsonDecoderFactory
-    parts = {}
-    with open(path, "rb") as fh:
-        r = make_reader(fh, validate_crcs=True, decoder_factories=[JsonDecoderFactory(), DecoderFactory()])
-        for _, ch, _, msg in r.iter_decoded_messages():
-            if ch.topic == "/vehicle/speed":
-                continue
-            for fld in ("y", "z"):
-                v = msg.get(fld) if isinstance(msg, dict) else getattr(msg, fld, None)
-                if v:
-                    parts.setdefault((ch.topic, fld), []).append(np.asarray(v, dtype=np.float64))
-    for k, v in parts.items():
-        chans[k] = (np.concatenate(v), RATES[k])
-for x, fs in chans.values():
-    if fs < 100:  # the speed channel is not band-passed
-        continue
-    sos = butter(4, [0.5, 15.0], btype="bandpass", fs=fs, output="sos")
-    sosfiltfilt(sos, x)
-print(json.dumps({"seconds": time.perf_counter() - t0, "maxrss_mb": peak_mb()}))
-"""
+def _railvib(run: Path, cfg: Path, out: Path) -> list[str]:
+    exe = [sys.executable, "-c", "from pipeline.commands.cli import main; raise SystemExit(main())"]
+    return [*exe, "process", str(run), "--config", str(cfg), "--out", str(out)] + [
+        "--no-report",
+        "--no-rerun",
+        "--force",
+        "--quiet",
+    ]
 
 
-def _child(code: str, *args: str) -> dict:
-    code = code.replace(
-        "import json, resource, sys, time", "import json, resource, sys, time" + _PEAK, 1
-    )
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
-    if out.returncode != 0:
-        raise RuntimeError(f"benchmark child failed: {out.stderr.strip().splitlines()[-1:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def _alternate(floor: list[str], ours: list[str], repeat: int, measure) -> tuple[list, list]:
+    measure(floor), measure(ours)  # warm-up: page cache, __pycache__
+    f, o = [], []
+    for _ in range(repeat):
+        f.append(measure(floor))
+        o.append(measure(ours))
+    return f, o
 
 
-def _process(run: Path, cfg: Path, out: Path) -> dict:
-    return _child(_CHILD, str(run), str(cfg), str(out), run.stem)
+def _load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def memory(root: Path, short_min: float, long_min: float) -> dict:
-    cfg = _config_file(root, "mcap")
+def whole(paths: dict[str, Path], root: Path, repeat: int) -> dict:
     res = {}
-    for label, minutes in (("short", short_min), ("long", long_min)):
-        d = root / label
-        d.mkdir()
-        t0 = time.perf_counter()
-        paths = bi.write_runs(d, minutes * 60, kinds=("protobuf-mcap",))
-        write_s = time.perf_counter() - t0
-        res[label] = {
-            **_process(paths["protobuf-mcap"], cfg, root / "out"),
-            "minutes": minutes,
-            "write_s": write_s,
-        }
-    ratio = res["long"]["maxrss_mb"] / res["short"]["maxrss_mb"]
-    print(
-        f"memory       {long_min:g}-min run peak {res['long']['maxrss_mb']:.0f} MB vs {short_min:g}-min "
-        f"{res['short']['maxrss_mb']:.0f} MB = {ratio:.2f}x (target <= 2x); "
-        f"{long_min:g}-min run processed in {res['long']['seconds']:.1f} s"
-    )
-    return {**res, "ratio": ratio}
-
-
-def throughput(root: Path, minutes: float, repeat: int) -> dict:
-    d = root / "tp"
-    d.mkdir()
-    paths = bi.write_runs(d, minutes * 60)
-    res = {}
-    for kind, path in paths.items():
-        cfg = _config_file(root, "csv" if kind == "csv" else "mcap")
-        floor = min(
-            _child(_FLOOR, kind, str(path), str(Path(__file__).parent))["seconds"]
-            for _ in range(repeat)
-        )
-        proc = min(_process(path, cfg, root / "out")["seconds"] for _ in range(repeat))
-        res[kind] = {"floor_s": floor, "process_s": proc, "ratio": proc / floor}
-        target = " (target <= 1.5x)" if kind == "json-mcap" else ""
+    for kind, run in paths.items():
+        cfg, out = _config_file(root, kind), root / f"out-{kind}"
+        floor = [sys.executable, "-c", FLOOR, kind, str(run)]
+        f, o = _alternate(floor, _railvib(run, cfg, out), repeat, _wall)
+        fm, om = (statistics.median(x[0] for x in v) for v in (f, o))
+        fc, oc = (statistics.median(x[1] for x in v) for v in (f, o))
+        name = run.stem if run.is_file() else run.name
+        timings = json.loads((out / name / "run.json").read_text()).get("timings_s", {})
+        res[kind] = {"floor": f, "process": o, "ratio": om / fm, "cpu_ratio": oc / fc}
+        res[kind] |= {"timings_s": timings, "rest_s": om - sum(timings.values())}
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.items())
         print(
-            f"throughput   {kind:14s} process {proc:6.2f} s vs floor {floor:6.2f} s = {proc / floor:4.2f}x{target}"
+            f"whole process  {kind:14s} railvib {om:6.2f} s vs floor {fm:6.2f} s = {om / fm:4.2f}x "
+            f"(target <= {TARGETS[kind]}x); CPU {oc:6.2f} s vs {fc:6.2f} s = {oc / fc:4.2f}x "
+            f"[load {_load()}]"
+        )
+        print(
+            f"               where the seconds go (last run): {stages}; start-up, imports, "
+            f"config and campaign tables {res[kind]['rest_s']:.2f} s"
+        )
+    return res
+
+
+def in_process(paths: dict[str, Path], root: Path, repeat: int) -> dict:
+    res = {}
+    for kind, run in paths.items():
+        cfg, out = _config_file(root, kind), root / f"inproc-{kind}"
+        floor = [sys.executable, "-c", FLOOR, kind, str(run), "--in-process"]
+        ours = [sys.executable, "-c", IN_PROCESS, str(run), str(cfg), str(out)]
+        f, o = _alternate(floor, ours, repeat, _printed)
+        fm, om = statistics.median(f), statistics.median(o)
+        res[kind] = {"floor_s": f, "process_s": o, "ratio": om / fm}
+        print(
+            f"in process     {kind:14s} railvib {om:6.2f} s vs floor {fm:6.2f} s = {om / fm:4.2f}x "
+            f"[load {_load()}]"
         )
     return res
 
 
 def campaign(root: Path, minutes: float) -> dict:
     d = root / "camp"
-    d.mkdir()
     runs = []
     for i in range(4):
         p = bi.write_runs(d / f"r{i}", minutes * 60, kinds=("protobuf-mcap",))["protobuf-mcap"]
         runs.append(p.rename(d / f"run{i}.mcap"))
-    cfg = _config_file(root, "mcap")
+    cfg = _config_file(root, "protobuf-mcap")
     times = {}
     for workers in (1, 2):
-        t0 = time.perf_counter()
-        subprocess.run(
-            [
-                "railvib",
-                "process",
-                *map(str, runs),
-                "--config",
-                str(cfg),
-                "--out",
-                str(root / f"c{workers}"),
-                "--workers",
-                str(workers),
-                "--no-report",
-                "--no-rerun",
-                "--quiet",
-                "--force",
-            ],
-            check=True,
-        )
-        times[workers] = time.perf_counter() - t0
+        cmd = _railvib(runs[0], cfg, root / f"c{workers}")
+        cmd[cmd.index(str(runs[0])) : cmd.index(str(runs[0])) + 1] = map(str, runs)
+        times[workers] = _wall([*cmd, "--workers", str(workers)])[0]
     speedup = times[1] / times[2]
     print(
-        f"campaign     4 runs: 1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s = {speedup:.2f}x faster (target >= 1.6x)"
+        f"campaign       4 runs: 1 worker {times[1]:.1f} s, 2 workers {times[2]:.1f} s = "
+        f"{speedup:.2f}x faster (target >= 1.6x) [load {_load()}]"
     )
     return {"seconds_1_worker": times[1], "seconds_2_workers": times[2], "speedup": speedup}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--short-minutes", type=float, default=6.0)
-    ap.add_argument("--long-minutes", type=float, default=60.0)
+    ap.add_argument("--minutes", "--short-minutes", type=float, default=6.0, dest="minutes")
+    ap.add_argument("--long-minutes", type=float, help=argparse.SUPPRESS)  # now bench_memory's
     ap.add_argument("--campaign-minutes", type=float, default=15.0)
-    ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--only", choices=("memory", "throughput", "campaign"), default=None)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", choices=("whole", "inprocess", "campaign"), default=None)
+    ap.add_argument(
+        "--kinds", default=",".join(bi.KINDS), help="comma-separated: " + ",".join(bi.KINDS)
+    )
     args = ap.parse_args(argv)
-    results = {}
+    results: dict[str, object] = {"load_before": _load()}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        if args.only in (None, "throughput"):
-            results["throughput"] = throughput(root, args.short_minutes, args.repeat)
+        if args.only != "campaign":
+            kinds = tuple(args.kinds.split(","))
+            paths = bi.write_runs(root / "runs", args.minutes * 60, kinds=kinds)
+        if args.only in (None, "whole"):
+            results["whole"] = whole(paths, root, args.repeat)
+        if args.only in (None, "inprocess"):
+            results["in_process"] = in_process(paths, root, args.repeat)
         if args.only in (None, "campaign"):
             results["campaign"] = campaign(root, args.campaign_minutes)
-        if args.only in (None, "memory"):
-            results["memory"] = memory(root, args.short_minutes, args.long_minutes)
-    out = Path(__file__).parent / "out" / "scale.json"
+    results["load_after"] = _load()
+    out = HERE / "out" / "scale.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(results, indent=2))
     return 0
 
 
 if __name__ == "__main__":
-    np.seterr(all="ignore")
     sys.exit(main())

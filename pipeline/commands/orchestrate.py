@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 
 from pipeline.errors import InputError
 
@@ -78,6 +76,10 @@ def _run_pool(
 ) -> list:
     # a dying worker breaks the whole pool: every job still pending is lost with it
     # and re-submitted to a fresh pool, up to POOL_ATTEMPTS pools
+    # (multiprocessing is imported here: a single run is processed without it)
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
     results: dict[int, object] = {}
     pending = list(range(len(jobs)))
     for _attempt in range(POOL_ATTEMPTS):
