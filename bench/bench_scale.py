@@ -48,28 +48,31 @@ TARGETS = {"json-mcap": 1.3, "protobuf-mcap": 1.3, "csv": 1.5}
 FLOOR = r"""
 import sys, time
 T0 = time.perf_counter()
+import json
+from pathlib import Path
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 kind, path = sys.argv[1], sys.argv[2]
+if kind == "csv":
+    import pyarrow.csv as pacsv
+else:
+    from mcap.reader import make_reader
+    if kind == "protobuf-mcap":
+        from mcap_protobuf.decoder import DecoderFactory
+if "--in-process" in sys.argv:
+    T0 = time.perf_counter()  # imports done: time the work only (never in the whole-process figure)
 RATES = {"/bogie1/axlebox/accel": 5000.0, "ab1_lat": 5000.0, "speed": 10.0}
 chans = []
 if kind == "csv":
-    import pyarrow.csv as pacsv
-    from pathlib import Path
     for f in sorted(Path(path).glob("*.csv")):
         t = pacsv.read_csv(f)
         for name in t.column_names[1:]:
             chans.append((t.column(name).to_numpy(), RATES.get(name, 2000.0)))
 else:
-    import json
-    from mcap.reader import make_reader
     class Json:
         def decoder_for(self, encoding, schema):
             return json.loads if encoding == "json" else None
-    factories = [Json()]
-    if kind == "protobuf-mcap":
-        from mcap_protobuf.decoder import DecoderFactory
-        factories.append(DecoderFactory())
+    factories = [Json()] + ([DecoderFactory()] if kind == "protobuf-mcap" else [])
     parts = {}
     with open(path, "rb") as fh:
         reader = make_reader(fh, validate_crcs=True, decoder_factories=factories)
@@ -80,8 +83,6 @@ else:
                     parts.setdefault((ch.topic, fld), []).append(np.asarray(v, dtype=np.float64))
     for (topic, fld), v in parts.items():
         chans.append((np.concatenate(v) if v[0].ndim else np.array(v), RATES.get(topic, 2000.0)))
-if "--in-process" in sys.argv:
-    T0 = time.perf_counter()  # imports done; time the work only (never in the whole-process figure)
 for x, fs in chans:
     if fs < 100:  # the speed channel is not band-passed
         continue
