@@ -180,7 +180,8 @@ def whole(paths: dict[str, Path], root: Path, repeat: int) -> dict:
         name = run.stem if run.is_file() else run.name
         timings = json.loads((out / name / "run.json").read_text()).get("timings_s", {})
         res[kind] = {"floor": f, "process": o, "ratio": om / fm, "cpu_ratio": oc / fc}
-        res[kind] |= {"timings_s": timings, "rest_s": om - sum(timings.values())}
+        # the timings are the last run's: its own wall time less them is the rest
+        res[kind] |= {"timings_s": timings, "rest_s": o[-1][0] - sum(timings.values())}
         stages = ", ".join(f"{k} {v:.2f}" for k, v in timings.items())
         print(
             f"whole process  {kind:14s} railvib {om:6.2f} s vs floor {fm:6.2f} s = {om / fm:4.2f}x "
