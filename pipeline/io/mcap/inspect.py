@@ -25,7 +25,8 @@ import numpy as np
 
 from pipeline.errors import IngestError
 from pipeline.io.inventory import GroupInfo, RunInventory, SourceInfo, ValueStats
-from pipeline.io.mcap.reader import decoder_factories, message_stamp_ns
+from pipeline.io.mcap.decode import SchemaError, decoder_for
+from pipeline.io.mcap.reader import message_stamp_ns
 
 CHUNKS_PER_TOPIC = 6  # chunks sampled per topic, spread over the file
 MESSAGES_PER_CHUNK = 8  # messages decoded per topic and sampled chunk
@@ -271,18 +272,13 @@ def _topic_sources(topic: str, decoded: list, count: int) -> tuple[list[SourceIn
     return out, notes
 
 
-def _decoder(factories, schema, channel):
-    for f in factories:
-        d = f.decoder_for(channel.message_encoding, schema)
-        if d is not None:
-            return d
-    return None
-
-
-def _topic(path: Path, factories, channel, schema, sample: Sample, count: int):
+def _topic(path: Path, channel, schema, sample: Sample, count: int):
     """(GroupInfo, sources, notes) of one topic."""
     schema_name = schema.name if schema is not None else None
-    decode = _decoder(factories, schema, channel)
+    try:
+        decode = decoder_for(channel.message_encoding, schema)
+    except SchemaError as exc:
+        raise IngestError(f"{path}: topic {channel.topic!r}: {exc}") from None
     if decode is None:
         note = f"unsupported message encoding {channel.message_encoding!r}"
         return (
@@ -347,11 +343,10 @@ def inspect_mcap(path: Path) -> RunInventory:
                 channels, schemas, counts, samples = _sample_linear(fh, notes)
         except _corrupt_errors() as exc:
             raise _open_error(path, exc) from None
-    factories = decoder_factories()
     groups, sources = [], []
     for cid, ch in sorted(channels.items(), key=lambda kv: kv[1].topic):
         schema = schemas.get(ch.schema_id) if ch.schema_id else None
-        g, s, n = _topic(path, factories, ch, schema, samples.get(cid, []), counts.get(cid, 0))
+        g, s, n = _topic(path, ch, schema, samples.get(cid, []), counts.get(cid, 0))
         groups.append(g)
         sources += s
         notes += n

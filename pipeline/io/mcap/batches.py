@@ -1,0 +1,80 @@
+"""Samples of one MCAP channel gathered from successive messages into blocks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.io.base import Block
+
+
+class Pending:
+    """Samples of one channel gathered from successive messages into one block.
+
+    Contiguous array batches (each starting where the previous one ended) are
+    joined into one block, so the per-block work downstream is paid once per
+    block rather than once per message. Values arrive checked
+    (:mod:`pipeline.io.mcap.fields`): JSON arrays as lists of floats (extending
+    a list is cheapest), protobuf and CDR sequences as float64 arrays.
+
+    Parameters
+    ----------
+    t0, rate : int and float, optional
+        First sample time (ns) and rate (Hz) of a batch channel; None for a
+        scalar channel, whose sample times are gathered one by one.
+    """
+
+    __slots__ = ("t0", "rate", "vals", "arrays", "n", "times")
+
+    def __init__(self, t0: int | None = None, rate: float | None = None) -> None:
+        self.t0 = t0
+        self.rate = rate
+        self.vals: list[float] = []
+        self.arrays: list[np.ndarray] = []
+        self.n = 0
+        self.times: list[int] = []
+
+    def follows(self, t0: int, rate: float) -> bool:
+        """True when a batch at ``t0`` (ns) and ``rate`` (Hz) continues the gathered samples.
+
+        Within a quarter of a sample interval of where the gathered samples end.
+        """
+        if self.rate is None:
+            return False
+        expected = self.t0 + self.n * 1e9 / self.rate
+        return rate == self.rate and abs(t0 - expected) <= 0.25e9 / rate
+
+    def add_batch(self, values: list[float] | np.ndarray) -> None:
+        if isinstance(values, list) and not self.arrays:
+            self.vals.extend(values)
+            self.n += len(values)
+        else:
+            if self.vals:  # keep arrival order if a channel ever mixes the two kinds
+                self.arrays.append(np.asarray(self.vals, dtype=np.float64))
+                self.vals = []
+            arr = np.asarray(values, dtype=np.float64)
+            self.arrays.append(arr)
+            self.n += arr.size
+
+    def add_scalar(self, t_ns: int, value: float) -> None:
+        self.times.append(t_ns)
+        self.vals.append(value)
+        self.n += 1
+
+    def block(self, name: str, to_si: float) -> Block:
+        """The gathered samples as a block, times ``to_si`` (SI units); empties the buffer."""
+        if self.arrays:
+            if self.vals:
+                self.arrays.append(np.asarray(self.vals, dtype=np.float64))
+            vals = np.concatenate(self.arrays) if len(self.arrays) > 1 else self.arrays[0]
+        else:
+            vals = np.asarray(self.vals, dtype=np.float64)
+        if to_si != 1.0:
+            vals = vals * to_si
+        if self.rate is not None:
+            t = self.t0 + np.rint(np.arange(vals.size) * (1e9 / self.rate)).astype(np.int64)
+            blk = Block(name, t, vals, self.rate)
+            self.t0 = self.t0 + int(round(vals.size * 1e9 / self.rate))
+        else:
+            blk = Block(name, np.asarray(self.times, dtype=np.int64), vals)
+        self.vals, self.arrays, self.times, self.n = [], [], [], 0
+        return blk

@@ -1,0 +1,290 @@
+"""The records of an MCAP file, read with salvage: a damaged chunk is skipped, never the run.
+
+Two ways through a file, as the ``mcap recover`` tool reads:
+
+- :func:`indexed_messages`, when the summary is intact: chunk by chunk
+  through the chunk indexes (one chunk in memory at a time when the chunks
+  cover successive time spans, else merged in log-time order);
+- :func:`linear_messages`, when the summary or footer is missing or
+  damaged: record by record from the start, taking schemas and channels as
+  they come.
+
+Every chunk is decompressed and checked against its CRC; one that fails
+(a flipped bit, a damaged zstd or lz4 frame, a garbled chunk header) is
+skipped and reported as a :class:`Damage` in the stream, so that the reader
+can record the lost span and keep every intact chunk before and after it.
+Both yield ``(schema, channel, message)`` tuples of the wanted channels and
+:class:`Damage` objects, in the order read. Structural damage that leaves no
+next record to find (a record running past the end of the file) ends the
+linear scan as a truncation (:class:`Truncated`).
+"""
+
+from __future__ import annotations
+
+import heapq
+import io
+import os
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+MAX_CHUNK_BYTES = 1 << 30  # a chunk claiming more uncompressed bytes than this is damaged
+
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END, _OP_FOOTER = 3, 4, 5, 6, 15, 2
+
+
+@dataclass
+class Damage:
+    """A chunk that was skipped: where, why, and what it held (when known).
+
+    Attributes
+    ----------
+    offset : int
+        Byte offset of the chunk record in the file.
+    reason : str
+        ``"failed its CRC"``, ``"could not be decompressed (...)"`` or ``"is damaged (...)"``.
+    start_ns, end_ns : int or None
+        Log-time span of the chunk's messages, ns (from the chunk index or header).
+    channel_ids : frozenset of int or None
+        Channels with messages in the chunk (from the chunk index); None when unknown.
+    lost_s : dict
+        Filled by the reader: seconds lost per channel name.
+    """
+
+    offset: int
+    reason: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+    channel_ids: frozenset[int] | None = None
+    lost_s: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Truncated:
+    """The linear scan stopped: no further record could be read (``what`` says why)."""
+
+    what: str
+    n_messages: int
+
+
+def corrupt_errors() -> tuple[type[BaseException], ...]:
+    """What the mcap record parsers and decompressors raise on damaged bytes."""
+    from mcap.exceptions import McapError
+
+    errs: list[type[BaseException]] = [McapError, struct.error, ValueError, EOFError]
+    errs += [UnicodeDecodeError, MemoryError, OverflowError, IndexError, KeyError]
+    try:
+        import zstandard
+
+        errs.append(zstandard.ZstdError)
+    except ImportError:  # pragma: no cover - zstandard comes with mcap
+        pass
+    errs.append(RuntimeError)  # lz4.frame reports a damaged frame as RuntimeError
+    return tuple(errs)
+
+
+def _reason(exc: BaseException) -> str:
+    from mcap.stream_reader import CRCValidationError
+
+    if isinstance(exc, CRCValidationError):
+        return "failed its CRC"
+    what = " ".join(f"{type(exc).__name__}: {exc}".split())[:160]
+    if type(exc).__module__.startswith(("zstandard", "lz4")) or isinstance(exc, RuntimeError):
+        return f"could not be decompressed ({what})"
+    return f"is damaged ({what})"
+
+
+def _chunk_records(body: bytes, expect: object | None = None) -> list:
+    """The records of one chunk record's body, CRC checked; raises on any damage."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
+
+    chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES or (
+        expect is not None and chunk.uncompressed_size != expect.uncompressed_size
+    ):
+        raise ValueError(f"chunk header claims {chunk.uncompressed_size} uncompressed bytes")
+    return breakup_chunk(chunk, validate_crc=True)
+
+
+def _read_indexed_chunk(fh, ci, size: int) -> list:
+    if ci.chunk_start_offset + ci.chunk_length > size:
+        raise ValueError("the chunk runs past the end of the file")
+    fh.seek(ci.chunk_start_offset + 1 + 8)  # past the opcode and the record length
+    return _chunk_records(fh.read(ci.chunk_length - 9), ci)
+
+
+def _chunks_in_time_order(chunk_indexes: list) -> bool:
+    """True when the chunks, in file order, cover successive, non-overlapping time spans."""
+    last_end = None
+    for ci in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if last_end is not None and ci.message_start_time < last_end:
+            return False
+        last_end = ci.message_end_time
+    return True
+
+
+def indexed_messages(fh, summary, topics: set[str]) -> Iterator[tuple | Damage]:
+    """``(schema, channel, message)`` of ``topics`` and :class:`Damage`, through the chunk indexes.
+
+    Chunks without a wanted channel (by their message index) are not read.
+    Chunks covering successive time spans are read one at a time in file
+    order; overlapping ones are merged in log-time order (then stable in
+    file order), loading each chunk when the merge reaches its start time.
+    """
+    from mcap.records import Message
+
+    wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
+    size = os.fstat(fh.fileno()).st_size
+    chunks = [
+        ci
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        if not ci.message_index_offsets or wanted.intersection(ci.message_index_offsets)
+    ]
+    in_order = _chunks_in_time_order(chunks)
+    if not in_order:
+        chunks.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
+    errors = corrupt_errors()
+
+    def load(ci) -> list | Damage:
+        try:
+            recs = _read_indexed_chunk(fh, ci, size)
+        except errors as exc:
+            ids = frozenset(ci.message_index_offsets) or None
+            return Damage(
+                ci.chunk_start_offset, _reason(exc), ci.message_start_time, ci.message_end_time, ids
+            )
+        return [r for r in recs if isinstance(r, Message) and r.channel_id in wanted]
+
+    def item(m: object) -> tuple:
+        channel = summary.channels[m.channel_id]
+        schema = summary.schemas.get(channel.schema_id) if channel.schema_id else None
+        return schema, channel, m
+
+    if not in_order:
+        yield from _merged(chunks, load, item)
+        return
+    for ci in chunks:
+        got = load(ci)
+        if isinstance(got, Damage):
+            yield got
+        else:
+            for m in got:
+                yield item(m)
+
+
+def _merged(chunks: list, load, item) -> Iterator[tuple | Damage]:
+    """Messages of overlapping chunks in log-time order, each chunk loaded when first needed."""
+    heap: list[tuple[int, int, int, object]] = []
+    nxt = 0
+    while nxt < len(chunks) or heap:
+        while nxt < len(chunks) and (not heap or chunks[nxt].message_start_time <= heap[0][0]):
+            got = load(chunks[nxt])
+            if isinstance(got, Damage):
+                yield got
+            else:
+                for j, m in enumerate(got):
+                    heapq.heappush(heap, (m.log_time, nxt, j, m))
+            nxt += 1
+        if heap:
+            yield item(heapq.heappop(heap)[3])
+
+
+def _record(op: int, body: bytes):
+    """The Schema, Channel or Message record in ``body``; None for other opcodes."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Message, Schema
+
+    stream = ReadDataStream(io.BytesIO(body))
+    if op == _OP_MESSAGE:
+        return Message.read(stream, len(body))
+    return {_OP_SCHEMA: Schema, _OP_CHANNEL: Channel}[op].read(stream)
+
+
+class _Linear:
+    """State of a linear scan: schemas and channels seen, the data section's running CRC."""
+
+    def __init__(self, topics: set[str]) -> None:
+        self.topics = topics
+        self.schemas: dict[int, object] = {}
+        self.channels: dict[int, object] = {}
+        self.n = 0
+
+    def take(self, rec: object) -> tuple | None:
+        """Note a schema or channel; a wanted message as ``(schema, channel, message)``."""
+        from mcap.records import Channel, Message, Schema
+
+        if isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            self.channels[rec.id] = rec
+        elif isinstance(rec, Message):
+            ch = self.channels.get(rec.channel_id)
+            if ch is not None and ch.topic in self.topics:
+                self.n += 1
+                return self.schemas.get(ch.schema_id), ch, rec
+        return None
+
+
+def linear_messages(
+    fh, topics: set[str], errors: list[str]
+) -> Iterator[tuple | Damage | Truncated]:
+    """``(schema, channel, message)`` of ``topics``, :class:`Damage` and at most one :class:`Truncated`.
+
+    Reads record by record from the magic on. A damaged chunk is skipped (the
+    outer record length still leads to the next record); a record that runs
+    past the end of the file, or an unreadable record outside a chunk, ends
+    the scan with :class:`Truncated`. A data section CRC mismatch is appended
+    to ``errors`` (the caller decides whether the chunks explain it).
+    """
+    size = os.fstat(fh.fileno()).st_size
+    fh.seek(8)  # the caller has checked the magic
+    scan, bad = _Linear(topics), corrupt_errors()
+    crc = zlib.crc32(b"\x89MCAP0\r\n")
+    while True:
+        pos = fh.tell()
+        head = fh.read(9)
+        if len(head) < 9:
+            yield Truncated("end of data before the footer", scan.n)
+            return
+        op, length = struct.unpack("<BQ", head)
+        if pos + 9 + length > size:
+            yield Truncated(f"record at byte {pos} runs past the end of the file", scan.n)
+            return
+        body = fh.read(length)
+        if op == _OP_DATA_END:
+            stated = struct.unpack("<I", body[:4])[0] if len(body) >= 4 else 0
+            if stated not in (0, crc):
+                errors.append(
+                    f"data section CRC {crc:#010x} differs from the stated {stated:#010x}"
+                )
+        if op in (_OP_DATA_END, _OP_FOOTER):
+            return
+        crc = zlib.crc32(body, zlib.crc32(head, crc))
+        try:
+            if op == _OP_CHUNK:
+                recs = _chunk_records(body)
+            elif op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                recs = [_record(op, body)]
+            else:
+                continue
+        except bad as exc:
+            if op != _OP_CHUNK:
+                yield Truncated(f"record at byte {pos} {_reason(exc)}", scan.n)
+                return
+            yield Damage(pos, _reason(exc), *_chunk_span(body))
+            continue
+        for rec in recs:
+            got = scan.take(rec)
+            if got is not None:
+                yield got
+
+
+def _chunk_span(body: bytes) -> tuple[int | None, int | None]:
+    """The (start, end) log times a damaged chunk's header states, ns; None when unreadable."""
+    if len(body) < 16:
+        return None, None
+    start, end = struct.unpack("<QQ", body[:16])
+    return (start, end) if start <= end else (None, None)
