@@ -34,23 +34,26 @@ def _truncate_to_header(path):
     path.write_bytes(path.read_bytes()[:40])
 
 
-def _flip_compressed(path):
-    """A byte of zstd-compressed chunk data flipped: the decompressor, not the CRC, sees it."""
+def _flip_compressed(path, at=200, **opts):
+    """A byte of zstd-compressed chunk data flipped: the decompressor or the CRC sees it."""
     t = np.arange(40000) / 2000
     y = 0.1 * np.sin(t) + np.random.default_rng(3).standard_normal(t.size)
-    write_mcap_run(path, [ArraySeries("/bogie1/frame/accel", {"y": y}, 2000.0, 0)])
+    write_mcap_run(path, [ArraySeries("/bogie1/frame/accel", {"y": y}, 2000.0, 0)], **opts)
     data = bytearray(path.read_bytes())
-    data[200] ^= 0x55
+    data[int(at * len(data)) if at < 1 else at] ^= 0x55
     path.write_bytes(bytes(data))
+    return path
 
 
 CASES = {
-    "mcap-zstd-damaged": ("run.mcap", CH, _flip_compressed, "corrupt MCAP"),
-    "mcap-crc": (
+    # a damaged chunk is skipped (see test_damaged_chunk_is_salvaged_not_failed); when it was
+    # the file's only chunk, nothing of the channel is left
+    "mcap-zstd-damaged-only-chunk": ("run.mcap", CH, _flip_compressed, "no intact data"),
+    "mcap-crc-only-chunk": (
         "run.mcap",
         CH,
         lambda p: _flip(_good_mcap(p, compression=CompressionType.NONE)),
-        "corrupt MCAP",
+        "no intact data",
     ),
     "mcap-no-topics": (
         "run.mcap",
@@ -127,6 +130,27 @@ def test_truncated_mcap_is_salvaged_not_failed(tmp_path, capsys):
 
     q = pq.read_table(tmp_path / "o" / "run" / "quality.parquet").to_pylist()[0]
     assert "file truncated" in q["issues"]
+
+
+@pytest.mark.parametrize("damage", ["crc", "zstd"])
+def test_damaged_chunk_is_salvaged_not_failed(tmp_path, capsys, damage):
+    run = tmp_path / "run.mcap"
+    if damage == "crc":
+        _flip(_good_mcap(run, compression=CompressionType.NONE, chunk_size=4096))
+    else:
+        _flip_compressed(run, at=0.4, chunk_size=16384)
+    cfg = write_config(tmp_path / "c.toml", CH)
+    argv = ["process", str(run), "--config", str(cfg), "--out", str(tmp_path / "o"), "-q"]
+    assert main([*argv, "--no-report", "--no-rerun"]) == 0, capsys.readouterr().err
+    import json
+
+    import pyarrow.parquet as pq
+
+    q = pq.read_table(tmp_path / "o" / "run" / "quality.parquet").to_pylist()[0]
+    issues = json.loads((tmp_path / "o" / "run" / "run.json").read_text())["issues"]
+    assert "chunk at byte" in q["issues"] and q["gap_count"] == 1, q  # the lost span is a gap
+    assert q["gap_total_s"] > 0 and f"{q['gap_total_s']:.3g} s lost" in q["issues"], q
+    assert any("chunk at byte" in i and "lost on 1 channel" in i for i in issues), issues
 
 
 @pytest.mark.parametrize(

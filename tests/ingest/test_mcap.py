@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from mcap.writer import CompressionType, IndexType
@@ -174,14 +176,162 @@ def test_truncated_file_is_salvaged_with_recorded_issue(tmp_path, cfg, rng):
     assert "file truncated" in q["bf1_lat"].issues
 
 
-def test_flipped_bytes_inside_a_chunk_fail_crc(tmp_path, cfg, rng):
+def _chunks(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        return sorted(
+            make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
+
+
+def _samples(src, name):
+    blocks = [b for b in src.blocks() if b.channel == name]
+    return np.concatenate([b.t_ns for b in blocks]), np.concatenate([b.values for b in blocks])
+
+
+@pytest.mark.parametrize("summary", ["intact", "damaged"])
+def test_damaged_chunk_is_skipped_and_every_intact_sample_kept(tmp_path, cfg, rng, summary):
+    """One flipped bit: that chunk's span is lost, every sample before and after is exact."""
     path = tmp_path / "run.mcap"
-    _write(path, rng, compression=CompressionType.NONE)
+    bf, _ = _write(path, rng, compression=CompressionType.NONE, chunk_size=16 << 10)
+    chunks = _chunks(path)
+    bad = chunks[len(chunks) // 2]
+    data = bytearray(path.read_bytes())
+    data[bad.chunk_start_offset + bad.chunk_length // 2] ^= 0x10
+    if summary == "damaged":  # the summary too: found by a linear scan
+        data[-60] ^= 0x01
+    path.write_bytes(bytes(data))
+    src = open_run(path, cfg)
+    t, v = _samples(src, "bf1_lat")
+    i = np.rint((t - T0_NS) * 2000 / 1e9).astype(int)  # sample index on the 2 kHz clock
+    np.testing.assert_array_equal(v, bf[i] * G0)  # what is kept is exactly what was logged
+    lost = np.setdiff1d(np.arange(bf.size), i)
+    assert 0 < lost.size < bf.size // 2
+    assert np.all(np.diff(lost) == 1), "one contiguous span lost"
+    # the lost span lies within the damaged chunk's log times (batches are logged at t0)
+    assert T0_NS + lost[0] * 500_000 >= bad.message_start_time
+    assert T0_NS + (lost[-1] + 1) * 500_000 <= bad.message_end_time + 100_000_000
+    words = f"chunk at byte {bad.chunk_start_offset} failed its CRC: {lost.size / 2000:.3g} s lost"
+    assert words in src.notes.channel_issues["bf1_lat"], src.notes.channel_issues
+    head = f"chunk at byte {bad.chunk_start_offset} failed its CRC: "
+    assert any(s.startswith(head) and "lost on 3 channel(s)" in s for s in src.notes.issues)
+
+
+def test_no_intact_chunk_of_a_channel_is_an_error(tmp_path, cfg, rng):
+    path = tmp_path / "run.mcap"
+    _write(path, rng, compression=CompressionType.NONE)  # one chunk holds everything
     data = bytearray(path.read_bytes())
     data[len(data) // 3] ^= 0xFF
     path.write_bytes(bytes(data))
-    with pytest.raises(IngestError, match=r"run\.mcap: corrupt MCAP: crc"):
+    with pytest.raises(IngestError, match=r"run\.mcap: channel 'bf1_lat': no intact data"):
         read_run(open_run(path, cfg), cfg)
+
+
+def _batch_messages(bf, topic="/bogie1/frame/accel", n=200):
+    """(topic, log time, json bytes) of ``bf`` (g) as 0.1 s batches at 2 kHz from T0_NS."""
+    out = []
+    for i0 in range(0, bf.size, n):
+        t0 = T0_NS + i0 * 500_000
+        body = {"t0_ns": t0, "rate_hz": 2000.0, "y": bf[i0 : i0 + n].tolist()}
+        out.append((topic, t0, json.dumps(body).encode()))
+    return out
+
+
+def _one_channel_cfg(tmp_path):
+    return load_config(
+        write_config(
+            tmp_path / "one.toml",
+            channel_toml(
+                "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
+            ),
+        )
+    )
+
+
+def test_resent_batches_are_dropped_and_counted(tmp_path, rng):
+    """5 % of the batches re-sent by the logger a few batches later: the run reads as the clean one."""
+    from pipeline.io.mcap.writer import write_raw_mcap
+
+    bf, _, _ = _signals(rng)
+    msgs = _batch_messages(bf)
+    resend = sorted(rng.choice(len(msgs) - 4, size=max(1, len(msgs) // 20), replace=False))
+    dirty = list(msgs)
+    for k, j in enumerate(resend):  # each copy lands 1-3 batches after its original
+        dirty.insert(j + 1 + k + int(rng.integers(1, 4)), msgs[j])
+    cfg = _one_channel_cfg(tmp_path)
+    clean = _samples(open_run(write_raw_mcap(tmp_path / "clean.mcap", msgs), cfg), "bf1_lat")
+    src = open_run(write_raw_mcap(tmp_path / "dirty.mcap", dirty), cfg)
+    got = _samples(src, "bf1_lat")
+    np.testing.assert_array_equal(got[0], clean[0])
+    np.testing.assert_array_equal(got[1], clean[1])
+    words = f"{len(resend)} duplicate batches dropped on /bogie1/frame/accel"
+    assert any(words in s for s in src.notes.channel_issues["bf1_lat"])
+    assert any(words in s for s in src.notes.issues)
+
+
+def test_a_batch_repeating_a_time_with_other_samples_is_not_a_resend(tmp_path, rng):
+    from pipeline.io.mcap.writer import write_raw_mcap
+
+    bf, _, _ = _signals(rng)
+    msgs = _batch_messages(bf)
+    topic, t, data = msgs[5]
+    other = json.loads(data)
+    other["y"] = [v + 0.5 for v in other["y"]]
+    msgs.insert(7, (topic, t, json.dumps(other).encode()))
+    cfg = _one_channel_cfg(tmp_path)
+    # not dropped as a resend: its 200 samples go back in time, over the 1 % the grid accepts
+    with pytest.raises(IngestError, match="timestamps decrease at 200 of 8200 samples"):
+        read_run(open_run(write_raw_mcap(tmp_path / "r.mcap", msgs), cfg), cfg)
+
+
+def test_null_and_nan_samples_read_as_nan_in_place(tmp_path, rng):
+    """A null in a JSON batch (and Python's NaN literal) is a missing sample, not a shift."""
+    from pipeline.io.mcap.writer import write_raw_mcap
+
+    bf, _, _ = _signals(rng)
+    msgs = _batch_messages(bf)
+    body = json.loads(msgs[3][2])
+    body["y"][10] = None
+    body["y"][11] = float("nan")
+    msgs[3] = (msgs[3][0], msgs[3][1], json.dumps(body).encode())
+    t, v = _samples(
+        open_run(write_raw_mcap(tmp_path / "r.mcap", msgs), _one_channel_cfg(tmp_path)), "bf1_lat"
+    )
+    assert v.size == bf.size and np.isnan(v[[610, 611]]).all()
+    keep = np.ones(bf.size, bool)
+    keep[[610, 611]] = False
+    np.testing.assert_array_equal(v[keep], bf[keep] * G0)
+
+
+def test_cdr_schema_that_does_not_fit_the_data_names_the_topic(tmp_path):
+    from mcap.writer import Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    vec = "================================================================================\nMSG: geometry_msgs/Vector3\n"
+    good = "geometry_msgs/Vector3 linear_acceleration\n" + vec + "float64 x\nfloat64 y\nfloat64 z\n"
+    bad = good.replace("float64", "float32")
+    enc = serialize_dynamic("sensor_msgs/msg/Imu", good)["sensor_msgs/msg/Imu"]
+    path = tmp_path / "bag.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("sensor_msgs/msg/Imu", "ros2msg", bad.encode())
+        cid = w.register_channel("/imu", "cdr", sid)
+        for i in range(50):
+            msg = {"linear_acceleration": {"x": 0.0, "y": 0.1 * i, "z": 9.81}}
+            w.add_message(cid, log_time=i * 5_000_000, data=enc(msg), publish_time=i * 5_000_000)
+        w.finish()
+    cfg = load_config(
+        write_config(
+            tmp_path / "c.toml",
+            channel_toml(
+                "cb_lat", "/imu:linear_acceleration.y", "car_body", "m/s^2", direction="lateral"
+            ),
+        )
+    )
+    with pytest.raises(IngestError, match=r"bag\.mcap: topic '/imu': .*does not match its schema"):
+        list(open_run(path, cfg).blocks())
 
 
 def test_missing_topic_names_channel_and_topic(tmp_path, rng):

@@ -110,20 +110,13 @@ def test_long_file_decodes_a_bounded_sample(tmp_path, rng, monkeypatch):
     arrays = [ArraySeries("/carbody/a/accel", {"y": x}, rate, T0_NS)]
     path = write_mcap_run(tmp_path / "long.mcap", arrays, batch_s=0.01, chunk_size=128 << 10)
     decoded = []
-    real = mcap_inspect.decoder_factories
+    real = mcap_inspect.decoder_for
 
-    def counting():
-        class Counting:
-            def __init__(self, f):
-                self.f = f
+    def counting(enc, schema):
+        d = real(enc, schema)
+        return None if d is None else (lambda b: decoded.append(1) or d(b))
 
-            def decoder_for(self, enc, schema):
-                d = self.f.decoder_for(enc, schema)
-                return None if d is None else (lambda b: decoded.append(1) or d(b))
-
-        return [Counting(f) for f in real()]
-
-    monkeypatch.setattr(mcap_inspect, "decoder_factories", counting)
+    monkeypatch.setattr(mcap_inspect, "decoder_for", counting)
     inv = inspect_run(path)
     for g in inv.groups:
         assert g.messages == 30_000
@@ -200,31 +193,33 @@ def test_cli_text_table_and_json(tmp_path, rng, capsys):
     }  # fmt: skip
 
 
-def test_corrupt_chunk_gives_the_line_process_gives(tmp_path, rng, capsys):
+def test_damaged_chunk_is_noted_and_skipped_as_process_skips_it(tmp_path, rng, capsys):
     from mcap.writer import CompressionType
-    from railvib_testkit import channel_toml, one_error_line, process_argv, write_config
+    from railvib_testkit import channel_toml, process_argv, write_config
 
     path = tmp_path / "run.mcap"
-    _write(path, rng, "json", compression=CompressionType.NONE)
+    from mcap.reader import make_reader
+
+    _write(path, rng, "json", compression=CompressionType.NONE, chunk_size=16 << 10)
+    with open(path, "rb") as fh:
+        first = min(make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
     data = bytearray(path.read_bytes())
-    data[len(data) // 3] ^= 0xFF
+    data[first.chunk_start_offset + first.chunk_length // 2] ^= 0xFF  # the first chunk: sampled
     path.write_bytes(bytes(data))
-    assert main(["inspect", str(path)]) == 2
-    line = one_error_line(capsys)
+    inv = inspect_run(path)
+    assert any("failed its CRC: skipped" in n for n in inv.notes), inv.notes
+    assert inv.source("/bogie1/frame/accel:y").n_samples > 0
     cfg = write_config(
         tmp_path / "c.toml",
         channel_toml(
             "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
         )
-        + channel_toml(
-            "ab1_lat", "/bogie1/axlebox1/accel:y", "axle_box", "g", direction="lateral", bogie=1
-        )
         + channel_toml("speed", "/vehicle/speed:speed_kmh", "speed", "km/h"),
     )
     argv = process_argv(path, cfg, tmp_path / "out", "--no-report", "--no-rerun", "--quiet")
-    assert main([*argv, "--workers", "1"]) == 2
-    assert one_error_line(capsys) == line
-    assert "corrupt MCAP" in line
+    assert main([*argv, "--workers", "1"]) == 0, capsys.readouterr().err
+    issues = json.loads((tmp_path / "out" / "run" / "run.json").read_text())["issues"]
+    assert any("failed its CRC" in i and "lost on" in i for i in issues), issues
 
 
 @pytest.mark.parametrize(

@@ -84,7 +84,8 @@ def corrupt_errors() -> tuple[type[BaseException], ...]:
     return tuple(errs)
 
 
-def _reason(exc: BaseException) -> str:
+def damage_reason(exc: BaseException) -> str:
+    """Why a chunk was skipped, in words (``"failed its CRC"``, ``"could not be decompressed (...)"``)."""
     from mcap.stream_reader import CRCValidationError
 
     if isinstance(exc, CRCValidationError):
@@ -109,7 +110,8 @@ def _chunk_records(body: bytes, expect: object | None = None) -> list:
     return breakup_chunk(chunk, validate_crc=True)
 
 
-def _read_indexed_chunk(fh, ci, size: int) -> list:
+def read_indexed_chunk(fh, ci, size: int) -> list:
+    """The records of the chunk that chunk index ``ci`` points to; raises on any damage."""
     if ci.chunk_start_offset + ci.chunk_length > size:
         raise ValueError("the chunk runs past the end of the file")
     fh.seek(ci.chunk_start_offset + 1 + 8)  # past the opcode and the record length
@@ -150,11 +152,15 @@ def indexed_messages(fh, summary, topics: set[str]) -> Iterator[tuple | Damage]:
 
     def load(ci) -> list | Damage:
         try:
-            recs = _read_indexed_chunk(fh, ci, size)
+            recs = read_indexed_chunk(fh, ci, size)
         except errors as exc:
             ids = frozenset(ci.message_index_offsets) or None
             return Damage(
-                ci.chunk_start_offset, _reason(exc), ci.message_start_time, ci.message_end_time, ids
+                ci.chunk_start_offset,
+                damage_reason(exc),
+                ci.message_start_time,
+                ci.message_end_time,
+                ids,
             )
         return [r for r in recs if isinstance(r, Message) and r.channel_id in wanted]
 
@@ -206,7 +212,7 @@ def _record(op: int, body: bytes):
 class _Linear:
     """State of a linear scan: schemas and channels seen, the data section's running CRC."""
 
-    def __init__(self, topics: set[str]) -> None:
+    def __init__(self, topics: set[str] | None) -> None:
         self.topics = topics
         self.schemas: dict[int, object] = {}
         self.channels: dict[int, object] = {}
@@ -222,7 +228,7 @@ class _Linear:
             self.channels[rec.id] = rec
         elif isinstance(rec, Message):
             ch = self.channels.get(rec.channel_id)
-            if ch is not None and ch.topic in self.topics:
+            if ch is not None and (self.topics is None or ch.topic in self.topics):
                 self.n += 1
                 return self.schemas.get(ch.schema_id), ch, rec
         return None
@@ -231,7 +237,7 @@ class _Linear:
 def linear_messages(
     fh, topics: set[str], errors: list[str]
 ) -> Iterator[tuple | Damage | Truncated]:
-    """``(schema, channel, message)`` of ``topics``, :class:`Damage` and at most one :class:`Truncated`.
+    """``(schema, channel, message)`` of ``topics`` (None: all), :class:`Damage`, :class:`Truncated`.
 
     Reads record by record from the magic on. A damaged chunk is skipped (the
     outer record length still leads to the next record); a record that runs
@@ -272,9 +278,9 @@ def linear_messages(
                 continue
         except bad as exc:
             if op != _OP_CHUNK:
-                yield Truncated(f"record at byte {pos} {_reason(exc)}", scan.n)
+                yield Truncated(f"record at byte {pos} {damage_reason(exc)}", scan.n)
                 return
-            yield Damage(pos, _reason(exc), *_chunk_span(body))
+            yield Damage(pos, damage_reason(exc), *_chunk_span(body))
             continue
         for rec in recs:
             got = scan.take(rec)

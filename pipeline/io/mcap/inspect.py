@@ -17,6 +17,7 @@ messages' length (exact when every message was decoded).
 from __future__ import annotations
 
 import math
+import os
 import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -25,6 +26,14 @@ import numpy as np
 
 from pipeline.errors import IngestError
 from pipeline.io.inventory import GroupInfo, RunInventory, SourceInfo, ValueStats
+from pipeline.io.mcap.chunks import (
+    Damage,
+    Truncated,
+    corrupt_errors,
+    damage_reason,
+    linear_messages,
+    read_indexed_chunk,
+)
 from pipeline.io.mcap.decode import SchemaError, decoder_for
 from pipeline.io.mcap.reader import message_stamp_ns
 
@@ -71,21 +80,13 @@ def _summary(fh, path: Path):
     return summary
 
 
-def _chunk_messages(fh, ci) -> Iterator[object]:
-    """The Message records of one chunk (CRC checked)."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Chunk, Message
-    from mcap.stream_reader import breakup_chunk
+def _sample_indexed(fh, summary, notes: list[str]) -> dict[int, Sample]:
+    """A spread sample of every channel's messages, through the chunk indexes.
 
-    fh.seek(ci.chunk_start_offset + 1 + 8)  # past the opcode and the record length
-    chunk = Chunk.read(ReadDataStream(fh))
-    for record in breakup_chunk(chunk, validate_crc=True):
-        if isinstance(record, Message):
-            yield record
+    A damaged chunk among those sampled is skipped and noted, as ``process`` skips it.
+    """
+    from mcap.records import Message
 
-
-def _sample_indexed(fh, summary) -> dict[int, Sample]:
-    """A spread sample of every channel's messages, through the chunk indexes."""
     order = sorted(
         summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset)
     )
@@ -99,10 +100,18 @@ def _sample_indexed(fh, summary) -> dict[int, Sample]:
         for i in _spread(len(holding), CHUNKS_PER_TOPIC):
             wanted.setdefault(holding[i], set()).add(cid)
     out: dict[int, Sample] = {cid: [] for cid in summary.channels}
+    size, errors = os.fstat(fh.fileno()).st_size, corrupt_errors()
     for i in sorted(wanted, key=lambda j: order[j].chunk_start_offset):
         got: dict[int, Sample] = {cid: [] for cid in wanted[i]}
-        for m in _chunk_messages(fh, order[i]):
-            if m.channel_id in got:
+        try:
+            records = read_indexed_chunk(fh, order[i], size)
+        except errors as exc:
+            notes.append(
+                f"chunk at byte {order[i].chunk_start_offset} {damage_reason(exc)}: skipped"
+            )
+            continue
+        for m in records:
+            if isinstance(m, Message) and m.channel_id in got:
                 got[m.channel_id].append((m.log_time, m.data))
         for cid, msgs in got.items():
             out[cid] += [msgs[j] for j in _spread(len(msgs), MESSAGES_PER_CHUNK)]
@@ -117,29 +126,29 @@ def _thin(kept: Sample, stride: int) -> tuple[Sample, int]:
 
 def _sample_linear(fh, notes: list[str]):
     """(channels, schemas, message counts, samples) from reading every record in file order."""
-    from mcap.exceptions import EndOfFile, McapError
-    from mcap.reader import NonSeekingReader
-
-    fh.seek(0)
     channels, schemas, counts, kept, last = {}, {}, {}, {}, {}
     strides: dict[int, int] = {}
-    n = 0
-    try:
-        for schema, channel, m in NonSeekingReader(fh, validate_crcs=True).iter_messages(
-            log_time_order=False
-        ):
-            cid = channel.id
-            channels[cid], schemas[channel.schema_id] = channel, schema
-            i = counts.get(cid, 0)
-            counts[cid] = i + 1
-            n += 1
-            last[cid] = (m.log_time, m.data)
-            if i % strides.setdefault(cid, 1) == 0:
-                kept.setdefault(cid, []).append((m.log_time, m.data))
-                kept[cid], strides[cid] = _thin(kept[cid], strides[cid])
-    except (EndOfFile, struct.error, McapError) as exc:
-        what = type(exc).__name__ if not str(exc) else str(exc)
-        notes.append(f"truncated MCAP: listed {n} messages before the end of data ({what})")
+    crc_errors: list[str] = []
+    for rec in linear_messages(fh, None, crc_errors):
+        if isinstance(rec, Truncated):
+            what = rec.what
+            notes.append(
+                f"truncated MCAP: listed {rec.n_messages} messages before the end of data ({what})"
+            )
+            continue
+        if isinstance(rec, Damage):
+            notes.append(f"chunk at byte {rec.offset} {rec.reason}: skipped")
+            continue
+        schema, channel, m = rec
+        cid = channel.id
+        channels[cid], schemas[channel.schema_id] = channel, schema
+        i = counts.get(cid, 0)
+        counts[cid] = i + 1
+        last[cid] = (m.log_time, m.data)
+        if i % strides.setdefault(cid, 1) == 0:
+            kept.setdefault(cid, []).append((m.log_time, m.data))
+            kept[cid], strides[cid] = _thin(kept[cid], strides[cid])
+    notes += [f"corrupt MCAP: {e}" for e in crc_errors]
     samples = {}
     for cid, msgs in kept.items():
         samples[cid] = sorted(set(msgs) | {last[cid]}, key=lambda r: r[0])
@@ -302,21 +311,6 @@ def _topic(path: Path, channel, schema, sample: Sample, count: int):
     return group, sources, notes
 
 
-def _corrupt_errors() -> tuple[type[BaseException], ...]:
-    """What damaged chunks raise: CRC mismatches, bad records, decompression errors."""
-    from mcap.exceptions import EndOfFile, McapError
-    from mcap.stream_reader import CRCValidationError
-
-    errs = [CRCValidationError, McapError, EndOfFile, ValueError, RuntimeError, struct.error]
-    try:
-        import zstandard
-
-        errs.append(zstandard.ZstdError)
-    except ImportError:  # pragma: no cover - zstandard comes with mcap
-        pass
-    return (*errs, UnicodeDecodeError, MemoryError, OverflowError)
-
-
 def inspect_mcap(path: Path) -> RunInventory:
     """Every numeric ``TOPIC:FIELD`` of the MCAP file at ``path`` (see the module docstring)."""
     try:
@@ -338,10 +332,10 @@ def inspect_mcap(path: Path) -> RunInventory:
             if summary is not None:
                 channels, schemas = summary.channels, summary.schemas
                 counts = summary.statistics.channel_message_counts
-                samples = _sample_indexed(fh, summary)
+                samples = _sample_indexed(fh, summary, notes)
             else:
                 channels, schemas, counts, samples = _sample_linear(fh, notes)
-        except _corrupt_errors() as exc:
+        except corrupt_errors() as exc:
             raise _open_error(path, exc) from None
     groups, sources = [], []
     for cid, ch in sorted(channels.items(), key=lambda kv: kv[1].topic):

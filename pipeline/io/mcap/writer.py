@@ -253,3 +253,44 @@ def _write_proto_mcap(fh, arrays, scalars, batch_s, options) -> None:
             topic = scalars[i].topic
         w.write_message(topic, msg, log_time=t, publish_time=t, sequence=seq)
     w.finish()
+
+
+def write_raw_mcap(
+    path: str | Path,
+    messages: Sequence[tuple[str, int, bytes]],
+    encoding: str = "json",
+    **writer_options: object,
+) -> Path:
+    """Write ready-made message payloads as an MCAP file (for malformed-input tests).
+
+    Parameters
+    ----------
+    path : path
+        Output ``.mcap`` file (written atomically).
+    messages : sequence of (topic, log_time_ns, data)
+        The messages in the order written; each topic gets one channel in
+        ``encoding`` with an empty schema.
+    encoding : str
+        The channels' message encoding.
+    **writer_options
+        Passed to :class:`mcap.writer.Writer` (``chunk_size``, ``compression``, ...).
+    """
+    from mcap.writer import Writer
+
+    path = Path(path)
+    tmp = temp_path_beside(path)
+    try:
+        with open(tmp, "wb") as fh:
+            w = Writer(fh, **writer_options)
+            w.start(profile="", library="railvib")
+            chan: dict[str, int] = {}
+            for seq, (topic, t, data) in enumerate(messages):
+                if topic not in chan:
+                    chan[topic] = w.register_channel(topic, encoding, 0)
+                w.add_message(chan[topic], log_time=t, data=data, publish_time=t, sequence=seq)
+            w.finish()
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
