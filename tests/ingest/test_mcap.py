@@ -361,7 +361,10 @@ def test_missing_field_names_channel(tmp_path, rng):
             ),
         )
     )
-    with pytest.raises(IngestError, match=r"channel 'bf1_lat': field 'q' not in messages"):
+    with pytest.raises(
+        IngestError,
+        match=r"run\.mcap: topic '/bogie1/frame/accel' \(channel 'bf1_lat'\): field 'q' not in messages",
+    ):
         read_run(open_run(path, cfg), cfg)
 
 

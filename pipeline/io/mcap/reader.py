@@ -329,7 +329,7 @@ class McapRunSource(RunSource):
             return self._add_batch(src, t0, rate, value, message.data, pending)
         value, parent = _resolve(msg, src.path)
         if value is MISSING:
-            raise FieldError(src.field, "is not in the message")
+            raise FieldError(src.field, "not in messages of this topic")
         if _is_array(value):
             t0, rate = _batch_timing(msg, parent, src)
             return self._add_batch(
