@@ -41,7 +41,7 @@ class FieldError(Exception):
         self.reason = reason
 
 
-def _kind(value: object) -> str:
+def describe(value: object) -> str:
     """How a bad value is described: ``null``, ``a bool``, ``a string 'x'``, ``a float 1.5``."""
     if value is None:
         return "null"
@@ -67,7 +67,7 @@ def is_real(value: object) -> bool:
 def check_t0_ns(value: object, field: str = "t0_ns") -> int:
     """A batch's ``t0_ns``, ns; :class:`FieldError` unless an integer within int64."""
     if not is_integer(value):
-        raise FieldError(field, f"must be an integer number of ns, got {_kind(value)}")
+        raise FieldError(field, f"must be an integer number of ns, got {describe(value)}")
     t0 = int(value)
     if not INT64_MIN <= t0 <= INT64_MAX:
         raise FieldError(field, f"= {t0} is beyond the int64 range of ns times")
@@ -77,7 +77,7 @@ def check_t0_ns(value: object, field: str = "t0_ns") -> int:
 def check_rate_hz(value: object, field: str = "rate_hz") -> float:
     """A batch's ``rate_hz``, Hz; :class:`FieldError` unless finite and in range."""
     if not is_real(value):
-        raise FieldError(field, f"must be a number of samples per second, got {_kind(value)}")
+        raise FieldError(field, f"must be a number of samples per second, got {describe(value)}")
     rate = float(value)
     if not math.isfinite(rate) or not MIN_RATE_HZ <= rate <= MAX_RATE_HZ:
         raise FieldError(
@@ -101,7 +101,7 @@ def check_stamp(stamp: object, field: str, sec: object, nsec: object) -> int:
         if value is MISSING:
             raise FieldError(f"{field}.{part}", "is missing")
         if not is_integer(value):
-            raise FieldError(f"{field}.{part}", f"must be an integer, got {_kind(value)}")
+            raise FieldError(f"{field}.{part}", f"must be an integer, got {describe(value)}")
     t = int(sec) * 1_000_000_000 + int(nsec)
     if not INT64_MIN <= t <= INT64_MAX:
         raise FieldError(field, f"= {t} ns is beyond the int64 range")
@@ -113,7 +113,7 @@ def check_scalar(value: object, field: str) -> float:
     if value is None:
         return math.nan
     if not is_real(value):
-        raise FieldError(field, f"must be a number, got {_kind(value)}")
+        raise FieldError(field, f"must be a number, got {describe(value)}")
     try:
         return float(value)
     except OverflowError:  # an integer beyond the float range

@@ -41,6 +41,7 @@ from pipeline.io.mcap.decode import CdrChecked, SchemaError, decoder_for
 from pipeline.io.mcap.fields import (
     MISSING,
     FieldError,
+    describe,
     check_batch_end,
     check_rate_hz,
     check_samples,
@@ -339,6 +340,8 @@ class McapRunSource(RunSource):
         p = pending.get(name)
         if p is None:
             p = pending[name] = Pending()
+        elif p.rate is not None:
+            raise FieldError(src.field, f"is {describe(value)} here but an array in earlier messages")
         stamp = _stamp_ns(msg)
         t = stamp if stamp is not None else int(message.log_time)
         self.ledger.scalar(name, t)
@@ -350,6 +353,8 @@ class McapRunSource(RunSource):
         n = len(values)
         check_batch_end(t0, rate, n)
         p = pending.get(name)
+        if p is not None and p.rate is None:
+            raise FieldError(src.field, "is an array here but a scalar in earlier messages")
         if p is not None and not p.follows(t0, rate) and self.ledger.resent(name, t0, data):
             return None  # a logger's resend of a batch already taken
         self.ledger.remember(name, t0, data)
