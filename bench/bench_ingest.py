@@ -11,6 +11,12 @@ a CSV directory. For each we time
 - railvib's whole wide lane (``read_run``: grid, quality, raw-rate Welch,
   envelopes and decimation to the analysis lane), for information.
 
+For the JSON run it also times decoding alone, on the run's batch messages
+held in memory: :func:`json.loads` (the floor's decoder), :func:`orjson.loads`
+(railvib's decoder for other JSON layouts) and railvib's typed decoder
+(:class:`pipeline.io.mcap.decode.JsonDecoder`, msgspec typed for the batch
+layout), each to numpy arrays of the samples.
+
 Run: ``python bench/bench_ingest.py [--minutes 6] [--repeat 3]``.
 """
 
@@ -148,6 +154,48 @@ def floor_csv(path: Path) -> int:
     return sum(pacsv.read_csv(f).num_rows for f in sorted(path.glob("*.csv")))
 
 
+def _json_payloads(path: Path) -> list[tuple[tuple[str, ...], bytes]]:
+    """(fields read from the message's topic, message bytes) of every batch message."""
+    from mcap.reader import make_reader
+
+    fields: dict[str, tuple[str, ...]] = {}
+    for _, topic, fld, *_ in CHANNELS:
+        fields[topic] = (*fields.get(topic, ()), fld)
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        return [(fields[c.topic], m.data) for _, c, m in reader.iter_messages(topics=list(fields))]
+
+
+def decode_json(payloads: list) -> int:
+    n = 0
+    for fields, data in payloads:
+        msg = json.loads(data)
+        n += sum(np.asarray(msg[f], dtype=np.float64).size for f in fields)
+    return n
+
+
+def decode_orjson(payloads: list) -> int:
+    import orjson
+
+    n = 0
+    for fields, data in payloads:
+        msg = orjson.loads(data)
+        n += sum(np.asarray(msg[f], dtype=np.float64).size for f in fields)
+    return n
+
+
+def decode_typed(payloads: list) -> int:
+    from pipeline.io.mcap.decode import JsonDecoder
+
+    decoders: dict[tuple[str, ...], JsonDecoder] = {}
+    n = 0
+    for fields, data in payloads:
+        dec = decoders.get(fields) or decoders.setdefault(fields, JsonDecoder(fields))
+        msg = dec(data)
+        n += sum(np.asarray(getattr(msg, f), dtype=np.float64).size for f in fields)
+    return n
+
+
 def ingest_only(path: Path, cfg) -> int:
     return sum(b.values.size for b in open_run(path, cfg).blocks())
 
@@ -163,6 +211,31 @@ def _best(func, repeat: int) -> float:
         func()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def _decode_figures(path: Path, repeat: int) -> dict[str, float]:
+    """Decoding alone, JSON batches in memory to numpy: json, orjson, typed (s and ratios)."""
+    payloads = _json_payloads(path)
+    n = {f.__name__: f(payloads) for f in (decode_json, decode_orjson, decode_typed)}
+    assert len(set(n.values())) == 1, n  # every decoder read every sample
+    t = {
+        k: _best(lambda f=f: f(payloads), repeat)
+        for k, f in (  # noqa: B023
+            ("json_s", decode_json),
+            ("orjson_s", decode_orjson),
+            ("typed_s", decode_typed),
+        )
+    }
+    print(
+        f"json decode    json.loads {t['json_s']:6.2f} s | orjson {t['orjson_s']:6.2f} s = "
+        f"{t['orjson_s'] / t['json_s']:4.2f}x | railvib typed {t['typed_s']:6.2f} s = "
+        f"{t['typed_s'] / t['json_s']:4.2f}x"
+    )
+    return {
+        **t,
+        "orjson_ratio": t["orjson_s"] / t["json_s"],
+        "typed_ratio": t["typed_s"] / t["json_s"],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,6 +266,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"(target <= 1.2x, {n_samples / t_ing / 1e6:5.2f} M samples/s) | "
                 f"wide lane {t_wide:6.2f} s = {t_wide / t_floor:4.2f}x"
             )
+        if "json-mcap" in paths:
+            results["json-decode"] = _decode_figures(paths["json-mcap"], args.repeat)
     out = Path(__file__).parent / "out" / "ingest.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(results, indent=2))
