@@ -35,6 +35,7 @@ from pipeline.io.mcap.chunks import (
     read_indexed_chunk,
 )
 from pipeline.io.mcap.decode import SchemaError, decoder_for
+from pipeline.io.mcap.fields import FieldError, check_rate_hz, check_samples, check_t0_ns
 from pipeline.io.mcap.reader import message_stamp_ns
 
 CHUNKS_PER_TOPIC = 6  # chunks sampled per topic, spread over the file
@@ -222,8 +223,9 @@ def _array_info(source: str, topic: str, path, holder, decoded, count: int) -> S
     st = ValueStats()
     sizes, rates, t0s = [], [], []
     for _, msg in decoded:
-        t0, rate = int(_at(msg, (*holder, "t0_ns"))), float(_at(msg, (*holder, "rate_hz")))
-        vals = np.asarray(list(_at(msg, path) or ()), dtype=np.float64)
+        t0 = check_t0_ns(_at(msg, (*holder, "t0_ns")), ".".join((*holder, "t0_ns")))
+        rate = check_rate_hz(_at(msg, (*holder, "rate_hz")), ".".join((*holder, "rate_hz")))
+        vals = check_samples(list(_at(msg, path) or ()), ".".join(path))
         st.add(t0 + np.rint(np.arange(vals.size) * 1e9 / rate).astype(np.int64), vals)
         sizes.append(vals.size)
         rates.append(rate)
@@ -276,8 +278,11 @@ def _topic_sources(topic: str, decoded: list, count: int) -> tuple[list[SourceIn
         holder = _timing_holder(msgs, path)
         if holder is None:
             notes.append(f"{source}: array without t0_ns and rate_hz beside it (not readable)")
-        else:
+            continue
+        try:
             out.append(_array_info(source, topic, path, holder, decoded, count))
+        except FieldError as exc:
+            notes.append(f"{source}: {exc} (not readable: process refuses it)")
     return out, notes
 
 

@@ -41,13 +41,13 @@ from pipeline.io.mcap.decode import CdrChecked, SchemaError, decoder_for
 from pipeline.io.mcap.fields import (
     MISSING,
     FieldError,
-    describe,
     check_batch_end,
     check_rate_hz,
     check_samples,
     check_scalar,
     check_stamp,
     check_t0_ns,
+    describe,
 )
 from pipeline.io.mcap.ledger import Ledger
 from pipeline.io.mcap.source import split_topic_field
@@ -341,7 +341,9 @@ class McapRunSource(RunSource):
         if p is None:
             p = pending[name] = Pending()
         elif p.rate is not None:
-            raise FieldError(src.field, f"is {describe(value)} here but an array in earlier messages")
+            raise FieldError(
+                src.field, f"is {describe(value)} here but an array in earlier messages"
+            )
         stamp = _stamp_ns(msg)
         t = stamp if stamp is not None else int(message.log_time)
         self.ledger.scalar(name, t)
