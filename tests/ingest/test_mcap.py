@@ -467,3 +467,29 @@ def test_scalar_timed_by_foxglove_timestamp_else_log_time(tmp_path):
     blocks = {b.channel: b for b in open_run(path, cfg).blocks()}
     assert blocks["cb_lat"].t_ns[0] == 10**18  # the stamp, not the late log time
     assert blocks["cb_vert"].t_ns[5] == 10**18 + 50_000_000  # no stamp: the log time
+
+
+def test_protobuf_wire_path_equals_the_generic_decoder(tmp_path, rng):
+    """Packed sample arrays read from the wire are the generic protobuf decoder's values exactly."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from pipeline.io.mcap.decode import decoder_for
+    from pipeline.io.mcap.protowire import WireBatch
+
+    path = tmp_path / "p.mcap"
+    _write(path, rng, encoding="protobuf")
+    n = 0
+    with open(path, "rb") as fh:
+        for schema, _, message in make_reader(fh).iter_messages(
+            topics=["/bogie1/frame/accel"]
+        ):
+            fast = decoder_for("protobuf", schema, ("y",))(message.data)
+            slow = DecoderFactory().decoder_for("protobuf", schema)(message.data)
+            assert type(fast) is WireBatch
+            assert (fast.t0_ns, fast.rate_hz) == (slow.t0_ns, slow.rate_hz)
+            np.testing.assert_array_equal(fast.y, np.asarray(slow.y))
+            n += 1
+    assert n == DUR_S / 0.1
+    # a field the schema does not type as repeated double: the generic decoder, not the wire path
+    assert type(decoder_for("protobuf", schema, ("t0_ns",))(message.data)) is not WireBatch

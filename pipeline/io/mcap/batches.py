@@ -65,7 +65,7 @@ class Pending:
         if self.arrays:
             if self.vals:
                 self.arrays.append(np.asarray(self.vals, dtype=np.float64))
-            vals = np.concatenate(self.arrays) if len(self.arrays) > 1 else self.arrays[0]
+            vals = np.concatenate(self.arrays)  # a copy: wire arrays are read-only views
         else:
             vals = np.asarray(self.vals, dtype=np.float64)
         if to_si != 1.0:

@@ -86,9 +86,7 @@ def corrupt_errors() -> tuple[type[BaseException], ...]:
 
 def damage_reason(exc: BaseException) -> str:
     """Why a chunk was skipped, in words (``"failed its CRC"``, ``"could not be decompressed (...)"``)."""
-    from mcap.stream_reader import CRCValidationError
-
-    if isinstance(exc, CRCValidationError):
+    if isinstance(exc, ChunkCrcError):
         return "failed its CRC"
     what = " ".join(f"{type(exc).__name__}: {exc}".split())[:160]
     if type(exc).__module__.startswith(("zstandard", "lz4")) or isinstance(exc, RuntimeError):
@@ -96,18 +94,80 @@ def damage_reason(exc: BaseException) -> str:
     return f"is damaged ({what})"
 
 
+class ChunkCrcError(ValueError):
+    """A chunk whose decompressed records do not match its CRC."""
+
+
+def _decompress(chunk) -> bytes:
+    """A chunk's records, decompressed and checked against its CRC (when it states one)."""
+    if chunk.compression == "zstd":
+        import zstandard
+
+        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise ValueError(f"unknown chunk compression {chunk.compression[:20]!r}")
+    if len(data) != chunk.uncompressed_size:
+        raise ValueError(f"{len(data)} bytes decompressed, {chunk.uncompressed_size} stated")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ChunkCrcError("crc mismatch")
+    return data
+
+
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _split_records(data: bytes) -> list:
+    """The Schema, Channel and Message records of a decompressed chunk, in order.
+
+    Messages are cut out with :func:`struct.unpack_from` (the mcap package's
+    stream parser costs tens of microseconds a message); schemas and
+    channels, a few per file, are parsed by the mcap package.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Message, Schema
+
+    out: list = []
+    i, n = 0, len(data)
+    while i < n:
+        op, length = struct.unpack_from("<BQ", data, i)
+        i += 9
+        end = i + length
+        if end > n:
+            raise ValueError(f"record at chunk byte {i - 9} runs past the end of its chunk")
+        if op == _OP_MESSAGE:
+            cid, seq, log_time, pub = _MESSAGE_HEAD.unpack_from(data, i)
+            body = data[i + _MESSAGE_HEAD.size : end]
+            out.append(
+                Message(
+                    channel_id=cid, log_time=log_time, data=body, publish_time=pub, sequence=seq
+                )
+            )
+        elif op in (_OP_SCHEMA, _OP_CHANNEL):
+            rec = (Schema if op == _OP_SCHEMA else Channel).read(
+                ReadDataStream(io.BytesIO(data[i:end]))
+            )
+            out.append(rec)
+        i = end
+    return out
+
+
 def _chunk_records(body: bytes, expect: object | None = None) -> list:
     """The records of one chunk record's body, CRC checked; raises on any damage."""
     from mcap.data_stream import ReadDataStream
     from mcap.records import Chunk
-    from mcap.stream_reader import breakup_chunk
 
     chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
     if chunk.uncompressed_size > MAX_CHUNK_BYTES or (
         expect is not None and chunk.uncompressed_size != expect.uncompressed_size
     ):
         raise ValueError(f"chunk header claims {chunk.uncompressed_size} uncompressed bytes")
-    return breakup_chunk(chunk, validate_crc=True)
+    return _split_records(_decompress(chunk))
 
 
 def read_indexed_chunk(fh, ci, size: int) -> list:

@@ -105,7 +105,8 @@ def decoder_for(encoding: str, schema: object, fields: tuple[str, ...] = ()) -> 
     schema : mcap.records.Schema or None
         The channel's schema record.
     fields : tuple of str
-        Top-level fields read from a JSON topic (for its typed decoder).
+        Top-level fields read from the topic (for the typed JSON and protobuf
+        batch decoders, :mod:`pipeline.io.mcap.protowire`).
 
     Raises
     ------
@@ -117,7 +118,11 @@ def decoder_for(encoding: str, schema: object, fields: tuple[str, ...] = ()) -> 
     if encoding == "protobuf":
         from mcap_protobuf.decoder import DecoderFactory
 
-        return _guarded(DecoderFactory(), encoding, schema)
+        from pipeline.io.mcap.protowire import WireBatchDecoder, wire_layout
+
+        generic = _guarded(DecoderFactory(), encoding, schema)
+        layout = wire_layout(schema, fields) if generic is not None else None
+        return WireBatchDecoder(generic, layout) if layout else generic
     if encoding == "cdr":
         from mcap_ros2.decoder import DecoderFactory
 

@@ -66,7 +66,7 @@ def is_real(value: object) -> bool:
 
 def check_t0_ns(value: object, field: str = "t0_ns") -> int:
     """A batch's ``t0_ns``, ns; :class:`FieldError` unless an integer within int64."""
-    if not is_integer(value):
+    if type(value) is not int and not is_integer(value):  # the type test first: fast
         raise FieldError(field, f"must be an integer number of ns, got {describe(value)}")
     t0 = int(value)
     if not INT64_MIN <= t0 <= INT64_MAX:
@@ -76,7 +76,7 @@ def check_t0_ns(value: object, field: str = "t0_ns") -> int:
 
 def check_rate_hz(value: object, field: str = "rate_hz") -> float:
     """A batch's ``rate_hz``, Hz; :class:`FieldError` unless finite and in range."""
-    if not is_real(value):
+    if type(value) is not float and not is_real(value):  # the type test first: fast
         raise FieldError(field, f"must be a number of samples per second, got {describe(value)}")
     rate = float(value)
     if not math.isfinite(rate) or not MIN_RATE_HZ <= rate <= MAX_RATE_HZ:

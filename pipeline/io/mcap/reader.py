@@ -289,7 +289,9 @@ class McapRunSource(RunSource):
             raise IngestError(f"{self.path}: channel {s.cfg.name!r}: {what} on topic {s.topic!r}")
 
     def _decoder(self, schema, channel) -> Callable[[bytes], object]:
-        fields = tuple(s.path[0] for s in self._by_topic.get(channel.topic, ()) if len(s.path) == 1)
+        srcs = self._by_topic.get(channel.topic, ())
+        # the typed JSON decoder keeps only the fields it is typed for: all must be top-level
+        fields = tuple(s.path[0] for s in srcs) if all(len(s.path) == 1 for s in srcs) else ()
         try:
             d = decoder_for(channel.message_encoding, schema, fields)
         except SchemaError as exc:
@@ -324,10 +326,9 @@ class McapRunSource(RunSource):
         self, src: _Source, msg: object, message, pending: dict[str, Pending], decode
     ) -> Block | None:
         """Add one message's samples of ``src``; a block when enough have gathered."""
-        if type(msg) is getattr(decode, "checked", None):  # typed JSON batch: already checked
-            value, parent = getattr(msg, src.path[0]), msg
-            t0, rate = msg.t0_ns, msg.rate_hz
-            return self._add_batch(src, t0, rate, value, message.data, pending)
+        if type(msg) is getattr(decode, "checked", None):  # a typed batch: samples checked
+            t0, rate = check_t0_ns(msg.t0_ns), check_rate_hz(msg.rate_hz)
+            return self._add_batch(src, t0, rate, getattr(msg, src.path[0]), message.data, pending)
         value, parent = _resolve(msg, src.path)
         if value is MISSING:
             raise FieldError(src.field, "not in messages of this topic")
@@ -354,19 +355,18 @@ class McapRunSource(RunSource):
         name = src.cfg.name
         n = len(values)
         check_batch_end(t0, rate, n)
-        p = pending.get(name)
-        if p is not None and p.rate is None:
-            raise FieldError(src.field, "is an array here but a scalar in earlier messages")
-        if p is not None and not p.follows(t0, rate) and self.ledger.resent(name, t0, data):
-            return None  # a logger's resend of a batch already taken
+        p, out = pending.get(name), None
+        if p is None:
+            p = pending[name] = Pending(t0, rate)
+        elif not p.follows(t0, rate):  # a gap, a new rate, a resend or a field changing kind
+            if p.rate is None:
+                raise FieldError(src.field, "is an array here but a scalar in earlier messages")
+            if self.ledger.resent(name, t0, data):
+                return None  # a logger's resend of a batch already taken
+            out = p.block(name, src.cfg.to_si) if p.n else None  # close the contiguous run
+            p = pending[name] = Pending(t0, rate)
         self.ledger.remember(name, t0, data)
         self.ledger.sample(name, t0, t0 + int(round(n * 1e9 / rate)))
-        out = None
-        if p is not None and p.n and not p.follows(t0, rate):
-            out = p.block(name, src.cfg.to_si)  # a gap or a new rate: close the contiguous run
-            p = None
-        if p is None or p.n == 0:
-            p = pending[name] = Pending(t0, rate)
         p.add_batch(values)
         if out is None and p.n >= BLOCK_SAMPLES:
             out = p.block(name, src.cfg.to_si)
