@@ -17,7 +17,7 @@ held in memory: :func:`json.loads` (the floor's decoder), :func:`orjson.loads`
 (:class:`pipeline.io.mcap.decode.JsonDecoder`, msgspec typed for the batch
 layout), each to numpy arrays of the samples.
 
-Run: ``python bench/bench_ingest.py [--minutes 6] [--repeat 3]``.
+Run: ``python bench/bench_ingest.py [--minutes 6] [--repeat 3] [--clock wall|cpu]``.
 """
 
 from __future__ import annotations
@@ -204,12 +204,15 @@ def wide_lane(path: Path, cfg) -> int:
     return sum(c.n_samples for c in read_run(open_run(path, cfg), cfg).run)
 
 
+CLOCK = time.perf_counter  # --clock cpu: time.process_time (steadier on a shared machine)
+
+
 def _best(func, repeat: int) -> float:
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         func()
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     return min(times)
 
 
@@ -242,7 +245,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="wall time, or this process's CPU time (steadier when other jobs share the cores)",
+    )
     args = ap.parse_args(argv)
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         paths = write_runs(Path(tmp), args.minutes * 60)
