@@ -216,6 +216,8 @@ def test_damaged_chunk_is_skipped_and_every_intact_sample_kept(tmp_path, cfg, rn
     assert words in src.notes.channel_issues["bf1_lat"], src.notes.channel_issues
     head = f"chunk at byte {bad.chunk_start_offset} failed its CRC: "
     assert any(s.startswith(head) and "lost on 3 channel(s)" in s for s in src.notes.issues)
+    linear = any("file read linearly" in s for s in src.notes.issues)
+    assert linear == (summary == "damaged"), src.notes.issues
 
 
 def test_no_intact_chunk_of_a_channel_is_an_error(tmp_path, cfg, rng):

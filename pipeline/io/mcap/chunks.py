@@ -354,3 +354,25 @@ def _chunk_span(body: bytes) -> tuple[int | None, int | None]:
         return None, None
     start, end = struct.unpack("<QQ", body[:16])
     return (start, end) if start <= end else (None, None)
+
+
+def summary_crc_error(fh) -> str | None:
+    """Why the file's summary section fails its footer CRC; None when it passes or states none.
+
+    The mcap reader does not check it, and a flipped bit in a chunk index
+    would send the reader to the wrong bytes: such a summary is not used.
+    """
+    size = os.fstat(fh.fileno()).st_size
+    footer_at = size - 8 - 29  # the footer record (opcode, length, 20 bytes) before the magic
+    if footer_at < 8:
+        return None
+    fh.seek(footer_at)
+    raw = fh.read(29)
+    op, length, start, _, stated = struct.unpack("<BQQQI", raw)
+    if op != _OP_FOOTER or length != 20 or stated == 0 or start == 0:
+        return None  # no footer here (the summary read reports it) or no CRC stated
+    if not 8 <= start <= footer_at:
+        return f"footer points the summary at byte {start}, outside the file"
+    fh.seek(start)
+    crc = zlib.crc32(raw[:25], zlib.crc32(fh.read(footer_at - start)))
+    return None if crc == stated else "summary section failed its CRC"

@@ -33,6 +33,7 @@ from pipeline.io.mcap.chunks import (
     damage_reason,
     linear_messages,
     read_indexed_chunk,
+    summary_crc_error,
 )
 from pipeline.io.mcap.decode import SchemaError, decoder_for
 from pipeline.io.mcap.fields import FieldError, check_rate_hz, check_samples, check_t0_ns
@@ -78,7 +79,7 @@ def _summary(fh, path: Path):
         return None
     if summary is None or not summary.chunk_indexes or summary.statistics is None:
         return None
-    return summary
+    return None if summary_crc_error(fh) is not None else summary
 
 
 def _sample_indexed(fh, summary, notes: list[str]) -> dict[int, Sample]:

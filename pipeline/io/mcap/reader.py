@@ -36,7 +36,13 @@ from pipeline.config import ChannelConfig, Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
 from pipeline.io.mcap.batches import Pending
-from pipeline.io.mcap.chunks import Damage, Truncated, indexed_messages, linear_messages
+from pipeline.io.mcap.chunks import (
+    Damage,
+    Truncated,
+    indexed_messages,
+    linear_messages,
+    summary_crc_error,
+)
 from pipeline.io.mcap.decode import CdrChecked, SchemaError, decoder_for
 from pipeline.io.mcap.fields import (
     MISSING,
@@ -190,6 +196,8 @@ class McapRunSource(RunSource):
             raise IngestError(f"{self.path}: not an MCAP file (bad magic bytes)") from None
         except Exception as exc:  # noqa: BLE001 - any damage to the summary: read linearly
             trouble = " ".join(f"{type(exc).__name__}: {exc}".split())[:120]
+        if summary is not None and (bad := summary_crc_error(fh)) is not None:
+            summary, trouble = None, bad
         if summary is not None and summary.chunk_indexes:
             self._check_topics({c.topic for c in summary.channels.values()})
             self._topic_ids = {cid: c.topic for cid, c in summary.channels.items()}
