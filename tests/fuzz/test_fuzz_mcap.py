@@ -185,6 +185,10 @@ FIELDS = st.one_of(
     st.tuples(st.just("t0_ns"), T0),
     st.tuples(st.just("rate_hz"), RATE),
     st.tuples(st.sampled_from(["y", "y[0]", "y[99]", "y[199]"]), JSON),
+    # samples that are numbers of any size, or null: read (null as NaN) or refused as out of range
+    st.tuples(
+        st.sampled_from(["y[0]", "y[99]", "y[199]"]), st.none() | st.integers() | st.floats()
+    ),
 )
 CFG = None
 
