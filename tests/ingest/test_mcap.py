@@ -495,3 +495,23 @@ def test_protobuf_wire_path_equals_the_generic_decoder(tmp_path, rng):
     assert n == DUR_S / 0.1
     # a field the schema does not type as repeated double: the generic decoder, not the wire path
     assert type(decoder_for("protobuf", schema, ("t0_ns",))(message.data)) is not WireBatch
+
+
+def test_unchunked_file_failing_its_data_crc_is_refused(tmp_path, cfg, rng):
+    """Without chunks nothing locates the damage: a changed digit is refused, not read."""
+    import struct
+    import zlib
+
+    path = tmp_path / "run.mcap"
+    _write(path, rng, use_chunking=False)
+    data = bytearray(path.read_bytes())
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]
+    data_end = summary_start - 13  # the DataEnd record: opcode, length 4, the CRC
+    assert data[data_end] == 0x0F
+    # the mcap writer states no data section CRC (0): state it, as other loggers do
+    struct.pack_into("<I", data, data_end + 9, zlib.crc32(bytes(data[:data_end])))
+    at = next(i for i in range(data_end // 2, data_end) if 0x30 <= data[i] <= 0x38)
+    data[at] += 1  # still valid JSON: only the data section CRC can tell
+    path.write_bytes(bytes(data))
+    with pytest.raises(IngestError, match=r"run\.mcap: corrupt MCAP: data section CRC"):
+        read_run(open_run(path, cfg), cfg)

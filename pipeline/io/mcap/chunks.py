@@ -277,6 +277,7 @@ class _Linear:
         self.schemas: dict[int, object] = {}
         self.channels: dict[int, object] = {}
         self.n = 0
+        self.n_chunks = 0
 
     def take(self, rec: object) -> tuple | None:
         """Note a schema or channel; a wanted message as ``(schema, channel, message)``."""
@@ -302,8 +303,9 @@ def linear_messages(
     Reads record by record from the magic on. A damaged chunk is skipped (the
     outer record length still leads to the next record); a record that runs
     past the end of the file, or an unreadable record outside a chunk, ends
-    the scan with :class:`Truncated`. A data section CRC mismatch is appended
-    to ``errors`` (the caller decides whether the chunks explain it).
+    the scan with :class:`Truncated`. A data section CRC mismatch in a file
+    without chunks is appended to ``errors`` (nothing says where the damage
+    is); with chunks, each chunk's own CRC has already spoken.
     """
     size = os.fstat(fh.fileno()).st_size
     fh.seek(8)  # the caller has checked the magic
@@ -322,7 +324,7 @@ def linear_messages(
         body = fh.read(length)
         if op == _OP_DATA_END:
             stated = struct.unpack("<I", body[:4])[0] if len(body) >= 4 else 0
-            if stated not in (0, crc):
+            if stated not in (0, crc) and not scan.n_chunks:  # chunks carry their own CRCs
                 errors.append(
                     f"data section CRC {crc:#010x} differs from the stated {stated:#010x}"
                 )
@@ -331,6 +333,7 @@ def linear_messages(
         crc = zlib.crc32(body, zlib.crc32(head, crc))
         try:
             if op == _OP_CHUNK:
+                scan.n_chunks += 1
                 recs = _chunk_records(body)
             elif op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
                 recs = [_record(op, body)]

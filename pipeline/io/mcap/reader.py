@@ -224,7 +224,7 @@ class McapRunSource(RunSource):
     def _linear_end(self, trouble: str | None, crc_errors: list[str]) -> None:
         if trouble is not None:
             self.notes.issues.append(f"MCAP summary unreadable ({trouble}): file read linearly")
-        if crc_errors and not self.ledger.damage:
+        if crc_errors:
             raise IngestError(
                 f"{self.path}: corrupt MCAP: {crc_errors[0]} and no chunk shows where "
                 "(unchunked data cannot be salvaged)"
