@@ -15,7 +15,8 @@ For the JSON run it also times decoding alone, on the run's batch messages
 held in memory: :func:`json.loads` (the floor's decoder), :func:`orjson.loads`
 (railvib's decoder for other JSON layouts) and railvib's typed decoder
 (:class:`pipeline.io.mcap.decode.JsonDecoder`, msgspec typed for the batch
-layout), each to numpy arrays of the samples.
+layout, which also checks every field's type), each to Python lists of the
+samples (the conversion to numpy that follows is the same for all three).
 
 Run: ``python bench/bench_ingest.py [--minutes 6] [--repeat 3] [--clock wall|cpu]``.
 """
@@ -170,7 +171,7 @@ def decode_json(payloads: list) -> int:
     n = 0
     for fields, data in payloads:
         msg = json.loads(data)
-        n += sum(np.asarray(msg[f], dtype=np.float64).size for f in fields)
+        n += sum(len(msg[f]) for f in fields)
     return n
 
 
@@ -180,7 +181,7 @@ def decode_orjson(payloads: list) -> int:
     n = 0
     for fields, data in payloads:
         msg = orjson.loads(data)
-        n += sum(np.asarray(msg[f], dtype=np.float64).size for f in fields)
+        n += sum(len(msg[f]) for f in fields)
     return n
 
 
@@ -192,7 +193,7 @@ def decode_typed(payloads: list) -> int:
     for fields, data in payloads:
         dec = decoders.get(fields) or decoders.setdefault(fields, JsonDecoder(fields))
         msg = dec(data)
-        n += sum(np.asarray(getattr(msg, f), dtype=np.float64).size for f in fields)
+        n += sum(len(getattr(msg, f)) for f in fields)
     return n
 
 
@@ -217,7 +218,7 @@ def _best(func, repeat: int) -> float:
 
 
 def _decode_figures(path: Path, repeat: int) -> dict[str, float]:
-    """Decoding alone, JSON batches in memory to numpy: json, orjson, typed (s and ratios)."""
+    """Decoding alone, JSON batches in memory: json, orjson, typed (s and ratios to json)."""
     payloads = _json_payloads(path)
     n = {f.__name__: f(payloads) for f in (decode_json, decode_orjson, decode_typed)}
     assert len(set(n.values())) == 1, n  # every decoder read every sample
