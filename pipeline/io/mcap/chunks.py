@@ -68,6 +68,14 @@ class Truncated:
     n_messages: int
 
 
+def file_size(fh) -> int:
+    """Bytes in the open file ``fh``, by seeking (any seekable file object, not only a real file)."""
+    pos = fh.tell()
+    size = fh.seek(0, os.SEEK_END)
+    fh.seek(pos)
+    return size
+
+
 def corrupt_errors() -> tuple[type[BaseException], ...]:
     """What the mcap record parsers and decompressors raise on damaged bytes."""
     from mcap.exceptions import McapError
@@ -199,7 +207,7 @@ def indexed_messages(fh, summary, topics: set[str]) -> Iterator[tuple | Damage]:
     from mcap.records import Message
 
     wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
-    size = os.fstat(fh.fileno()).st_size
+    size = file_size(fh)
     chunks = [
         ci
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
@@ -307,7 +315,7 @@ def linear_messages(
     without chunks is appended to ``errors`` (nothing says where the damage
     is); with chunks, each chunk's own CRC has already spoken.
     """
-    size = os.fstat(fh.fileno()).st_size
+    size = file_size(fh)
     fh.seek(8)  # the caller has checked the magic
     scan, bad = _Linear(topics), corrupt_errors()
     crc = zlib.crc32(b"\x89MCAP0\r\n")
@@ -365,7 +373,7 @@ def summary_crc_error(fh) -> str | None:
     The mcap reader does not check it, and a flipped bit in a chunk index
     would send the reader to the wrong bytes: such a summary is not used.
     """
-    size = os.fstat(fh.fileno()).st_size
+    size = file_size(fh)
     footer_at = size - 8 - 29  # the footer record (opcode, length, 20 bytes) before the magic
     if footer_at < 8:
         return None

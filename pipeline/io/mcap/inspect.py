@@ -17,7 +17,6 @@ messages' length (exact when every message was decoded).
 from __future__ import annotations
 
 import math
-import os
 import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -31,6 +30,7 @@ from pipeline.io.mcap.chunks import (
     Truncated,
     corrupt_errors,
     damage_reason,
+    file_size,
     linear_messages,
     read_indexed_chunk,
     summary_crc_error,
@@ -102,7 +102,7 @@ def _sample_indexed(fh, summary, notes: list[str]) -> dict[int, Sample]:
         for i in _spread(len(holding), CHUNKS_PER_TOPIC):
             wanted.setdefault(holding[i], set()).add(cid)
     out: dict[int, Sample] = {cid: [] for cid in summary.channels}
-    size, errors = os.fstat(fh.fileno()).st_size, corrupt_errors()
+    size, errors = file_size(fh), corrupt_errors()
     for i in sorted(wanted, key=lambda j: order[j].chunk_start_offset):
         got: dict[int, Sample] = {cid: [] for cid in wanted[i]}
         try:
