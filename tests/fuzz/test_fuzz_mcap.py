@@ -190,15 +190,11 @@ FIELDS = st.one_of(
         st.sampled_from(["y[0]", "y[99]", "y[199]"]), st.none() | st.integers() | st.floats()
     ),
 )
-CFG = None
 
 
-def _cfg():
-    global CFG
-    if CFG is None:
-        d = Path(tempfile.mkdtemp(prefix="fuzz-mcap-"))
-        CFG = load_config(write_base_config(d / "c.toml", ONE_CHANNEL))
-    return CFG
+@pytest.fixture(scope="module")
+def one_cfg(tmp_path_factory):
+    return load_config(write_base_config(tmp_path_factory.mktemp("cfg") / "c.toml", ONE_CHANNEL))
 
 
 @settings(
@@ -208,9 +204,9 @@ def _cfg():
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(FIELDS)
-def test_any_json_value_in_a_batch_field_is_read_or_refused_by_name(field_value):
+def test_any_json_value_in_a_batch_field_is_read_or_refused_by_name(one_cfg, field_value):
     field, value = field_value
-    cfg = _cfg()
+    cfg = one_cfg
     with tempfile.TemporaryDirectory() as d:
         run = _write(Path(d) / "run.mcap", _with(field, value))
         try:
