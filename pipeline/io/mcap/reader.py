@@ -120,6 +120,7 @@ def _is_array(value: object) -> bool:
 
 _STAMP_PATHS = (("header", "stamp"), ("timestamp",))  # ROS 2 / ours; Foxglove schemas
 _SEC_NAMES = ("sec", "seconds", "secs")
+_PLAIN = (int, float, str, bytes, bool, list)
 _NSEC_NAMES = ("nanosec", "nsec", "nanos", "nsecs")
 
 
@@ -136,13 +137,16 @@ def _stamp_ns(msg: object) -> int | None:
 
     Both ``sec``/``nanosec`` (ROS 2), ``sec``/``nsec`` and ``seconds``/``nanos``
     (google.protobuf.Timestamp) spellings are read; None when the message has
-    neither. A stamp that is present but null, or lacks a part, or holds a
-    non-integer part, raises :class:`~pipeline.io.mcap.fields.FieldError`.
+    neither (a plain ``timestamp`` number is not a stamp). A ``header`` without
+    a usable stamp (null, a part missing, a non-integer part), or a
+    ``timestamp`` object likewise, raises :class:`~pipeline.io.mcap.fields.FieldError`.
     """
     for path in _STAMP_PATHS:
         if _get(msg, path[0]) is MISSING:
             continue
         stamp, _ = _resolve(msg, path)
+        if path == ("timestamp",) and (stamp is None or isinstance(stamp, _PLAIN)):
+            continue  # a plain `timestamp` number or text is a field, not a Foxglove stamp
         if stamp is MISSING:
             raise FieldError(".".join(path), "is missing (expected sec and nanosec)")
         sec = MISSING if stamp is None else _first(stamp, _SEC_NAMES)
