@@ -483,9 +483,7 @@ def test_protobuf_wire_path_equals_the_generic_decoder(tmp_path, rng):
     _write(path, rng, encoding="protobuf")
     n = 0
     with open(path, "rb") as fh:
-        for schema, _, message in make_reader(fh).iter_messages(
-            topics=["/bogie1/frame/accel"]
-        ):
+        for schema, _, message in make_reader(fh).iter_messages(topics=["/bogie1/frame/accel"]):
             fast = decoder_for("protobuf", schema, ("y",))(message.data)
             slow = DecoderFactory().decoder_for("protobuf", schema)(message.data)
             assert type(fast) is WireBatch
