@@ -6,7 +6,7 @@ Part of :mod:`model.identify` (its docstring states the conventions).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -55,6 +55,10 @@ class FrfEstimate:
         Frequency resolution, Hz.
     bin_correlation : tuple of float
         Correlation of the estimate's errors between bins at lags 0, 1, 2, ...
+    segments : numpy.ndarray
+        ``(n_segments, q + 1, nf)`` windowed segment spectra (inputs then output,
+        time order, density-scaled) the estimate averages, for resampling
+        (:func:`frf_from_segments`); empty when not kept.
     """
 
     freqs_hz: np.ndarray
@@ -67,6 +71,7 @@ class FrfEstimate:
     n_segments: int
     bin_width_hz: float
     bin_correlation: tuple[float, ...] = (1.0,)
+    segments: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0, 0), complex))
 
     def select(self, mask: np.ndarray) -> FrfEstimate:
         """The estimate on the bins where ``mask`` is true."""
@@ -79,6 +84,7 @@ class FrfEstimate:
             s_in=self.s_in[mask],
             s_out=self.s_out[mask],
             s_in_out=self.s_in_out[mask],
+            segments=self.segments[:, :, mask] if self.segments.size else self.segments,
         )
 
     @property
@@ -142,13 +148,32 @@ def welch_frf(
     """
     nperseg = segment_length(fs, bin_width_hz)
     spec, freqs, window, scale = multichannel_ffts([*inputs, output], fs, nperseg, band_hz)
-    n, q = spec.shape[0], len(inputs)
-    if n <= q:
-        raise ValueError(f"only {n} gap-free Welch segments of {nperseg} samples; need > {q}")
-    x, y = spec[:, :q, :], spec[:, q, :]
-    s_in = np.einsum("iaf,ibf->fab", np.conj(x), x) / n * scale[:, None, None]
-    s_io = np.einsum("iaf,if->fa", np.conj(x), y) / n * scale[:, None]
-    s_out = np.mean(np.abs(y) ** 2, axis=0) * scale
+    q = len(inputs)
+    if spec.shape[0] <= q:
+        raise ValueError(
+            f"only {spec.shape[0]} gap-free Welch segments of {nperseg} samples; need > {q}"
+        )
+    spec = spec * np.sqrt(scale)  # density-scaled: conj(X_a) X_b averages to S_ab
+    return frf_from_segments(spec, freqs, fs / nperseg, window_bin_correlation(window))
+
+
+def frf_from_segments(
+    segments: np.ndarray,
+    freqs_hz: np.ndarray,
+    bin_width_hz: float,
+    bin_correlation: tuple[float, ...] = (1.0,),
+) -> FrfEstimate:
+    """The H1 estimate (and its error covariance) averaging density-scaled segment spectra.
+
+    ``segments`` is ``(n, q + 1, nf)``: the inputs' spectra, then the output's;
+    any subset of a :class:`FrfEstimate`'s ``segments`` gives the estimate of
+    those segments alone (the jackknife of :mod:`~model.identify.fitting`).
+    """
+    n, q = segments.shape[0], segments.shape[1] - 1
+    x, y = segments[:, :q, :], segments[:, q, :]
+    s_in = np.einsum("iaf,ibf->fab", np.conj(x), x) / n
+    s_io = np.einsum("iaf,if->fa", np.conj(x), y) / n
+    s_out = np.mean(np.abs(y) ** 2, axis=0)
     good = np.linalg.cond(s_in) < MAX_INPUT_CONDITION
     eye = np.broadcast_to(np.eye(q), s_in.shape)
     s_inv = np.linalg.inv(np.where(good[:, None, None], s_in, eye))
@@ -161,7 +186,7 @@ def welch_frf(
     h = np.where(good[:, None], h, np.nan)
     coh = np.where(good, coh, 0.0)
     return FrfEstimate(
-        freqs, h, coh, cov, s_in, s_out, s_io, n, fs / nperseg, window_bin_correlation(window)
+        freqs_hz, h, coh, cov, s_in, s_out, s_io, n, bin_width_hz, bin_correlation, segments
     )
 
 

@@ -57,6 +57,11 @@ class FitResult:
         Resolution of the estimate fitted, Hz.
     freqs_hz, measured, model, coherence : numpy.ndarray
         The fitted curves: ``(nf,)`` or ``(nf, k)`` complex responses.
+    ci_basis : str
+        Which terms made the intervals (:mod:`~model.identify.intervals`).
+    cov_log : numpy.ndarray
+        ``(2, 2)`` covariance of ``(ln f, ln zeta)`` behind the intervals
+        (``(half-width / 1.96)^2`` on the diagonal), for propagation; empty when failed.
     """
 
     frequency_hz: float
@@ -74,6 +79,8 @@ class FitResult:
     measured: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
     model: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
     coherence: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    ci_basis: str = "jacobian"
+    cov_log: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
 
 
 def _frequency_whitener(bins: np.ndarray, rho: Sequence[float]) -> np.ndarray:
@@ -114,7 +121,10 @@ class Problem:
     measured: np.ndarray  # (nf_total, q)
 
     def residuals(self, theta: np.ndarray) -> np.ndarray:
-        err = self.predict(theta) - self.measured
+        return self.whiten(self.predict(theta) - self.measured)
+
+    def whiten(self, err: np.ndarray) -> np.ndarray:
+        """Whitened real residual vector of complex errors ``(nf_total, q)`` on the problem's bins."""
         e = np.einsum("fab,fb->fa", self.w_bin, err)
         out, start = [], 0
         for ab in self.w_freq:
@@ -160,10 +170,16 @@ def make_result(
     s2: float,
     dof: int,
     status: str,
+    half: np.ndarray | None = None,
+    basis: str = "jacobian",
 ) -> FitResult:
-    t = float(stats.t.ppf(0.975, dof))
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    lo, hi = np.exp(np.clip(theta - t * se, -700, 700)), np.exp(np.clip(theta + t * se, -700, 700))
+    """The :class:`FitResult` at ``theta``; 95 % half-widths ``half`` (log) or Student t on ``cov``."""
+    if half is None:
+        half = float(stats.t.ppf(0.975, dof)) * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    lo = np.exp(np.clip(theta - half, -700, 700))
+    hi = np.exp(np.clip(theta + half, -700, 700))
+    cov_log = cov.copy()
+    cov_log[np.diag_indices(2)] = np.maximum(np.diag(cov), (half / 1.96) ** 2)
     model = prob.predict(theta)
     coh = np.concatenate([e.coherence for e in prob.estimates])
     freqs = np.concatenate([e.freqs_hz for e in prob.estimates])
@@ -185,6 +201,8 @@ def make_result(
         measured=prob.measured,
         model=model,
         coherence=coh,
+        ci_basis=basis,
+        cov_log=cov_log,
     )
 
 
@@ -199,7 +217,7 @@ def failed_fit(
 
 
 def refine_resolution(
-    fit_at: Callable[[float], FitResult],
+    fit_at: Callable[[float, np.ndarray | None], FitResult],
     n_samples: int,
     fs: float,
     *,
@@ -209,7 +227,9 @@ def refine_resolution(
 ) -> FitResult:
     """Fit at a resolution matched to the identified damping (at most four passes).
 
-    ``fit_at(bin_width_hz)`` estimates and fits; the next bin width is
+    ``fit_at(bin_width_hz, start)`` estimates and fits, ``start`` the previous
+    pass's ``(ln f, ln zeta)`` (None on the first: the fit's own multi-start),
+    so a refinement costs one warm-started solve; the next bin width is
     ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what ``n_samples``
     allow with ``min_segments`` segments and to ``max_bin_width_hz``, until it
     changes by less than 10 %. ``status`` becomes ``resolution_limited`` when
@@ -220,16 +240,16 @@ def refine_resolution(
     if bw_min > max_bin_width_hz:
         return failed_fit("too_short")
     bw = float(np.clip(start_bin_width_hz, bw_min, max_bin_width_hz))
-    fit, target = failed_fit(), bw
+    fit, target, start = failed_fit(), bw, None
     for _ in range(4):
-        fit = fit_at(bw)
+        fit = fit_at(bw, start)
         if fit.status not in ("ok", "damping_at_bound"):
             return fit
         target = 2 * fit.damping_ratio * fit.frequency_hz / BINS_PER_BANDWIDTH
         new = float(np.clip(target, bw_min, max_bin_width_hz))
         if abs(math.log(new / bw)) < math.log(1.1):
             break
-        bw = new
+        bw, start = new, np.log([fit.frequency_hz, fit.damping_ratio])
     if fit.status == "ok" and target < 0.8 * bw_min:
         fit = replace(fit, status="resolution_limited")
     return fit

@@ -5,10 +5,11 @@ Part of :mod:`model.identify` (its docstring states the conventions).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
+from scipy import linalg
 
 from ..assembly import LinearModel, Point
 from ..frf import frf
@@ -25,6 +26,8 @@ from .fitting import (
     refine_resolution,
     solve,
 )
+from .intervals import STEP, Nuisance, half_widths
+from .leakage import window_smoothers
 
 
 def frame_input_model(
@@ -75,6 +78,8 @@ def fit_mode(
     inputs: Sequence[str],
     *,
     band_hz: tuple[float, float] | None = None,
+    start: np.ndarray | None = None,
+    equipment_cov: Mapping[str, np.ndarray] | None = None,
 ) -> FitResult:
     """Frequency and damping ratio of car-body mode ``mode`` from bogie-frame-to-car-body responses.
 
@@ -95,6 +100,12 @@ def fit_mode(
         Model inputs of the estimates' columns, e.g. ``("bogie1.y", "bogie2.y")``.
     band_hz : (float, float), optional
         Bins fitted; default ``[0.6, 1.5]`` x the prior frequency.
+    start : numpy.ndarray, optional
+        ``(ln f, ln zeta)`` to start from alone (a coarser pass's result).
+    equipment_cov : mapping, optional
+        Per equipment name, the ``(2, 2)`` covariance of its identified
+        ``(ln f, ln zeta)`` in the mode's direction: propagated into the
+        intervals (:func:`model.identify.intervals.propagated_cov`).
 
     Returns
     -------
@@ -109,17 +120,19 @@ def fit_mode(
         raise ValueError(f"mode {mode!r} is not one of the vehicle's modes")
     lo, hi = band_hz or (0.6 * prior.frequency_hz, 1.5 * prior.frequency_hz)
     subs = [e.select(usable_bins(e) & (e.freqs_hz >= lo) & (e.freqs_hz <= hi)) for e in estimates]
-    keep = [(s, o) for s, o in zip(subs, outputs, strict=True) if s.freqs_hz.size >= 6]
+    keep = [
+        (s, o, e) for s, o, e in zip(subs, outputs, estimates, strict=True) if s.freqs_hz.size >= 6
+    ]
     if not keep:
         return failed_fit("low_coherence", (lo, hi))
-    subs, outs = [k[0] for k in keep], [k[1] for k in keep]
-    predict = _mode_predictor(subs, outs, vehicle, equipment, prior, inputs)
+    subs, outs, fulls = [k[0] for k in keep], [k[1] for k in keep], [k[2] for k in keep]
+    predict = _mode_predictor(fulls, subs, outs, vehicle, equipment, prior, inputs)
     prob = make_problem(subs, predict)
     lower = np.log([0.5 * prior.frequency_hz, ZETA_BOUNDS[0]])
     upper = np.log([2.0 * prior.frequency_hz, ZETA_BOUNDS[1]])
     z0 = max(prior.damping_ratio, 0.01)
     starts = [np.log([prior.frequency_hz, z]) for z in sorted({z0, 0.02, 0.08})]
-    theta, cov, s2, dof = solve(prob, starts, lower, upper)
+    theta, cov, s2, dof = solve(prob, starts if start is None else [start], lower, upper)
     coherence = np.concatenate([s.coherence for s in subs])
     status = "ok"
     if theta[0] <= lower[0] + 1e-3 or theta[0] >= upper[0] - 1e-3:
@@ -128,10 +141,57 @@ def fit_mode(
         status = "low_coherence"
     elif theta[1] <= lower[1] + 1e-3 or theta[1] >= upper[1] - 1e-3:
         status = "damping_at_bound"
-    return make_result(prob, theta, cov, s2, dof, status)
+    nuisance = _equipment_nuisance(
+        fulls, subs, outs, vehicle, equipment, prior, inputs, equipment_cov or {}
+    )
+    half, basis = half_widths(prob, theta, cov, dof, nuisance)
+    return make_result(prob, theta, cov, s2, dof, status, half, basis)
+
+
+def _equipment_nuisance(
+    fulls: Sequence[FrfEstimate],
+    subs: Sequence[FrfEstimate],
+    outputs: Sequence[str | Point],
+    vehicle: VehicleParams,
+    equipment: Sequence[EquipmentParams],
+    prior: ModeParams,
+    inputs: Sequence[str],
+    equipment_cov: Mapping[str, np.ndarray],
+) -> Nuisance:
+    """The mode model's derivative in each equipment's ``(ln f, ln zeta)``, with their covariance."""
+    d = prior.direction
+    names = [e.name for e in equipment if np.shape(equipment_cov.get(e.name, ())) == (2, 2)]
+
+    def perturbed(theta: np.ndarray, name: str, which: int, sign: float) -> np.ndarray:
+        step = np.exp(sign * STEP)
+        eqs = [
+            e
+            if e.name != name
+            else (
+                e.with_frequency(e.nominal_frequency_hz(d) * step, d)
+                if which == 0
+                else replace(e, damping_ratio=e.damping_ratio * step)
+            )
+            for e in equipment
+        ]
+        return _mode_predictor(fulls, subs, outputs, vehicle, eqs, prior, inputs)(theta)
+
+    def nuisance(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        derivs = [
+            (perturbed(theta, n, i, 1.0) - perturbed(theta, n, i, -1.0)) / (2 * STEP)
+            for n in names
+            for i in (0, 1)
+        ]
+        if not derivs:
+            return np.empty(0), np.empty((0, 0))
+        cov = linalg.block_diag(*[np.asarray(equipment_cov[n], float) for n in names])
+        return np.stack(derivs), cov
+
+    return nuisance
 
 
 def _mode_predictor(
+    fulls: Sequence[FrfEstimate],
     subs: Sequence[FrfEstimate],
     outputs: Sequence[str | Point],
     vehicle: VehicleParams,
@@ -139,16 +199,16 @@ def _mode_predictor(
     prior: ModeParams,
     inputs: Sequence[str],
 ) -> Callable[[np.ndarray], np.ndarray]:
+    """``theta -> E[H1]`` stacked over the estimates (:mod:`~model.identify.leakage`)."""
+    fine_hz, smooth = window_smoothers(fulls, subs)
+
     def predict(theta: np.ndarray) -> np.ndarray:
         f, zeta = np.exp(theta)
         model = frame_input_model(
             with_mode(vehicle, prior.name, f, zeta), equipment, prior.direction
         )
-        parts = [
-            frame_responses(model, s.freqs_hz, inputs, [o])[:, 0, :]
-            for s, o in zip(subs, outputs, strict=True)
-        ]
-        return np.concatenate(parts)
+        h = frame_responses(model, fine_hz, inputs, list(outputs))  # (n_fine, n_out, q)
+        return np.concatenate([sm(h[:, j, :]) for j, sm in enumerate(smooth)])
 
     return predict
 
@@ -165,12 +225,13 @@ def identify_mode(
     *,
     band_hz: tuple[float, float] | None = None,
     min_segments: int = MIN_SEGMENTS,
+    equipment_cov: Mapping[str, np.ndarray] | None = None,
 ) -> FitResult:
     """:func:`fit_mode` on time histories, with the resolution refined as in :func:`refine_resolution`.
 
     ``inputs`` are the bogie-frame accelerations (``q`` of them, in the order of
     ``input_names``), ``outputs`` the car-body accelerations at ``points``; all
-    at ``fs`` Hz and of equal length (NaN = gap).
+    at ``fs`` Hz and of equal length (NaN = gap). ``equipment_cov`` as in :func:`fit_mode`.
     """
     n = min(np.size(x) for x in [*inputs, *outputs])
     prior = next((m for m in vehicle.modes if m.name == mode), None)
@@ -179,8 +240,18 @@ def identify_mode(
     lo, hi = band_hz or (0.6 * prior.frequency_hz, 1.5 * prior.frequency_hz)
     xs = [np.asarray(x, dtype=float)[:n] for x in inputs]
 
-    def fit_at(bw: float) -> FitResult:
+    def fit_at(bw: float, start: np.ndarray | None) -> FitResult:
         ests = [welch_frf(xs, np.asarray(y, dtype=float)[:n], fs, bw, (lo, hi)) for y in outputs]
-        return fit_mode(ests, points, vehicle, equipment, mode, input_names, band_hz=(lo, hi))
+        return fit_mode(
+            ests,
+            points,
+            vehicle,
+            equipment,
+            mode,
+            input_names,
+            band_hz=(lo, hi),
+            start=start,
+            equipment_cov=equipment_cov,
+        )
 
     return refine_resolution(fit_at, n, fs, min_segments=min_segments)

@@ -24,6 +24,8 @@ from .fitting import (
     refine_resolution,
     solve,
 )
+from .intervals import half_widths
+from .leakage import window_smoothers
 from .modes import frame_responses
 
 #: |H1| must exceed this somewhere in the band for a suspension resonance to be sought there.
@@ -58,7 +60,9 @@ def _peak_guess(est: FrfEstimate, usable: np.ndarray) -> tuple[float, float]:
 
 
 def fit_transmissibility(
-    est: FrfEstimate, correction: Callable[[np.ndarray], np.ndarray] | None = None
+    est: FrfEstimate,
+    correction: Callable[[np.ndarray], np.ndarray] | None = None,
+    start: np.ndarray | None = None,
 ) -> FitResult:
     """Fit :func:`base_transmissibility` to a single-input H1 estimate (car body to equipment).
 
@@ -67,7 +71,9 @@ def fit_transmissibility(
     estimate's band: a rigid or stiff mount) every usable bin is fitted with
     the frequency free up to 10x the band's top, and the result is flagged
     ``above_band`` when it lands above it. Bins with coherence under
-    :data:`~model.identify.estimate.MIN_COHERENCE` are left out.
+    :data:`~model.identify.estimate.MIN_COHERENCE` are left out. ``start``
+    (``(ln f, ln zeta)``, e.g. a coarser pass's result) replaces the three
+    damping starts by one. Intervals: :func:`model.identify.intervals.half_widths`.
     """
     usable = usable_bins(est)
     if usable.sum() < 6:
@@ -83,16 +89,19 @@ def fit_transmissibility(
     if sel.sum() < 6:
         return failed_fit("low_coherence")
     sub = est.select(sel)
-    corr = np.ones(sub.freqs_hz.size) if correction is None else correction(sub.freqs_hz)
+    fine_hz, (smooth,) = window_smoothers([est], [sub])
+    corr = np.ones(fine_hz.size) if correction is None else correction(fine_hz)
     prob = make_problem(
-        [sub], lambda th: (corr * base_transmissibility(sub.freqs_hz, *np.exp(th)))[:, None]
+        [sub],
+        lambda th: smooth((corr * base_transmissibility(fine_hz, *np.exp(th)))[:, None]),
     )
     lower = np.log([0.25 * float(sub.freqs_hz.min()), ZETA_BOUNDS[0]])
     upper = np.log([f_max, ZETA_BOUNDS[1]])
-    starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)]
+    starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)] if start is None else [start]
     theta, cov, s2, dof = solve(prob, starts, lower, upper)
     status = _status(theta, lower, upper, sub, f_top)
-    return make_result(prob, theta, cov, s2, dof, status)
+    half, basis = half_widths(prob, theta, cov, dof)
+    return make_result(prob, theta, cov, s2, dof, status, half, basis)
 
 
 def _status(
@@ -153,8 +162,8 @@ def identify_suspension(
     """
     n = min(np.size(base), np.size(equipment))
     return refine_resolution(
-        lambda bw: fit_transmissibility(
-            welch_frf([base[:n]], equipment[:n], fs, bw, band_hz), correction
+        lambda bw, start: fit_transmissibility(
+            welch_frf([base[:n]], equipment[:n], fs, bw, band_hz), correction, start
         ),
         n,
         fs,

@@ -85,6 +85,11 @@ def mode_fits(
             identified_equipment(equipment, fits, d),
             mode.name,
             setup.input_names,
+            equipment_cov={
+                k[0]: f.cov_log
+                for k, f in fits.items()
+                if k[1] == d and f.status in USABLE_STATUSES
+            },
         )
         if fit.status in USABLE_STATUSES:
             current = with_mode(current, mode.name, fit.frequency_hz, fit.damping_ratio)
