@@ -58,7 +58,10 @@ class FrfEstimate:
     segments : numpy.ndarray
         ``(n_segments, q + 1, nf)`` windowed segment spectra (inputs then output,
         time order, density-scaled) the estimate averages, for resampling
-        (:func:`frf_from_segments`); empty when not kept.
+        (:func:`frf_from_segments`); empty when not kept. For the reference
+        estimator: the references, then the input, then the output.
+    estimator : str
+        ``"H1"`` (:func:`welch_frf`) or ``"reference"`` (:func:`reference_frf`).
     """
 
     freqs_hz: np.ndarray
@@ -72,6 +75,7 @@ class FrfEstimate:
     bin_width_hz: float
     bin_correlation: tuple[float, ...] = (1.0,)
     segments: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0, 0), complex))
+    estimator: str = "H1"
 
     def select(self, mask: np.ndarray) -> FrfEstimate:
         """The estimate on the bins where ``mask`` is true."""
@@ -188,6 +192,87 @@ def frf_from_segments(
     return FrfEstimate(
         freqs_hz, h, coh, cov, s_in, s_out, s_io, n, bin_width_hz, bin_correlation, segments
     )
+
+
+def reference_frf(
+    references: Sequence[np.ndarray],
+    inputs: np.ndarray,
+    output: np.ndarray,
+    fs: float,
+    bin_width_hz: float,
+    band_hz: tuple[float, float],
+) -> FrfEstimate:
+    """Single-input response ``output / inputs`` estimated through reference signals.
+
+    With ``r`` references (e.g. the bogie frames, which drive both the car body
+    ``x`` and the equipment ``y`` and whose sensor noise is independent of
+    theirs), the two-stage least-squares (instrumental variable) estimate per
+    bin is ``H = a^H S_rr^-1 b / a^H S_rr^-1 a``, ``a = S_rx``, ``b = S_ry``
+    (Bendat & Piersol, *Random Data*, 4th ed., sec. 9.2.4 for one reference):
+    unlike H1 it is not biased low by noise on ``x`` (``E[H1] = H S_xx / (S_xx
+    + S_noise)``, the errors-in-variables bias that makes a suspension look
+    more damped where the car body moves little, e.g. at a mode's node). Its
+    error variance is ``S_ee / (n a^H S_rr^-1 a)``, ``e = y - H x`` per segment;
+    ``coherence`` is the smaller of the ordinary ``x``-``y`` coherence and the
+    multiple coherence of ``x`` on the references. ``s_in`` holds ``a^H
+    S_rr^-1 a``, the part of ``S_xx`` the references explain (what the
+    estimate's resolution bias weighs by). Parameters as :func:`welch_frf`.
+    """
+    nperseg = segment_length(fs, bin_width_hz)
+    chans = [*references, inputs, output]
+    spec, freqs, window, scale = multichannel_ffts(chans, fs, nperseg, band_hz)
+    if spec.shape[0] <= len(references) + 1:
+        raise ValueError(f"only {spec.shape[0]} gap-free Welch segments of {nperseg} samples")
+    spec = spec * np.sqrt(scale)
+    return reference_from_segments(spec, freqs, fs / nperseg, window_bin_correlation(window))
+
+
+def reference_from_segments(
+    segments: np.ndarray,
+    freqs_hz: np.ndarray,
+    bin_width_hz: float,
+    bin_correlation: tuple[float, ...] = (1.0,),
+) -> FrfEstimate:
+    """:func:`reference_frf` from density-scaled segment spectra ``(n, r + 2, nf)``."""
+    n, r = segments.shape[0], segments.shape[1] - 2
+    ref, x, y = segments[:, :r, :], segments[:, r, :], segments[:, r + 1, :]
+    s_rr = np.einsum("iaf,ibf->fab", np.conj(ref), ref) / n
+    a = np.einsum("iaf,if->fa", np.conj(ref), x) / n
+    b = np.einsum("iaf,if->fa", np.conj(ref), y) / n
+    good = np.linalg.cond(s_rr) < MAX_INPUT_CONDITION
+    s_inv = np.linalg.inv(np.where(good[:, None, None], s_rr, np.eye(r)))
+    w = np.einsum("fab,fb->fa", s_inv, a)  # S_rr^-1 a
+    aa = np.real(np.einsum("fa,fa->f", np.conj(a), w))  # a^H S_rr^-1 a (real, >= 0)
+    h = np.einsum("fa,fa->f", np.conj(w), b) / np.maximum(aa, 1e-300)
+    s_xx = np.mean(np.abs(x) ** 2, axis=0)
+    s_yy = np.mean(np.abs(y) ** 2, axis=0)
+    s_xy = np.mean(np.conj(x) * y, axis=0)
+    s_ee = np.mean(np.abs(y - h * x) ** 2, axis=0) * n / (n - 1)
+    coh_xy = np.abs(s_xy) ** 2 / np.maximum(s_xx * s_yy, 1e-300)
+    coh = np.clip(np.minimum(coh_xy, aa / np.maximum(s_xx, 1e-300)), 0.0, 1.0)
+    floor = (SIGMA_FLOOR * np.abs(h)) ** 2
+    var = s_ee / (n * np.maximum(aa, 1e-300)) + floor
+    good &= aa > 0
+    return FrfEstimate(
+        freqs_hz,
+        np.where(good, h, np.nan)[:, None],
+        np.where(good, coh, 0.0),
+        var[:, None, None].astype(complex),
+        aa[:, None, None].astype(complex),
+        s_yy,
+        (h * aa)[:, None],
+        n,
+        bin_width_hz,
+        bin_correlation,
+        segments,
+        "reference",
+    )
+
+
+def resampled(est: FrfEstimate, keep: np.ndarray) -> FrfEstimate:
+    """``est`` re-estimated from its segments where ``keep`` is true (same bins and estimator)."""
+    make = reference_from_segments if est.estimator == "reference" else frf_from_segments
+    return make(est.segments[keep], est.freqs_hz, est.bin_width_hz, est.bin_correlation)
 
 
 def csd_matrix(

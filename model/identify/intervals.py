@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .estimate import frf_from_segments
+from .estimate import resampled
 from .fitting import Problem, make_problem
 
 #: Time blocks of the jackknife (fewer when the estimate has under two segments per block).
@@ -68,7 +68,7 @@ def jackknife_cov(
         for e in prob.estimates:
             keep = np.ones(e.segments.shape[0], bool)
             keep[np.array_split(np.arange(e.segments.shape[0]), k)[b]] = False
-            r = frf_from_segments(e.segments[keep], e.freqs_hz, e.bin_width_hz, e.bin_correlation)
+            r = resampled(e, keep)
             # a bin the replicate cannot estimate keeps the full estimate (and its weight)
             bad = ~np.isfinite(r.h).all(axis=1)
             ests.append(replace(r, h=np.where(bad[:, None], e.h, r.h), cov=np.where(

@@ -12,7 +12,7 @@ import numpy as np
 from ..assembly import LinearModel, Point
 from ..carbody import carbody_point
 from ..params import Direction, EquipmentParams, VehicleParams
-from .estimate import LOW_COHERENCE, FrfEstimate, usable_bins, welch_frf
+from .estimate import LOW_COHERENCE, FrfEstimate, reference_frf, usable_bins, welch_frf
 from .fitting import (
     MAX_BIN_WIDTH_HZ,
     MIN_SEGMENTS,
@@ -128,6 +128,7 @@ def identify_suspension(
     min_segments: int = MIN_SEGMENTS,
     max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
     correction: Callable[[np.ndarray], np.ndarray] | None = None,
+    references: Sequence[np.ndarray] = (),
 ) -> FitResult:
     """Suspension frequency and damping of an equipment from time histories.
 
@@ -148,6 +149,11 @@ def identify_suspension(
     correction : callable, optional
         ``correction(freqs_hz)``: complex factor on the model, e.g. the
         :func:`base_motion_ratio` of a flexible car body.
+    references : sequence of numpy.ndarray, optional
+        Signals that drive the car body but carry neither sensor's noise (the
+        bogie frames, same grid): the response is then estimated through them
+        (:func:`~model.identify.estimate.reference_frf`), free of the bias the
+        car-body sensor's noise gives H1.
 
     Returns
     -------
@@ -160,11 +166,16 @@ def identify_suspension(
         with ``status="too_short"`` when not even ``max_bin_width_hz`` gives
         ``min_segments`` segments.
     """
-    n = min(np.size(base), np.size(equipment))
+    n = min(np.size(base), np.size(equipment), *(np.size(r) for r in references))
+    refs = [np.asarray(r, dtype=float)[:n] for r in references]
+
+    def estimate(bw: float) -> FrfEstimate:
+        if refs:
+            return reference_frf(refs, base[:n], equipment[:n], fs, bw, band_hz)
+        return welch_frf([base[:n]], equipment[:n], fs, bw, band_hz)
+
     return refine_resolution(
-        lambda bw, start: fit_transmissibility(
-            welch_frf([base[:n]], equipment[:n], fs, bw, band_hz), correction, start
-        ),
+        lambda bw, start: fit_transmissibility(estimate(bw), correction, start),
         n,
         fs,
         min_segments=min_segments,

@@ -115,9 +115,10 @@ def equipment_fits(
         skipped += why
         for pair in pairs:
             d, cb, ch = pair.direction, pair.car_body, pair.equipment
-            (x, y), fs, t0 = aligned([cb, ch])
+            frames = run.select(role="bogie_frame", direction=d)
+            (x, y, *refs), fs, t0 = aligned([cb, ch, *frames])
             corr = (corrections or {}).get((eq.name, d))
-            fit = identify_suspension(x, y, fs, band, correction=corr)
+            fit = identify_suspension(x, y, fs, band, correction=corr, references=refs)
             polarity = _polarity(x, y, fs, cfg, eq, d, fit)
             if polarity.suspect:  # not usable by the later fits, nor reported as identified
                 fit = replace(fit, status="polarity_suspect")
@@ -125,7 +126,10 @@ def equipment_fits(
             row = _equipment_row(vehicle, eq, d, fit, hunting_hz)
             row.update(channel=ch.name, carbody_channel=cb.name)
             row["base_motion"] = "mount-line mean (identified model)" if corr else "car-body sensor"
-            row["events"], row["events_skipped"] = _event_fits([x, y], fs, t0, band, events, corr)
+            row["events"], row["events_skipped"] = _event_fits(
+                [x, y, *refs], fs, t0, band, events, corr
+            )
+            row["estimator"] = _estimator(frames)
             row["transmissibility"] = transmissibility_curve(fit)
             if polarity.suspect:
                 _mark_polarity_suspect(row, polarity.as_json(cb.name, ch.name))
@@ -192,7 +196,7 @@ def _event_fits(
         if ev.duration_s < MIN_EVENT_S:
             skipped.append({"event": ev.event, "reason": f"shorter than {MIN_EVENT_S:g} s"})
             continue
-        x, y = time_slice(arrays, fs, t0, ev.t_start_s, ev.t_end_s)
+        x, y, *refs = time_slice(arrays, fs, t0, ev.t_start_s, ev.t_end_s)
         fit = identify_suspension(
             x,
             y,
@@ -201,6 +205,7 @@ def _event_fits(
             min_segments=EVENT_MIN_SEGMENTS,
             max_bin_width_hz=EVENT_MAX_BIN_WIDTH_HZ,
             correction=corr,
+            references=refs,
         )
         if fit.status == "too_short":
             skipped.append({"event": ev.event, "reason": "too few gap-free samples"})
@@ -209,6 +214,14 @@ def _event_fits(
         entry.update(_suspension_values(fit))
         done.append(entry)
     return done, skipped
+
+
+def _estimator(frames: list) -> str:
+    """``fit.json``'s ``estimator`` of a suspension fit."""
+    if not frames:
+        return "H1 (car body -> equipment)"
+    names = ", ".join(c.name for c in frames)
+    return f"reference (bogie frames {names}): a^H S_rr^-1 S_ry / a^H S_rr^-1 a, a = S_rx"
 
 
 def _suspension_values(fit: FitResult) -> dict:
