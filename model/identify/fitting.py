@@ -148,13 +148,18 @@ def make_problem(estimates: Sequence[FrfEstimate], predict: Callable) -> Problem
 def solve(
     prob: Problem, starts: Sequence[np.ndarray], lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float, int]:
-    """Best of several bounded least-squares starts: ``(theta, cov, s2, dof)`` in log parameters."""
-    best = None
-    for x0 in starts:
-        x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
-        sol = optimize.least_squares(prob.residuals, x0, bounds=(lower, upper), x_scale=0.1)
-        if best is None or sol.cost < best.cost:
-            best = sol
+    """Bounded least squares from the best of several starts: ``(theta, cov, s2, dof)`` (log).
+
+    The starts are ranked by their cost and only the best is iterated (one
+    solve, not one per start: the costs differ by orders of magnitude between
+    a damping start in the right decade and one outside it).
+    """
+    starts = [np.clip(x0, lower + 1e-9, upper - 1e-9) for x0 in starts]
+    costs = [float(np.sum(prob.residuals(x0) ** 2)) if len(starts) > 1 else 0.0 for x0 in starts]
+    x0 = starts[int(np.argmin(costs))]
+    best = optimize.least_squares(
+        prob.residuals, x0, bounds=(lower, upper), x_scale=0.1, xtol=1e-6, ftol=1e-6
+    )
     m, p = best.fun.size, best.x.size
     dof = max(m - p, 1)
     s2 = 2.0 * best.cost / dof
