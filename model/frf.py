@@ -86,7 +86,8 @@ def frf_modal(
     lam, cv, g = parts
     s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
     weights = (g[None, :, 0] + s[:, None] * g[None, :, 1]) / (s[:, None] - lam[None, :])
-    return weights @ cv.T + (ru @ u)[None, :]
+    # einsum, not BLAS: a threaded zgemv on these small shapes costs 20x more on a busy machine
+    return np.einsum("fk,ok->fo", weights, cv) + (ru @ u)[None, :]
 
 
 def frf(

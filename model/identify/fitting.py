@@ -229,6 +229,7 @@ def refine_resolution(
     min_segments: int = MIN_SEGMENTS,
     max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
     start_bin_width_hz: float = 0.1,
+    start: np.ndarray | None = None,
 ) -> FitResult:
     """Fit at a resolution matched to the identified damping (at most four passes).
 
@@ -237,7 +238,8 @@ def refine_resolution(
     so a refinement costs one warm-started solve; the next bin width is
     ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what ``n_samples``
     allow with ``min_segments`` segments and to ``max_bin_width_hz``, until it
-    changes by less than 10 %. ``status`` becomes ``resolution_limited`` when
+    changes by less than 10 %. ``start`` (with ``start_bin_width_hz``) warm-starts
+    the first pass too, e.g. from an earlier fit of the same run. ``status`` becomes ``resolution_limited`` when
     the record is too short for the target resolution, ``too_short`` when not
     even ``max_bin_width_hz`` gives ``min_segments`` segments.
     """
@@ -245,7 +247,7 @@ def refine_resolution(
     if bw_min > max_bin_width_hz:
         return failed_fit("too_short")
     bw = float(np.clip(start_bin_width_hz, bw_min, max_bin_width_hz))
-    fit, target, start = failed_fit(), bw, None
+    fit, target = failed_fit(), bw
     for _ in range(4):
         fit = fit_at(bw, start)
         if fit.status not in ("ok", "damping_at_bound"):

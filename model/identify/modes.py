@@ -226,12 +226,14 @@ def identify_mode(
     band_hz: tuple[float, float] | None = None,
     min_segments: int = MIN_SEGMENTS,
     equipment_cov: Mapping[str, np.ndarray] | None = None,
+    warm: tuple[np.ndarray, float] | None = None,
 ) -> FitResult:
     """:func:`fit_mode` on time histories, with the resolution refined as in :func:`refine_resolution`.
 
     ``inputs`` are the bogie-frame accelerations (``q`` of them, in the order of
     ``input_names``), ``outputs`` the car-body accelerations at ``points``; all
-    at ``fs`` Hz and of equal length (NaN = gap). ``equipment_cov`` as in :func:`fit_mode`.
+    at ``fs`` Hz and of equal length (NaN = gap). ``equipment_cov`` as in :func:`fit_mode`;
+    ``warm = (theta, bin_width_hz)`` of an earlier fit starts there (one solve, not a search).
     """
     n = min(np.size(x) for x in [*inputs, *outputs])
     prior = next((m for m in vehicle.modes if m.name == mode), None)
@@ -254,4 +256,8 @@ def identify_mode(
             equipment_cov=equipment_cov,
         )
 
-    return refine_resolution(fit_at, n, fs, min_segments=min_segments)
+    if warm is None:
+        return refine_resolution(fit_at, n, fs, min_segments=min_segments)
+    return refine_resolution(
+        fit_at, n, fs, min_segments=min_segments, start=warm[0], start_bin_width_hz=warm[1]
+    )

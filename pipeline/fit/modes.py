@@ -56,12 +56,15 @@ def mode_fits(
     vehicle: VehicleParams,
     equipment: tuple[EquipmentParams, ...],
     fits: Fits,
+    earlier: list[dict] | None = None,
 ) -> tuple[list[dict], list[dict], VehicleParams]:
     """Entries of ``carbody_modes``, the skipped modes, and the vehicle with the identified modes.
 
     Each mode is fitted with the modes identified before it in place
-    (``[[vehicle.modes]]`` order) and the equipment at the suspensions of ``fits``.
+    (``[[vehicle.modes]]`` order) and the equipment at the suspensions of ``fits``;
+    ``earlier`` (the rows of a first pass) warm-starts each mode at its result.
     """
+    warm = _warm_starts(earlier or [])
     rows, skipped, current = [], [], vehicle
     if not vehicle.modes:
         skipped.append({"mode": None, "reason": "no [[vehicle.modes]] in the config"})
@@ -90,11 +93,22 @@ def mode_fits(
                 for k, f in fits.items()
                 if k[1] == d and f.status in USABLE_STATUSES
             },
+            warm=warm.get(mode.name),
         )
         if fit.status in USABLE_STATUSES:
             current = with_mode(current, mode.name, fit.frequency_hz, fit.damping_ratio)
         rows.append(_mode_row(mode, fit, setup, cbs))
     return rows, skipped, current
+
+
+def _warm_starts(rows: list[dict]) -> dict[str, tuple[np.ndarray, float]]:
+    """``(ln f, ln zeta)`` and bin width of each identified mode of earlier rows, by name."""
+    out = {}
+    for r in rows:
+        if r["status"] in USABLE_STATUSES and r["frequency_hz"] and r["damping_ratio"]:
+            theta = np.log([r["frequency_hz"], r["damping_ratio"]])
+            out[r["name"]] = (theta, float(r["bin_width_hz"]))
+    return out
 
 
 def _mode_row(mode: ModeParams, fit: FitResult, setup: FrameInputs, cbs: list[Channel]) -> dict:
