@@ -181,10 +181,11 @@ def make_result(
     """The :class:`FitResult` at ``theta``; 95 % half-widths ``half`` (log) or Student t on ``cov``."""
     if half is None:
         half = float(stats.t.ppf(0.975, dof)) * np.sqrt(np.maximum(np.diag(cov), 0.0))
-    lo = np.exp(np.clip(theta - half, -700, 700))
-    hi = np.exp(np.clip(theta + half, -700, 700))
+    open_ = ~np.isfinite(half)  # an interval the data cannot bound: null bounds
+    lo = np.where(open_, np.nan, np.exp(np.clip(theta - half, -700, 700)))
+    hi = np.where(open_, np.nan, np.exp(np.clip(theta + half, -700, 700)))
     cov_log = cov.copy()
-    cov_log[np.diag_indices(2)] = np.maximum(np.diag(cov), (half / 1.96) ** 2)
+    cov_log[np.diag_indices(2)] = np.maximum(np.diag(cov), (np.where(open_, 0, half) / 1.96) ** 2)
     model = prob.predict(theta)
     coh = np.concatenate([e.coherence for e in prob.estimates])
     freqs = np.concatenate([e.freqs_hz for e in prob.estimates])

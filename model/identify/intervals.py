@@ -129,3 +129,40 @@ def half_widths(
             half = np.sqrt(half**2 + 1.96**2 * np.maximum(extra, 0.0))
             basis += " + identified equipment propagated"
     return half, basis
+
+
+#: Widest 95 % half-width (log) at which a frequency counts as resolved (+-10 %).
+MAX_FREQUENCY_HALF = float(np.log(1.10))
+#: Widest 95 % half-width (log) at which a damping ratio counts as resolved (a factor 2).
+MAX_DAMPING_HALF = float(np.log(2.0))
+#: Statuses whose estimate sits at a bound of the search: its interval is open.
+AT_BOUND = ("at_bound", "damping_at_bound")
+
+
+def resolved(
+    status: str, theta: np.ndarray, half: np.ndarray, band_hz: tuple[float, float]
+) -> tuple[str, np.ndarray]:
+    """The status and half-widths after the checks of what the data cannot resolve.
+
+    ``unresolved`` (both intervals open, ``inf``) when the frequency's 95 %
+    interval is wider than +-10 % or the damping's than a factor 2 (a mode at a
+    node of every sensor, too little coherence), or when the half-power
+    bandwidth ``2 zeta f`` exceeds the fitted band (``band_too_narrow``: the
+    damping is open). At a bound the bounded parameter's interval is open
+    (``at_bound``: both, ``damping_at_bound``: the damping).
+    """
+    half = np.array(half, dtype=float)
+    f, zeta = np.exp(theta)
+    if status == "at_bound":
+        return status, np.full(2, np.inf)
+    if status == "damping_at_bound":
+        half[1] = np.inf
+        return status, half
+    if status not in ("ok", "low_coherence", "resolution_limited"):
+        return status, half
+    if half[0] > MAX_FREQUENCY_HALF or half[1] > MAX_DAMPING_HALF:
+        return "unresolved", np.full(2, np.inf)
+    if 2 * zeta * f > band_hz[1] - band_hz[0]:
+        half[1] = np.inf
+        return "band_too_narrow", half
+    return status, half

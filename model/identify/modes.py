@@ -26,7 +26,7 @@ from .fitting import (
     refine_resolution,
     solve,
 )
-from .intervals import STEP, Nuisance, half_widths
+from .intervals import STEP, Nuisance, half_widths, resolved
 from .leakage import window_smoothers
 
 
@@ -145,6 +145,7 @@ def fit_mode(
         fulls, subs, outs, vehicle, equipment, prior, inputs, equipment_cov or {}
     )
     half, basis = half_widths(prob, theta, cov, dof, nuisance)
+    status, half = resolved(status, theta, half, (lo, hi))
     return make_result(prob, theta, cov, s2, dof, status, half, basis)
 
 

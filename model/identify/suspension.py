@@ -24,7 +24,7 @@ from .fitting import (
     refine_resolution,
     solve,
 )
-from .intervals import half_widths
+from .intervals import half_widths, resolved
 from .leakage import window_smoothers
 from .modes import frame_responses
 
@@ -101,6 +101,8 @@ def fit_transmissibility(
     theta, cov, s2, dof = solve(prob, starts, lower, upper)
     status = _status(theta, lower, upper, sub, f_top)
     half, basis = half_widths(prob, theta, cov, dof)
+    if status != "above_band":  # above the band the interval's lower end is the answer
+        status, half = resolved(status, theta, half, (sub.freqs_hz.min(), sub.freqs_hz.max()))
     return make_result(prob, theta, cov, s2, dof, status, half, basis)
 
 
