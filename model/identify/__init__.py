@@ -24,20 +24,25 @@ the output noise left unexplained by the inputs, ``n`` the segments,
 Fits and confidence intervals
 -----------------------------
 Every fit (:func:`fit_transmissibility`, :func:`fit_mode`) minimises complex
-residuals ``H_model - H_measured`` whitened per bin by the error covariance
+residuals ``E[H1]_model - H_measured`` whitened per bin by the error covariance
 above (so low-coherence bins weigh little) and along frequency by the
 inter-bin correlation (Cholesky factor of its Toeplitz matrix), with
-``scipy.optimize.least_squares`` over bounded ``(ln f, ln zeta)``. The 95 %
-intervals are Jacobian-based: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
-residual variance of the whitened residuals (their sum of squares over
-``m - p``, which also absorbs any misscaling of the weights, e.g. from Welch
-segment overlap), a Student-t quantile on ``m - p`` degrees of freedom, and
-``exp`` of the interval in log parameters (so intervals are positive and
-asymmetric). ``nrmse`` is the coherence-weighted relative error
+``scipy.optimize.least_squares`` over bounded ``(ln f, ln zeta)``;
+``E[H1]_model`` is the model smoothed by the window as a Welch estimate sees
+it (:mod:`~model.identify.leakage`). The 95 % intervals
+(:mod:`~model.identify.intervals`) are the larger of the Jacobian interval
+(``s^2 (J^T J)^-1``, ``s^2`` the whitened residual variance, Student t on
+``m - p``) and a linearised delete-one-block jackknife over time blocks of
+Welch segments, plus (modes) the identified equipment's uncertainty
+propagated; ``exp`` of the interval in log parameters (positive,
+asymmetric); null bounds where the data cannot resolve the parameter.
+``nrmse`` is the coherence-weighted relative error
 ``sqrt(sum gamma^2 |H_model - H|^2 / sum gamma^2 |H|^2)`` over the fit bins.
 
-Sub-modules: :mod:`~model.identify.estimate` (H1 and CSD estimates),
-:mod:`~model.identify.fitting` (the generic fit and intervals),
+Sub-modules: :mod:`~model.identify.estimate` (H1, reference and CSD estimates),
+:mod:`~model.identify.fitting` (the generic fit),
+:mod:`~model.identify.leakage` (the window's resolution bias),
+:mod:`~model.identify.intervals` (the intervals),
 :mod:`~model.identify.suspension` (equipment), :mod:`~model.identify.modes`
 (car-body modes), :mod:`~model.identify.validation` (model vs measurement).
 """

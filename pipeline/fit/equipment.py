@@ -233,6 +233,7 @@ def _suspension_values(fit: FitResult) -> dict:
         "damping_ratio_ci95": list(fit.damping_ratio_ci95),
         "nrmse": fit.nrmse,
         "status": fit.status,
+        "ci_basis": fit.ci_basis,
     }
     if fit.status == "above_band":
         out["suspension_frequency_hz"] = None

@@ -129,6 +129,7 @@ def _mode_row(mode: ModeParams, fit: FitResult, setup: FrameInputs, cbs: list[Ch
         "chi2_reduced": fit.chi2_reduced,
         "bin_width_hz": fit.bin_width_hz,
         "fit_band_hz": list(fit.band_hz),
+        "ci_basis": fit.ci_basis,
     }
     if len(setup.input_names) == 1:
         row["note"] = "one bogie measured: the other bogie's contribution counts as noise"

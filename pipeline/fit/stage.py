@@ -98,8 +98,11 @@ def _method(cfg: Config) -> dict:
     return {
         "band_hz": list(cfg.analysis.band_hz),
         "estimator": "H1 = S_xy/S_xx, S_xy = mean(conj(X) Y); multiple-input H1 for the modes",
-        "ci95": "Jacobian of whitened residuals (per-bin error covariance, inter-bin correlation "
-        "of the Hann window), residual variance scaled, Student t",
+        "ci95": "the larger of the Jacobian interval of whitened residuals (per-bin error "
+        "covariance, inter-bin correlation of the Hann window, residual variance scaled, Student t) "
+        "and a delete-one-block jackknife over time blocks of Welch segments; mode intervals add "
+        "the identified equipment's uncertainty, propagated; the model is the H1 the Welch "
+        "window expects (resolution bias modelled); unresolvable parameters get null bounds",
         "nrmse": "sqrt(sum coh |H_model - H|^2 / sum coh |H|^2) over the fitted bins",
         "min_event_s": MIN_EVENT_S,
     }

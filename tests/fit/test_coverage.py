@@ -55,7 +55,11 @@ def test_intervals_cover_the_truth_and_stay_useful(table, parameter):
     rows = [r for r in table if r[1] == parameter]
     assert len(rows) == len(SEEDS)
     covered = [_covers(ci, truth) for _, _, _, ci, truth, _ in rows]
-    missed = [(s, v, ci, truth, st) for (s, _, v, ci, truth, st), c in zip(rows, covered) if not c]
+    missed = [
+        (s, v, ci, truth, st)
+        for (s, _, v, ci, truth, st), c in zip(rows, covered, strict=True)
+        if not c
+    ]
     assert np.mean(covered) >= 0.90, missed
     bounded = [(v, ci) for _, _, v, ci, _, _ in rows if None not in ci]
     assert len(bounded) >= 0.75 * len(rows)
