@@ -28,6 +28,7 @@ from pipeline.outputs import figures
 from pipeline.outputs import fit_curves as fc
 from pipeline.outputs.builder import NOT_COMPUTED, ReportBuilder
 from pipeline.outputs.drawing import OVERVIEW_BINS
+from pipeline.outputs.fit_scatter import interval_figure
 from pipeline.outputs.report_columns import (
     DESIGN_COLUMNS,
     EVENT_COLUMNS,
@@ -295,6 +296,16 @@ def _fit_per_event(b: ReportBuilder, eq: list[dict]) -> None:
         for e in eq
         for ev in e.get("events") or []
     ]
+    fig = interval_figure(eq)
+    if fig is not None:
+        b.add_figure(
+            fig,
+            "Suspension per hunting event and the whole-run interval",
+            caption="Points: each event's estimate with its 95 % interval; line and band: the "
+            "whole-run estimate and its 95 % interval. Scatter wider than the band points to "
+            "model-form error or a suspension that changes during the run.",
+            section=S_FIT,
+        )
     if per_event:
         b.add_table(
             per_event,
