@@ -223,7 +223,7 @@ def failed_fit(
 
 
 def refine_resolution(
-    fit_at: Callable[[float, np.ndarray | None], FitResult],
+    fit_at: Callable[[float, np.ndarray | None, bool], FitResult],
     n_samples: int,
     fs: float,
     *,
@@ -234,15 +234,19 @@ def refine_resolution(
 ) -> FitResult:
     """Fit at a resolution matched to the identified damping (at most four passes).
 
-    ``fit_at(bin_width_hz, start)`` estimates and fits, ``start`` the previous
-    pass's ``(ln f, ln zeta)`` (None on the first: the fit's own multi-start),
-    so a refinement costs one warm-started solve; the next bin width is
-    ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what ``n_samples``
-    allow with ``min_segments`` segments and to ``max_bin_width_hz``, until it
-    changes by less than 10 %. ``start`` (with ``start_bin_width_hz``) warm-starts
-    the first pass too, e.g. from an earlier fit of the same run. ``status`` becomes ``resolution_limited`` when
-    the record is too short for the target resolution, ``too_short`` when not
-    even ``max_bin_width_hz`` gives ``min_segments`` segments.
+    ``fit_at(bin_width_hz, start, intervals)`` estimates and fits, ``start``
+    the previous pass's ``(ln f, ln zeta)`` (None on the first: the fit's own
+    multi-start), so a refinement costs one warm-started solve; the next bin
+    width is ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what
+    ``n_samples`` allow with ``min_segments`` segments and to
+    ``max_bin_width_hz``, until it changes by less than 10 %. The passes use
+    the Jacobian intervals; the last is solved again from its own solution
+    with ``intervals=True`` (the full intervals of
+    :mod:`~model.identify.intervals`, computed once). ``start`` (with
+    ``start_bin_width_hz``) warm-starts the first pass too, e.g. from an
+    earlier fit of the same run. ``status`` becomes ``resolution_limited``
+    when the record is too short for the target resolution, ``too_short``
+    when not even ``max_bin_width_hz`` gives ``min_segments`` segments.
     """
     bw_min = finest_bin_width(n_samples, fs, min_segments)
     if bw_min > max_bin_width_hz:
@@ -250,14 +254,16 @@ def refine_resolution(
     bw = float(np.clip(start_bin_width_hz, bw_min, max_bin_width_hz))
     fit, target = failed_fit(), bw
     for _ in range(4):
-        fit = fit_at(bw, start)
+        fit = fit_at(bw, start, False)
         if fit.status not in ("ok", "damping_at_bound"):
-            return fit
+            break
         target = 2 * fit.damping_ratio * fit.frequency_hz / BINS_PER_BANDWIDTH
         new = float(np.clip(target, bw_min, max_bin_width_hz))
         if abs(math.log(new / bw)) < math.log(1.1):
             break
         bw, start = new, np.log([fit.frequency_hz, fit.damping_ratio])
+    if math.isfinite(fit.frequency_hz) and math.isfinite(fit.damping_ratio):
+        fit = fit_at(bw, np.log([fit.frequency_hz, fit.damping_ratio]), True)
     if fit.status == "ok" and target < 0.8 * bw_min:
         fit = replace(fit, status="resolution_limited")
     return fit

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 from scipy import linalg
@@ -80,6 +81,7 @@ def fit_mode(
     band_hz: tuple[float, float] | None = None,
     start: np.ndarray | None = None,
     equipment_cov: Mapping[str, np.ndarray] | None = None,
+    intervals: bool = True,
 ) -> FitResult:
     """Frequency and damping ratio of car-body mode ``mode`` from bogie-frame-to-car-body responses.
 
@@ -106,6 +108,9 @@ def fit_mode(
         Per equipment name, the ``(2, 2)`` covariance of its identified
         ``(ln f, ln zeta)`` in the mode's direction: propagated into the
         intervals (:func:`model.identify.intervals.propagated_cov`).
+    intervals : bool
+        False: the Jacobian intervals alone (the passes of
+        :func:`~model.identify.fitting.refine_resolution`).
 
     Returns
     -------
@@ -141,6 +146,8 @@ def fit_mode(
         status = "low_coherence"
     elif theta[1] <= lower[1] + 1e-3 or theta[1] >= upper[1] - 1e-3:
         status = "damping_at_bound"
+    if not intervals:
+        return make_result(prob, theta, cov, s2, dof, status)
     nuisance = _equipment_nuisance(
         fulls, subs, outs, vehicle, equipment, prior, inputs, equipment_cov or {}
     )
@@ -243,8 +250,12 @@ def identify_mode(
     lo, hi = band_hz or (0.6 * prior.frequency_hz, 1.5 * prior.frequency_hz)
     xs = [np.asarray(x, dtype=float)[:n] for x in inputs]
 
-    def fit_at(bw: float, start: np.ndarray | None) -> FitResult:
-        ests = [welch_frf(xs, np.asarray(y, dtype=float)[:n], fs, bw, (lo, hi)) for y in outputs]
+    @lru_cache(maxsize=4)  # the last pass is solved again with the full intervals
+    def estimates(bw: float) -> list[FrfEstimate]:
+        return [welch_frf(xs, np.asarray(y, dtype=float)[:n], fs, bw, (lo, hi)) for y in outputs]
+
+    def fit_at(bw: float, start: np.ndarray | None, full: bool) -> FitResult:
+        ests = estimates(bw)
         return fit_mode(
             ests,
             points,
@@ -255,6 +266,7 @@ def identify_mode(
             band_hz=(lo, hi),
             start=start,
             equipment_cov=equipment_cov,
+            intervals=full,
         )
 
     if warm is None:

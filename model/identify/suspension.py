@@ -6,6 +6,7 @@ Part of :mod:`model.identify` (its docstring states the conventions).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 
 import numpy as np
 
@@ -63,6 +64,7 @@ def fit_transmissibility(
     est: FrfEstimate,
     correction: Callable[[np.ndarray], np.ndarray] | None = None,
     start: np.ndarray | None = None,
+    intervals: bool = True,
 ) -> FitResult:
     """Fit :func:`base_transmissibility` to a single-input H1 estimate (car body to equipment).
 
@@ -73,7 +75,9 @@ def fit_transmissibility(
     ``above_band`` when it lands above it. Bins with coherence under
     :data:`~model.identify.estimate.MIN_COHERENCE` are left out. ``start``
     (``(ln f, ln zeta)``, e.g. a coarser pass's result) replaces the three
-    damping starts by one. Intervals: :func:`model.identify.intervals.half_widths`.
+    damping starts by one. Intervals: :func:`model.identify.intervals.half_widths`
+    (``intervals=False``: the Jacobian's alone, for the passes of
+    :func:`~model.identify.fitting.refine_resolution`).
     """
     usable = usable_bins(est)
     if usable.sum() < 6:
@@ -100,8 +104,10 @@ def fit_transmissibility(
     starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)] if start is None else [start]
     theta, cov, s2, dof = solve(prob, starts, lower, upper)
     status = _status(theta, lower, upper, sub, f_top)
-    half, basis = half_widths(prob, theta, cov, dof)
-    if status != "above_band":  # above the band the interval's lower end is the answer
+    half, basis = half_widths(prob, theta, cov, dof) if intervals else (None, "Jacobian")
+    if (
+        half is not None and status != "above_band"
+    ):  # above the band the interval's lower end is the answer
         status, half = resolved(status, theta, half, (sub.freqs_hz.min(), sub.freqs_hz.max()))
     return make_result(prob, theta, cov, s2, dof, status, half, basis)
 
@@ -131,6 +137,7 @@ def identify_suspension(
     max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
     correction: Callable[[np.ndarray], np.ndarray] | None = None,
     references: Sequence[np.ndarray] = (),
+    warm: tuple[np.ndarray, float] | None = None,
 ) -> FitResult:
     """Suspension frequency and damping of an equipment from time histories.
 
@@ -156,6 +163,8 @@ def identify_suspension(
         bogie frames, same grid): the response is then estimated through them
         (:func:`~model.identify.estimate.reference_frf`), free of the bias the
         car-body sensor's noise gives H1.
+    warm : (numpy.ndarray, float), optional
+        ``(theta, bin_width_hz)`` of an earlier fit of the same pair: start there.
 
     Returns
     -------
@@ -171,17 +180,21 @@ def identify_suspension(
     n = min(np.size(base), np.size(equipment), *(np.size(r) for r in references))
     refs = [np.asarray(r, dtype=float)[:n] for r in references]
 
+    @lru_cache(maxsize=4)  # the last pass is solved again with the full intervals
     def estimate(bw: float) -> FrfEstimate:
         if refs:
             return reference_frf(refs, base[:n], equipment[:n], fs, bw, band_hz)
         return welch_frf([base[:n]], equipment[:n], fs, bw, band_hz)
 
+    start_bw, start = (0.1, None) if warm is None else (warm[1], warm[0])
     return refine_resolution(
-        lambda bw, start: fit_transmissibility(estimate(bw), correction, start),
+        lambda bw, start, full: fit_transmissibility(estimate(bw), correction, start, full),
         n,
         fs,
         min_segments=min_segments,
         max_bin_width_hz=max_bin_width_hz,
+        start_bin_width_hz=start_bw,
+        start=start,
     )
 
 

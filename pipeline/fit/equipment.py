@@ -87,6 +87,7 @@ def equipment_fits(
     events: list[HuntingEvent],
     hunting_hz: float | None,
     corrections: dict[tuple[str, str], BaseMotionFactor] | None = None,
+    earlier: Fits | None = None,
 ) -> tuple[list[dict], list[dict], Fits]:
     """Entries of ``fit.json``'s ``equipment``, the skipped ones, and the fits by (name, direction).
 
@@ -105,6 +106,8 @@ def equipment_fits(
     corrections : dict, optional
         ``corrections[(name, direction)]`` is the base-motion factor of
         :func:`model.identify.base_motion_ratio` (none: a locally rigid car body).
+    earlier : Fits, optional
+        The fits of a first pass: each whole-run fit starts at its result.
     """
     rows, skipped, fits = [], [], {}
     if not equipment:
@@ -118,7 +121,11 @@ def equipment_fits(
             frames = run.select(role="bogie_frame", direction=d)
             (x, y, *refs), fs, t0 = aligned([cb, ch, *frames])
             corr = (corrections or {}).get((eq.name, d))
-            fit = identify_suspension(x, y, fs, band, correction=corr, references=refs)
+            first = (earlier or {}).get((eq.name, d))
+            warm = None
+            if first is not None and first.status in USABLE_STATUSES:
+                warm = (np.log([first.frequency_hz, first.damping_ratio]), first.bin_width_hz)
+            fit = identify_suspension(x, y, fs, band, correction=corr, references=refs, warm=warm)
             polarity = _polarity(x, y, fs, cfg, eq, d, fit)
             if polarity.suspect:  # not usable by the later fits, nor reported as identified
                 fit = replace(fit, status="polarity_suspect")

@@ -85,7 +85,7 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
     modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
     corrections = base_motion_corrections(run, cfg, vehicle_id, equipment, identified)
     if corrections:  # second pass: the flexible car body's motion at the mount lines
-        rows, skipped, identified = equipment_fits(*args, corrections)
+        rows, skipped, identified = equipment_fits(*args, corrections, identified)
         modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified, modes)
     out["equipment"], out["carbody_modes"] = rows, modes
     out["skipped"] = skipped + mskipped
