@@ -9,7 +9,7 @@ at 8.0-9.0 Hz (close to or away from the hunting), and the converter at the
 car body's centre or near the diamond mode's node (free-free first bending:
 nodes at 0.224 L from each end).
 
-The test seeds are 1..N; the method was developed on seeds 1000 and up.
+The test seeds are 1..N; the method was developed on seeds 1000-1015.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ converter's position (centre or near the mode's node). The truth is the
 simulator's: the converter's uncoupled lateral suspension frequency and
 mount damping ratio, the diamond mode's frequency and damping ratio (the
 ``[[vehicle.modes]]`` parameters the fit reports). The method was tuned on
-seeds 1000 and up, never on these.
+seeds 1000-1015, never on these.
 
 Asserted per parameter: the interval covers the truth in at least 90 % of
 the runs (an open interval, null bounds, covers; at most a quarter of them
