@@ -57,6 +57,11 @@ class FitResult:
         Resolution of the estimate fitted, Hz.
     freqs_hz, measured, model, coherence : numpy.ndarray
         The fitted curves: ``(nf,)`` or ``(nf, k)`` complex responses.
+    ci_basis : str
+        Which terms made the intervals (:mod:`~model.identify.intervals`).
+    cov_log : numpy.ndarray
+        ``(2, 2)`` covariance of ``(ln f, ln zeta)`` behind the intervals
+        (``(half-width / 1.96)^2`` on the diagonal), for propagation; empty when failed.
     """
 
     frequency_hz: float
@@ -74,6 +79,8 @@ class FitResult:
     measured: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
     model: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
     coherence: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    ci_basis: str = "jacobian"
+    cov_log: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
 
 
 def _frequency_whitener(bins: np.ndarray, rho: Sequence[float]) -> np.ndarray:
@@ -114,7 +121,10 @@ class Problem:
     measured: np.ndarray  # (nf_total, q)
 
     def residuals(self, theta: np.ndarray) -> np.ndarray:
-        err = self.predict(theta) - self.measured
+        return self.whiten(self.predict(theta) - self.measured)
+
+    def whiten(self, err: np.ndarray) -> np.ndarray:
+        """Whitened real residual vector of complex errors ``(nf_total, q)`` on the problem's bins."""
         e = np.einsum("fab,fb->fa", self.w_bin, err)
         out, start = [], 0
         for ab in self.w_freq:
@@ -138,13 +148,18 @@ def make_problem(estimates: Sequence[FrfEstimate], predict: Callable) -> Problem
 def solve(
     prob: Problem, starts: Sequence[np.ndarray], lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float, int]:
-    """Best of several bounded least-squares starts: ``(theta, cov, s2, dof)`` in log parameters."""
-    best = None
-    for x0 in starts:
-        x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
-        sol = optimize.least_squares(prob.residuals, x0, bounds=(lower, upper), x_scale=0.1)
-        if best is None or sol.cost < best.cost:
-            best = sol
+    """Bounded least squares from the best of several starts: ``(theta, cov, s2, dof)`` (log).
+
+    The starts are ranked by their cost and only the best is iterated (one
+    solve, not one per start: the costs differ by orders of magnitude between
+    a damping start in the right decade and one outside it).
+    """
+    starts = [np.clip(x0, lower + 1e-9, upper - 1e-9) for x0 in starts]
+    costs = [float(np.sum(prob.residuals(x0) ** 2)) if len(starts) > 1 else 0.0 for x0 in starts]
+    x0 = starts[int(np.argmin(costs))]
+    best = optimize.least_squares(
+        prob.residuals, x0, bounds=(lower, upper), x_scale=0.1, xtol=1e-6, ftol=1e-6
+    )
     m, p = best.fun.size, best.x.size
     dof = max(m - p, 1)
     s2 = 2.0 * best.cost / dof
@@ -160,10 +175,17 @@ def make_result(
     s2: float,
     dof: int,
     status: str,
+    half: np.ndarray | None = None,
+    basis: str = "jacobian",
 ) -> FitResult:
-    t = float(stats.t.ppf(0.975, dof))
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    lo, hi = np.exp(np.clip(theta - t * se, -700, 700)), np.exp(np.clip(theta + t * se, -700, 700))
+    """The :class:`FitResult` at ``theta``; 95 % half-widths ``half`` (log) or Student t on ``cov``."""
+    if half is None:
+        half = float(stats.t.ppf(0.975, dof)) * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    open_ = ~np.isfinite(half)  # an interval the data cannot bound: null bounds
+    lo = np.where(open_, np.nan, np.exp(np.clip(theta - half, -700, 700)))
+    hi = np.where(open_, np.nan, np.exp(np.clip(theta + half, -700, 700)))
+    cov_log = cov.copy()
+    cov_log[np.diag_indices(2)] = np.maximum(np.diag(cov), (np.where(open_, 0, half) / 1.96) ** 2)
     model = prob.predict(theta)
     coh = np.concatenate([e.coherence for e in prob.estimates])
     freqs = np.concatenate([e.freqs_hz for e in prob.estimates])
@@ -185,6 +207,8 @@ def make_result(
         measured=prob.measured,
         model=model,
         coherence=coh,
+        ci_basis=basis,
+        cov_log=cov_log,
     )
 
 
@@ -199,22 +223,30 @@ def failed_fit(
 
 
 def refine_resolution(
-    fit_at: Callable[[float], FitResult],
+    fit_at: Callable[[float, np.ndarray | None, bool], FitResult],
     n_samples: int,
     fs: float,
     *,
     min_segments: int = MIN_SEGMENTS,
     max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
     start_bin_width_hz: float = 0.1,
+    start: np.ndarray | None = None,
 ) -> FitResult:
     """Fit at a resolution matched to the identified damping (at most four passes).
 
-    ``fit_at(bin_width_hz)`` estimates and fits; the next bin width is
-    ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what ``n_samples``
-    allow with ``min_segments`` segments and to ``max_bin_width_hz``, until it
-    changes by less than 10 %. ``status`` becomes ``resolution_limited`` when
-    the record is too short for the target resolution, ``too_short`` when not
-    even ``max_bin_width_hz`` gives ``min_segments`` segments.
+    ``fit_at(bin_width_hz, start, intervals)`` estimates and fits, ``start``
+    the previous pass's ``(ln f, ln zeta)`` (None on the first: the fit's own
+    multi-start), so a refinement costs one warm-started solve; the next bin
+    width is ``2 zeta f /`` :data:`BINS_PER_BANDWIDTH`, clipped to what
+    ``n_samples`` allow with ``min_segments`` segments and to
+    ``max_bin_width_hz``, until it changes by less than 10 %. The passes use
+    the Jacobian intervals; the last is solved again from its own solution
+    with ``intervals=True`` (the full intervals of
+    :mod:`~model.identify.intervals`, computed once). ``start`` (with
+    ``start_bin_width_hz``) warm-starts the first pass too, e.g. from an
+    earlier fit of the same run. ``status`` becomes ``resolution_limited``
+    when the record is too short for the target resolution, ``too_short``
+    when not even ``max_bin_width_hz`` gives ``min_segments`` segments.
     """
     bw_min = finest_bin_width(n_samples, fs, min_segments)
     if bw_min > max_bin_width_hz:
@@ -222,14 +254,16 @@ def refine_resolution(
     bw = float(np.clip(start_bin_width_hz, bw_min, max_bin_width_hz))
     fit, target = failed_fit(), bw
     for _ in range(4):
-        fit = fit_at(bw)
+        fit = fit_at(bw, start, False)
         if fit.status not in ("ok", "damping_at_bound"):
-            return fit
+            break
         target = 2 * fit.damping_ratio * fit.frequency_hz / BINS_PER_BANDWIDTH
         new = float(np.clip(target, bw_min, max_bin_width_hz))
         if abs(math.log(new / bw)) < math.log(1.1):
             break
-        bw = new
+        bw, start = new, np.log([fit.frequency_hz, fit.damping_ratio])
+    if math.isfinite(fit.frequency_hz) and math.isfinite(fit.damping_ratio):
+        fit = fit_at(bw, np.log([fit.frequency_hz, fit.damping_ratio]), True)
     if fit.status == "ok" and target < 0.8 * bw_min:
         fit = replace(fit, status="resolution_limited")
     return fit

@@ -6,13 +6,14 @@ Part of :mod:`model.identify` (its docstring states the conventions).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 
 import numpy as np
 
 from ..assembly import LinearModel, Point
 from ..carbody import carbody_point
 from ..params import Direction, EquipmentParams, VehicleParams
-from .estimate import LOW_COHERENCE, FrfEstimate, usable_bins, welch_frf
+from .estimate import LOW_COHERENCE, FrfEstimate, reference_frf, usable_bins, welch_frf
 from .fitting import (
     MAX_BIN_WIDTH_HZ,
     MIN_SEGMENTS,
@@ -24,6 +25,8 @@ from .fitting import (
     refine_resolution,
     solve,
 )
+from .intervals import half_widths, resolved
+from .leakage import window_smoothers
 from .modes import frame_responses
 
 #: |H1| must exceed this somewhere in the band for a suspension resonance to be sought there.
@@ -58,7 +61,10 @@ def _peak_guess(est: FrfEstimate, usable: np.ndarray) -> tuple[float, float]:
 
 
 def fit_transmissibility(
-    est: FrfEstimate, correction: Callable[[np.ndarray], np.ndarray] | None = None
+    est: FrfEstimate,
+    correction: Callable[[np.ndarray], np.ndarray] | None = None,
+    start: np.ndarray | None = None,
+    intervals: bool = True,
 ) -> FitResult:
     """Fit :func:`base_transmissibility` to a single-input H1 estimate (car body to equipment).
 
@@ -67,7 +73,11 @@ def fit_transmissibility(
     estimate's band: a rigid or stiff mount) every usable bin is fitted with
     the frequency free up to 10x the band's top, and the result is flagged
     ``above_band`` when it lands above it. Bins with coherence under
-    :data:`~model.identify.estimate.MIN_COHERENCE` are left out.
+    :data:`~model.identify.estimate.MIN_COHERENCE` are left out. ``start``
+    (``(ln f, ln zeta)``, e.g. a coarser pass's result) replaces the three
+    damping starts by one. Intervals: :func:`model.identify.intervals.half_widths`
+    (``intervals=False``: the Jacobian's alone, for the passes of
+    :func:`~model.identify.fitting.refine_resolution`).
     """
     usable = usable_bins(est)
     if usable.sum() < 6:
@@ -83,16 +93,23 @@ def fit_transmissibility(
     if sel.sum() < 6:
         return failed_fit("low_coherence")
     sub = est.select(sel)
-    corr = np.ones(sub.freqs_hz.size) if correction is None else correction(sub.freqs_hz)
+    fine_hz, (smooth,) = window_smoothers([est], [sub])
+    corr = np.ones(fine_hz.size) if correction is None else correction(fine_hz)
     prob = make_problem(
-        [sub], lambda th: (corr * base_transmissibility(sub.freqs_hz, *np.exp(th)))[:, None]
+        [sub],
+        lambda th: smooth((corr * base_transmissibility(fine_hz, *np.exp(th)))[:, None]),
     )
     lower = np.log([0.25 * float(sub.freqs_hz.min()), ZETA_BOUNDS[0]])
     upper = np.log([f_max, ZETA_BOUNDS[1]])
-    starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)]
+    starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)] if start is None else [start]
     theta, cov, s2, dof = solve(prob, starts, lower, upper)
     status = _status(theta, lower, upper, sub, f_top)
-    return make_result(prob, theta, cov, s2, dof, status)
+    half, basis = half_widths(prob, theta, cov, dof) if intervals else (None, "Jacobian")
+    if (
+        half is not None and status != "above_band"
+    ):  # above the band the interval's lower end is the answer
+        status, half = resolved(status, theta, half, (sub.freqs_hz.min(), sub.freqs_hz.max()))
+    return make_result(prob, theta, cov, s2, dof, status, half, basis)
 
 
 def _status(
@@ -119,6 +136,8 @@ def identify_suspension(
     min_segments: int = MIN_SEGMENTS,
     max_bin_width_hz: float = MAX_BIN_WIDTH_HZ,
     correction: Callable[[np.ndarray], np.ndarray] | None = None,
+    references: Sequence[np.ndarray] = (),
+    warm: tuple[np.ndarray, float] | None = None,
 ) -> FitResult:
     """Suspension frequency and damping of an equipment from time histories.
 
@@ -139,6 +158,13 @@ def identify_suspension(
     correction : callable, optional
         ``correction(freqs_hz)``: complex factor on the model, e.g. the
         :func:`base_motion_ratio` of a flexible car body.
+    references : sequence of numpy.ndarray, optional
+        Signals that drive the car body but carry neither sensor's noise (the
+        bogie frames, same grid): the response is then estimated through them
+        (:func:`~model.identify.estimate.reference_frf`), free of the bias the
+        car-body sensor's noise gives H1.
+    warm : (numpy.ndarray, float), optional
+        ``(theta, bin_width_hz)`` of an earlier fit of the same pair: start there.
 
     Returns
     -------
@@ -151,15 +177,24 @@ def identify_suspension(
         with ``status="too_short"`` when not even ``max_bin_width_hz`` gives
         ``min_segments`` segments.
     """
-    n = min(np.size(base), np.size(equipment))
+    n = min(np.size(base), np.size(equipment), *(np.size(r) for r in references))
+    refs = [np.asarray(r, dtype=float)[:n] for r in references]
+
+    @lru_cache(maxsize=4)  # the last pass is solved again with the full intervals
+    def estimate(bw: float) -> FrfEstimate:
+        if refs:
+            return reference_frf(refs, base[:n], equipment[:n], fs, bw, band_hz)
+        return welch_frf([base[:n]], equipment[:n], fs, bw, band_hz)
+
+    start_bw, start = (0.1, None) if warm is None else (warm[1], warm[0])
     return refine_resolution(
-        lambda bw: fit_transmissibility(
-            welch_frf([base[:n]], equipment[:n], fs, bw, band_hz), correction
-        ),
+        lambda bw, start, full: fit_transmissibility(estimate(bw), correction, start, full),
         n,
         fs,
         min_segments=min_segments,
         max_bin_width_hz=max_bin_width_hz,
+        start_bin_width_hz=start_bw,
+        start=start,
     )
 
 

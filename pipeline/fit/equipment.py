@@ -88,6 +88,7 @@ def equipment_fits(
     events: list[HuntingEvent],
     hunting_hz: float | None,
     corrections: dict[tuple[str, str], BaseMotionFactor] | None = None,
+    earlier: Fits | None = None,
 ) -> tuple[list[dict], list[dict], Fits]:
     """Entries of ``fit.json``'s ``equipment``, the skipped ones, and the fits by (name, direction).
 
@@ -106,6 +107,8 @@ def equipment_fits(
     corrections : dict, optional
         ``corrections[(name, direction)]`` is the base-motion factor of
         :func:`model.identify.base_motion_ratio` (none: a locally rigid car body).
+    earlier : Fits, optional
+        The fits of a first pass: each whole-run fit starts at its result.
     """
     rows, skipped, fits = [], [], {}
     if not equipment:
@@ -116,10 +119,17 @@ def equipment_fits(
         skipped += why
         for pair in pairs:
             d, cb, ch = pair.direction, pair.car_body, pair.equipment
-            (x, y), fs, t0 = aligned([cb, ch])
+            frames = run.select(role="bogie_frame", direction=d)
+            (x, y, *refs), fs, t0 = aligned([cb, ch, *frames])
             corr = (corrections or {}).get((eq.name, d))
+            first = (earlier or {}).get((eq.name, d))
+            warm = None
+            if first is not None and first.status in USABLE_STATUSES:
+                warm = (np.log([first.frequency_hz, first.damping_ratio]), first.bin_width_hz)
             try:
-                fit = identify_suspension(x, y, fs, band, correction=corr)
+                fit = identify_suspension(
+                    x, y, fs, band, correction=corr, references=refs, warm=warm
+                )
             except SegmentError as exc:  # gaps or a dead channel: skipped, with the reason
                 reason = f"{cb.name!r} with {ch.name!r}: {exc} (NaN gaps or a dead channel)"
                 skipped.append({"equipment": eq.name, "direction": d, "reason": reason})
@@ -131,7 +141,10 @@ def equipment_fits(
             row = _equipment_row(vehicle, eq, d, fit, hunting_hz)
             row.update(channel=ch.name, carbody_channel=cb.name)
             row["base_motion"] = "mount-line mean (identified model)" if corr else "car-body sensor"
-            row["events"], row["events_skipped"] = _event_fits([x, y], fs, t0, band, events, corr)
+            row["events"], row["events_skipped"] = _event_fits(
+                [x, y, *refs], fs, t0, band, events, corr
+            )
+            row["estimator"] = _estimator(frames)
             row["transmissibility"] = transmissibility_curve(fit)
             if polarity.suspect:
                 _mark_polarity_suspect(row, polarity.as_json(cb.name, ch.name))
@@ -198,7 +211,7 @@ def _event_fits(
         if ev.duration_s < MIN_EVENT_S:
             skipped.append({"event": ev.event, "reason": f"shorter than {MIN_EVENT_S:g} s"})
             continue
-        x, y = time_slice(arrays, fs, t0, ev.t_start_s, ev.t_end_s)
+        x, y, *refs = time_slice(arrays, fs, t0, ev.t_start_s, ev.t_end_s)
         try:
             fit = identify_suspension(
                 x,
@@ -208,6 +221,7 @@ def _event_fits(
                 min_segments=EVENT_MIN_SEGMENTS,
                 max_bin_width_hz=EVENT_MAX_BIN_WIDTH_HZ,
                 correction=corr,
+                references=refs,
             )
         except SegmentError as exc:
             skipped.append({"event": ev.event, "reason": f"{exc} (NaN gaps)"})
@@ -221,6 +235,14 @@ def _event_fits(
     return done, skipped
 
 
+def _estimator(frames: list) -> str:
+    """``fit.json``'s ``estimator`` of a suspension fit."""
+    if not frames:
+        return "H1 (car body -> equipment)"
+    names = ", ".join(c.name for c in frames)
+    return f"reference (bogie frames {names}): a^H S_rr^-1 S_ry / a^H S_rr^-1 a, a = S_rx"
+
+
 def _suspension_values(fit: FitResult) -> dict:
     """The contract's suspension keys; a null frequency with its lower bound when above the band."""
     out = {
@@ -230,6 +252,7 @@ def _suspension_values(fit: FitResult) -> dict:
         "damping_ratio_ci95": list(fit.damping_ratio_ci95),
         "nrmse": fit.nrmse,
         "status": fit.status,
+        "ci_basis": fit.ci_basis,
     }
     if fit.status == "above_band":
         out["suspension_frequency_hz"] = None

@@ -87,8 +87,8 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
         modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
         corrections = base_motion_corrections(run, cfg, vehicle_id, equipment, identified)
         if corrections:  # second pass: the flexible car body's motion at the mount lines
-            rows, skipped, identified = equipment_fits(*args, corrections)
-            modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified)
+            rows, skipped, identified = equipment_fits(*args, corrections, identified)
+            modes, mskipped, vehicle_id = mode_fits(run, vehicle, equipment, identified, modes)
     except SegmentError as exc:  # NaN gaps or a dead channel: no mode fit, said why
         modes, mskipped, vehicle_id = [], [{"reason": f"no car-body mode fit: {exc}"}], vehicle
     clipped = unreliable_channels(run)
@@ -107,8 +107,11 @@ def _method(cfg: Config) -> dict:
     return {
         "band_hz": list(cfg.analysis.band_hz),
         "estimator": "H1 = S_xy/S_xx, S_xy = mean(conj(X) Y); multiple-input H1 for the modes",
-        "ci95": "Jacobian of whitened residuals (per-bin error covariance, inter-bin correlation "
-        "of the Hann window), residual variance scaled, Student t",
+        "ci95": "the larger of the Jacobian interval of whitened residuals (per-bin error "
+        "covariance, inter-bin correlation of the Hann window, residual variance scaled, Student t) "
+        "and a delete-one-block jackknife over time blocks of Welch segments; mode intervals add "
+        "the identified equipment's uncertainty, propagated; the model is the H1 the Welch "
+        "window expects (resolution bias modelled); unresolvable parameters get null bounds",
         "nrmse": "sqrt(sum coh |H_model - H|^2 / sum coh |H|^2) over the fitted bins",
         "min_event_s": MIN_EVENT_S,
     }
