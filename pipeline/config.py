@@ -63,16 +63,34 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
 
 
+def run_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a run folder (None when it can).
+
+    One rule for ``[run] name`` and for a name taken from a file or directory:
+    not empty, no path separator or ``:``, no control character (a newline
+    would end up in a folder name and in every table's ``run`` column), and no
+    leading ``.`` (a hidden folder, and the prefix of railvib's staging folders).
+    """
+    if not name.strip():
+        return "expected a plain run name (it is empty)"
+    if any(c in name for c in "/\\:"):
+        return "expected a plain run name (no path separators or ':')"
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+        return "expected a plain run name (no control characters such as a newline or a tab)"
+    if name.startswith("."):
+        return "expected a plain run name (not starting with '.': that is a hidden folder)"
+    return None
+
+
 class RunTable(_Strict):
     name: str | None = None
 
     @field_validator("name")
     @classmethod
     def _plain(cls, v: str | None) -> str | None:
-        if v is not None and (not v.strip() or v.startswith(".") or any(c in v for c in "/\\:")):
-            raise ValueError(
-                "expected a plain run name (no path separators, not starting with '.')"
-            )
+        why = None if v is None else run_name_problem(v)
+        if why is not None:
+            raise ValueError(why)
         return v
 
 
@@ -371,9 +389,17 @@ class Config(_Strict):
                         f"equipment[{i}].design_mode", e.design_mode, "a name in [[vehicle.modes]]"
                     )
         cnames = [c.name for c in self.channels]
+        sources = [c.source for c in self.channels]
         for i, c in enumerate(self.channels):
             if c.name in cnames[:i]:
                 raise KeyValueError(f"channels[{i}].name", c.name, "a unique channel name")
+            if c.source in sources[:i]:  # one signal reported as two sensors is silently wrong
+                other = cnames[sources.index(c.source)]
+                raise KeyValueError(
+                    f"channels[{i}].source",
+                    c.source,
+                    f"a source of its own (channel {c.name!r} and channel {other!r} both read it)",
+                )
             for key in ("at_equipment", "equipment"):
                 ref = getattr(c, key)
                 if ref is not None and ref not in names:

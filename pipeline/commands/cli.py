@@ -167,11 +167,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
+    args: argparse.Namespace | None = None
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except InputError as exc:
-        print(f"{PROG}: error: {_one_line(str(exc))}", file=sys.stderr)
+        msg = _one_line(str(exc))
+        run = getattr(args, "run", None)  # inspect: one run; its file is in every line
+        if run and str(run) not in msg:
+            msg = f"{run}: {msg}"
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
@@ -186,8 +191,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("RAILVIB_DEBUG"):
             raise
         print(
-            f"{PROG}: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
-            "(set RAILVIB_DEBUG=1 for the traceback)",
+            f"{PROG}: internal error: {_subject(args)}{type(exc).__name__}: "
+            f"{_one_line(str(exc))} (set RAILVIB_DEBUG=1 for the traceback)",
             file=sys.stderr,
         )
         return 1
@@ -195,6 +200,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _one_line(msg: str) -> str:
     return " ".join(msg.split())
+
+
+def _subject(args: argparse.Namespace | None) -> str:
+    """``'RUN, RUN: '`` for an internal error: the runs (or the folder, the config) the command was given.
+
+    ``process`` names the run itself (per run); the other commands crash as a
+    whole, and the line must still say which file was being read.
+    """
+    if args is None:
+        return ""
+    for key in ("run", "runs", "run_dir", "dirs", "config"):
+        value = getattr(args, key, None)
+        if value:
+            files = value if isinstance(value, list) else [value]
+            return ", ".join(str(f) for f in files) + ": "
+    return ""
 
 
 if __name__ == "__main__":

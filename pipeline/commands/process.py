@@ -123,13 +123,21 @@ def run_names(paths: Sequence[str | Path], cfg: Config) -> list[str]:
     Raises
     ------
     InputError
-        Two runs with the same name.
+        Two runs with the same name, or a name that cannot name a folder
+        (:func:`pipeline.config.run_name_problem`: control characters, a leading ``.``).
     """
+    from pipeline.config import run_name_problem
     from pipeline.io.registry import run_name
 
     names = [cfg.run_name] if (len(paths) == 1 and cfg.run_name) else [run_name(p) for p in paths]
     seen: dict[str, str | Path] = {}
     for p, n in zip(paths, names, strict=True):
+        why = run_name_problem(n)
+        if why is not None:  # the same rule as [run] name: a file's name becomes a folder's
+            raise InputError(
+                f"{p}: run name {n!r} from the file name: {why}; rename the file or, "
+                "for a single run, set [run] name in the config"
+            )
         if n in seen:
             raise InputError(f"{p}: run name {n!r} is also the name of {seen[n]}")
         seen[n] = p

@@ -22,6 +22,7 @@ import re
 import shutil
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -130,14 +131,16 @@ def process_run(
             return RunOutcome(run_path, name, "skipped", seconds=time.perf_counter() - t_start)
         stages = _run_stages(path, cfg, cfg_path, out, name, digest, opts)
     except InputError as exc:
-        return RunOutcome(run_path, name, "failed", " ".join(str(exc).split()))
+        return RunOutcome(run_path, name, "failed", naming_run(str(exc), name, run_path))
     except OSError as exc:  # unreadable input, unwritable output, a full disk
         where = exc.filename or run_path
-        return RunOutcome(run_path, name, "failed", f"{where}: {exc.strerror or exc}")
+        msg = naming_run(f"{where}: {exc.strerror or exc}", name, run_path)
+        return RunOutcome(run_path, name, "failed", msg)
     except Exception as exc:  # an internal error: reported, and the campaign goes on
         if os.environ.get("RAILVIB_DEBUG"):
             raise
-        return RunOutcome(run_path, name, "crashed", f"{type(exc).__name__}: {exc}")
+        msg = naming_run(f"{type(exc).__name__}: {exc}", name, run_path)
+        return RunOutcome(run_path, name, "crashed", msg)
     return RunOutcome(run_path, name, "done", seconds=time.perf_counter() - t_start, stages=stages)
 
 
@@ -145,6 +148,24 @@ def _run_stages(
     path: Path, cfg: Config, cfg_path: str, out: Path, name: str, digest: str, opts: RunOptions
 ) -> tuple[str, ...]:
     """Ingest, analyse and write one run into a staging folder, then swap it into place."""
+    with warnings.catch_warnings(record=True) as caught:
+        # numpy's, matplotlib's and the readers' warnings are no stderr noise in a log
+        # file or a pool's output: each is recorded once as a run issue in run.json
+        warnings.simplefilter("always")
+        return _stages_into_place(path, cfg, cfg_path, out, name, digest, opts, caught)
+
+
+def _stages_into_place(
+    path: Path,
+    cfg: Config,
+    cfg_path: str,
+    out: Path,
+    name: str,
+    digest: str,
+    opts: RunOptions,
+    caught: list[warnings.WarningMessage],
+) -> tuple[str, ...]:
+    """The body of :func:`_run_stages`; ``caught`` fills with the warnings raised meanwhile."""
     progress = Progress(name, quiet=opts.quiet)
     source = open_run(path, cfg)
     progress.stage("ingest")
@@ -164,7 +185,9 @@ def _run_stages(
         for tname in tables.TABLE_NAMES:
             table = ctx.tables.get(tname, tables.empty_table(tname))
             tables.write_table(table, staging / f"{tname}.parquet")
-        tables.write_json_atomic(_manifest(ctx, path, digest), staging / MANIFEST)
+        manifest = _manifest(ctx, path, digest)
+        manifest["issues"] += warning_issues(caught)
+        tables.write_json_atomic(manifest, staging / MANIFEST)
         _swap_into_place(staging, out / name)
     finally:
         if staging.exists():
@@ -189,6 +212,18 @@ def _manifest(ctx: RunContext, path: Path, digest: str) -> dict:
         "issues": list(ctx.run.issues),
         "problems": list(ctx.analysis.problems) if ctx.analysis is not None else [],
     }
+
+
+def warning_issues(caught: Sequence[warnings.WarningMessage]) -> list[str]:
+    """One run issue per distinct warning a library (or railvib) raised while the run was processed."""
+    seen: dict[tuple[str, str], str] = {}
+    for w in caught:
+        text = " ".join(str(w.message).split())
+        key = (w.category.__name__, text)
+        if key not in seen:
+            where = f"{Path(w.filename).name}:{w.lineno}"
+            seen[key] = f"warning while processing ({where}): {w.category.__name__}: {text}"
+    return list(seen.values())
 
 
 def analysis_stage(ctx: RunContext) -> RunContext:
@@ -254,6 +289,23 @@ def _swap_into_place(staging: Path, final: Path) -> None:
 
 def crashed_outcome(job: tuple, why: str) -> RunOutcome:
     """The outcome of a run whose worker died on every attempt (``job``: :func:`process_run`'s arguments)."""
-    return RunOutcome(
-        path=str(job[0]), name=str(job[3]), status="crashed", message=f"{job[0]}: {why}"
-    )
+    path, name = str(job[0]), str(job[3])
+    return RunOutcome(path=path, name=name, status="crashed", message=naming_run(why, name, path))
+
+
+def naming_run(message: str, name: str, path: str) -> str:
+    """``message`` on one line, naming the run's file and, where it differs from the file's stem, the run.
+
+    Readers name the file in most messages; the ones raised further on (an
+    analysis that finds no overlap in time, an internal error) do not know it.
+    A message that already names the file keeps its wording; any other gets
+    ``PATH: `` in front; a run named by ``[run] name`` gets ``run 'NAME': ``.
+    """
+    from pipeline.io.registry import run_name
+
+    msg = " ".join(message.split())
+    if path not in msg:
+        msg = f"{path}: {msg}"
+    if name != run_name(path):
+        msg = f"run {name!r}: {msg}"
+    return msg

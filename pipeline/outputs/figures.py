@@ -401,7 +401,8 @@ def comfort_figure(rows: Sequence[dict]) -> Figure:
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     _per_channel_steps(axes[0], rows, "sperling_wz", 1.0)
     axes[0].set_ylabel("Sperling Wz")
-    axes[0].legend(fontsize=7, ncol=4)
+    if axes[0].get_legend_handles_labels()[0]:  # a run too short for a comfort block has none
+        axes[0].legend(fontsize=7, ncol=4)
     for lvl, txt in SPERLING_LEVELS:
         axes[0].axhline(lvl, color=GUIDE, lw=0.6, ls=":")
         axes[0].annotate(

@@ -56,12 +56,27 @@ _UNIT_IN_NAME = re.compile(r"^(.*?)\s*[\(\[]\s*([^\)\]]*)\s*[\)\]]\s*$")
 _NUMBER = re.compile(r"^\s*[-+]?(\d+([.,]\d*)?|[.,]\d+)([eE][-+]?\d+)?\s*$")
 
 
+HEAD_MAX_BYTES = 16 << 20  # the header, units row and first data line must fit in this
+
+
 def _read_head(path: Path) -> str:
     try:
         with open(path, "rb") as fh:
             head = fh.read(65536)
+            # a logger with thousands of columns writes a header over 64 KiB: read on
+            # until the header, a units row and a data line are whole
+            while head.count(b"\n") < 3 and len(head) < HEAD_MAX_BYTES:
+                more = fh.read(len(head))
+                if not more:
+                    break
+                head += more
     except OSError as exc:
         raise IngestError(f"{path}: cannot open: {exc.strerror}") from None
+    if b"\n" not in head and len(head) >= HEAD_MAX_BYTES:
+        raise IngestError(
+            f"{path}: no line break in the first {HEAD_MAX_BYTES >> 20} MiB: "
+            "not a CSV file with one row per line"
+        )
     if not head.strip():
         raise IngestError(f"{path}: empty CSV file")
     if b"\x00" in head:
@@ -224,12 +239,7 @@ class CsvRunSource(RunSource):
         read = pacsv.ReadOptions(column_names=lay.names, use_threads=True)
         try:
             for chunk in _text_chunks(f, lay.skip_rows):
-                table = pacsv.read_csv(
-                    pa.py_buffer(chunk),
-                    read_options=read,
-                    parse_options=parse,
-                    convert_options=conv,
-                )
+                table = _parse_chunk(chunk, read, parse, conv)
                 if table.num_rows == 0:
                     continue
                 # one contiguous chunk per column: ChunkedArray.to_numpy over many chunks
@@ -247,6 +257,30 @@ class CsvRunSource(RunSource):
                     yield Block(ch, t_ns, vals * k if k != 1.0 else vals, time_name=tcol)
         except pa.ArrowInvalid as exc:
             raise IngestError(f"{f}: {_arrow_msg(exc)}") from None
+
+
+def _parse_chunk(
+    chunk: bytes | memoryview,
+    read: pacsv.ReadOptions,
+    parse: pacsv.ParseOptions,
+    conv: pacsv.ConvertOptions,
+) -> pa.Table:
+    """One chunk through pyarrow's ``read_csv``; a line longer than its 1 MiB block is read too.
+
+    pyarrow parses in blocks and refuses a row that straddles two of them
+    ("try to increase block size?", advice a railvib user cannot act on); the
+    chunk is in memory already, so it is parsed again as one block.
+    """
+    buf = pa.py_buffer(chunk)
+    try:
+        return pacsv.read_csv(buf, read_options=read, parse_options=parse, convert_options=conv)
+    except pa.ArrowInvalid as exc:
+        if "straddl" not in str(exc):
+            raise
+    whole = pacsv.ReadOptions(
+        column_names=read.column_names, use_threads=False, block_size=len(buf) + 1
+    )
+    return pacsv.read_csv(buf, read_options=whole, parse_options=parse, convert_options=conv)
 
 
 def _check_time_unit(
@@ -267,8 +301,9 @@ def _check_time_unit(
     if step >= 0.2:
         raise IngestError(
             f"{f}: time column {tcol!r} read as seconds would sample acceleration channel "
-            f"{accel[0].name!r} at {1 / step:.3g} Hz; if it counts milliseconds, name its unit "
-            f"(e.g. '{tcol}_ms', '{tcol} (ms)' or a units row)"
+            f"{accel[0].name!r} at {1 / step:.3g} Hz; if it counts milliseconds, state its "
+            f"unit in the header ('{tcol} (ms)', or ms in a units row), or rename the column "
+            f"'{tcol}_ms' and set [input] time_column = '{tcol}_ms'"
         )
 
 
