@@ -108,7 +108,12 @@ def not_found(
 
 def regular_times(t0_ns: int, rate_hz: float, a: int, b: int) -> np.ndarray:
     """int64 times, ns, of samples ``a .. b-1`` at ``rate_hz`` from ``t0_ns``."""
-    return t0_ns + np.rint(np.arange(a, b) * (1e9 / rate_hz)).astype(np.int64)
+    return indexed_times(t0_ns, rate_hz, np.arange(a, b))
+
+
+def indexed_times(t0_ns: int, rate_hz: float, index: np.ndarray) -> np.ndarray:
+    """int64 times, ns, of the samples with time indices ``index`` at ``rate_hz`` from ``t0_ns``."""
+    return t0_ns + np.rint(index * (1e9 / rate_hz)).astype(np.int64)
 
 
 def seconds_to_ns(t_s: np.ndarray, t0_ns: int = 0) -> np.ndarray:

@@ -20,7 +20,11 @@ read :data:`~pipeline.io.resolve.CHUNK_SAMPLES` samples at a time with
 ``read_data(offset, length)``. A file whose last segment is incomplete (a
 logger that lost power) is read up to the end of its last complete segment
 (:mod:`pipeline.io.tdms.segments`) and the truncation recorded as a run
-issue and on every channel, as for MCAP. The ``unit_string`` property is
+issue and on every channel, as for MCAP. A damaged segment in the middle is
+skipped: the intact segments before and after it are read, the lost span
+(sized by :mod:`pipeline.io.tdms.salvage`) is a gap in the channel's times,
+recorded as a run issue and on every channel; only a channel with no intact
+sample left is refused. The ``unit_string`` property is
 checked against the configured unit.
 """
 
@@ -44,11 +48,13 @@ from pipeline.io.resolve import (
     check_unit,
     declared_rate_note,
     group_blocks,
+    indexed_times,
     not_found,
     one_line,
     regular_times,
     seconds_to_ns,
 )
+from pipeline.io.tdms.salvage import HoleSize, hole_issue, hole_sizes, shifted_index
 from pipeline.io.tdms.segments import BoundedFile, SegmentChain, walk_segments
 
 DEFAULT_TIME_CHANNELS = DEFAULT_TIME_NAMES
@@ -70,6 +76,41 @@ class TdmsRunSource(RunSource):
                 self.notes.channel(c.name, "file truncated")
         with self._open() as f:
             self._plan = [(key, chans) for key, chans in self._timing(f).items()]
+            self._holes: dict[tuple, list[HoleSize]] = {}
+            if self._chain.holes:
+                self._size_holes(f)
+
+    def _size_holes(self, f) -> None:
+        """Size the damaged segments for each index-timed base; record them; refuse an emptied channel."""
+        for c in self.cfg.channels:
+            if len(self._channel(f, c)) == 0:
+                raise IngestError(
+                    f"{self.path}: channel {c.name!r}: no intact data left after skipping "
+                    f"{len(self._chain.holes)} damaged TDMS segment(s) "
+                    f"({self._chain.holes[0].why})"
+                )
+        lost_s = [0.0] * len(self._chain.holes)
+        exact = [True] * len(self._chain.holes)
+        for key, chans in self._plan:
+            if key[0] == "channel":  # its own times jump over the hole
+                continue
+            tc = self._channel(f, chans[0])
+            rate = waveform(tc.properties)[1] if key[0] == "wf" else key[2]
+            sizes = hole_sizes(
+                self.path, self._chain, lambda g, c=chans[0]: len(self._channel(g, c))
+            )
+            self._holes[key] = sizes
+            for i, hs in enumerate(sizes):
+                lost_s[i] = max(lost_s[i], hs.lost / rate)
+                exact[i] = exact[i] and hs.exact
+        sized = bool(self._holes)
+        for i, h in enumerate(self._chain.holes):
+            span = lost_s[i] if sized else None
+            self.notes.issues.append(hole_issue(h, span, exact[i], len(self.cfg.channels)))
+            for c in self.cfg.channels:
+                self.notes.channel(
+                    c.name, f"damaged TDMS segment at byte {h.start} skipped (a gap)"
+                )
 
     def _open(self):
         return open_tdms(self.path, self._chain)
@@ -162,8 +203,12 @@ class TdmsRunSource(RunSource):
             else:
                 t0_ns, rate = 0, key[2]
 
+            holes = self._holes.get(key, [])
+
             def times(a: int, b: int) -> np.ndarray:
-                return regular_times(t0_ns, rate, a, b)
+                if not holes:
+                    return regular_times(t0_ns, rate, a, b)
+                return indexed_times(t0_ns, rate, shifted_index(a, b, holes))
 
         def read(a: int, b: int) -> tuple[np.ndarray, list[np.ndarray]]:
             return times(a, b), [d.read_data(a, b - a) for d in data]
@@ -199,8 +244,8 @@ def open_tdms(path: Path, chain: SegmentChain):
     for name in [n for n in logging.root.manager.loggerDict if n.startswith("nptdms")]:
         logging.getLogger(name).setLevel(logging.CRITICAL)
     src = path
-    if chain.damage is not None:
-        src = io.BufferedReader(BoundedFile(path, chain.complete_end), 1 << 20)
+    if chain.damage is not None or chain.holes:
+        src = io.BufferedReader(BoundedFile(path, 0, chain.ranges), 1 << 20)
     try:
         f = TdmsFile.open(src)
     except (ValueError, KeyError, struct.error, EOFError, UnicodeDecodeError) as exc:
