@@ -21,6 +21,12 @@ a long file); through a file object each call reads only the data blocks
 that hold the requested records. NaN samples are kept (the wide lane counts
 them); samples the file flags invalid become NaN and are counted. The unit of
 each channel is checked against the configured one.
+
+A damaged data block of a group read (a wrong block id, a deflated block that
+does not inflate) is left out before reading (:mod:`pipeline.io.mdf.salvage`):
+the records before and after it are read, the lost records are a gap,
+recorded as a run issue and on the group's channels; a channel with no intact
+record left is refused.
 """
 
 from __future__ import annotations
@@ -38,11 +44,19 @@ import numpy as np
 from pipeline.config import ChannelConfig, Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
+from pipeline.io.mdf.salvage import (
+    LostBlock,
+    damaged_blocks,
+    leave_out,
+    lost_issue,
+    shifted_index,
+)
 from pipeline.io.resolve import (
     TimedGroup,
     check_unit,
     declared_rate_note,
     group_blocks,
+    indexed_times,
     not_found,
     one_line,
     regular_times,
@@ -71,6 +85,33 @@ class MdfRunSource(RunSource):
             for c in cfg.channels:
                 g, i = self._where[c.name]
                 check_unit(path, c, mdf.get_channel_unit(None, g, i))
+            self._lost = self._find_damage(mdf)
+
+    def _find_damage(self, mdf) -> list[LostBlock]:
+        """The damaged data blocks of the groups read, recorded; a channel left with no record refused."""
+        groups = sorted({g for g, _ in self._where.values()})
+        try:
+            lost = damaged_blocks(self.path, mdf, groups)
+        except ValueError as exc:
+            raise IngestError(f"{self.path}: corrupt MDF data: {exc}") from None
+        except OSError as exc:
+            raise IngestError(f"{self.path}: cannot read: {exc.strerror or exc}") from None
+        for lb in lost:
+            chans = [c for c in self.cfg.channels if self._where[c.name][0] == lb.group]
+            cg = mdf.groups[lb.group].channel_group
+            left = int(cg.cycles_nr) - sum(b.records for b in lost if b.group == lb.group)
+            if left <= 0:
+                raise IngestError(
+                    f"{self.path}: channel {chans[0].name!r}: no intact data left in channel "
+                    f"group {lb.group} (damaged MDF data block at byte {lb.byte}: {lb.why})"
+                )
+            rate = chans[0].rate_hz if mdf.masters_db.get(lb.group) is None else None
+            self.notes.issues.append(lost_issue(lb, rate, len(chans)))
+            for c in chans:
+                self.notes.channel(
+                    c.name, f"damaged MDF data block at byte {lb.byte} left out (a gap)"
+                )
+        return lost
 
     def _open(self):
         return open_mdf(self.path)
@@ -100,6 +141,7 @@ class MdfRunSource(RunSource):
             by_group.setdefault(self._where[c.name][0], []).append(c)
         with self._open() as mdf:
             t0_ns = start_ns(mdf)
+            leave_out(mdf, self._lost)
             try:
                 for g, chans in sorted(by_group.items()):
                     grp = self._group(mdf, g, chans, t0_ns)
@@ -109,7 +151,8 @@ class MdfRunSource(RunSource):
 
     def _group(self, mdf, g: int, chans: list[ChannelConfig], t0_ns: int) -> TimedGroup:
         """The configured channels of group ``g`` as a :class:`TimedGroup`."""
-        n = int(mdf.groups[g].channel_group.cycles_nr)
+        lost = [lb for lb in self._lost if lb.group == g]
+        n = int(mdf.groups[g].channel_group.cycles_nr) - sum(lb.records for lb in lost)
         sel = [(None, g, self._where[c.name][1]) for c in chans]
         has_master = mdf.masters_db.get(g) is not None
         rate = None
@@ -128,6 +171,8 @@ class MdfRunSource(RunSource):
             sigs = mdf.select(sel, record_offset=a, record_count=b - a, copy_master=False)
             if has_master:
                 t = seconds_to_ns(sigs[0].timestamps, t0_ns)
+            elif lost:
+                t = indexed_times(0, rate, shifted_index(a, b, lost))
             else:
                 t = regular_times(0, rate, a, b)
             return t, [self._valid(c, s) for c, s in zip(chans, sigs, strict=True)]
@@ -186,11 +231,39 @@ def _parse(path: Path, fh):
         try:
             return MDF(fh)
         except (OSError, *corrupt_errors()) as exc:
-            msg = f"not a readable MDF file: {one_line(exc)}"
+            msg = f"not a readable MDF file: {cut_short(fh) or one_line(exc)}"
         gc.collect()  # free the half-built object while its report is dropped
     finally:
         sys.unraisablehook = hook
     raise IngestError(f"{path}: {msg}")
+
+
+def cut_short(fh) -> str | None:
+    """Why a truncated MDF4 file cannot be salvaged, when its channel definitions lie past its end.
+
+    MDF4 writers that finalize the file at close (asammdf, most loggers) write
+    the data blocks first and the data groups, channel groups and channels
+    after them; the header's link to the first data group then points past
+    the end of a file cut short, and without those blocks no record can be
+    decoded (neither its channels nor its layout are known).
+    """
+    try:
+        fh.seek(0, 2)
+        size = fh.tell()
+        fh.seek(64)
+        head = fh.read(32)
+    except OSError:
+        return None
+    if len(head) < 32 or head[:4] != b"##HD":
+        return None
+    (dg_first,) = struct.unpack("<Q", head[24:32])
+    if dg_first <= size:
+        return None
+    return (
+        f"truncated MDF4 file ({size} bytes): its channel definitions (the first data group, "
+        f"at byte {dg_first}) lie past its end, so no data can be salvaged (the logger "
+        "writes them when it closes the file)"
+    )
 
 
 def _ignore(unraisable) -> None:
