@@ -24,6 +24,7 @@ def write_mdf_run(
     start_ns: int = 0,
     version: str = "4.10",
     compression: int = 0,
+    fragment_bytes: int | None = None,
 ) -> Path:
     """Write ``groups`` as an MDF file at ``path``.
 
@@ -35,11 +36,16 @@ def write_mdf_run(
         MDF version (``"4.10"``; ``"3.30"`` for MDF 3).
     compression : int
         asammdf's compression level (0 none, 1 deflate, 2 transposed deflate).
+    fragment_bytes : int, optional
+        Size of each data block (asammdf's ``write_fragment_size``; default 4 MiB),
+        so a short test file has several blocks per channel group.
     """
     from asammdf import MDF, Signal
 
     path = Path(path)
     mdf = MDF(version=version)
+    if fragment_bytes is not None:
+        mdf.configure(write_fragment_size=fragment_bytes)
     mdf.header.start_time = datetime.fromtimestamp(start_ns / 1e9, tz=UTC)
     for grp in groups:
         t = grp.times_s()
