@@ -111,6 +111,20 @@ def regular_times(t0_ns: int, rate_hz: float, a: int, b: int) -> np.ndarray:
     return indexed_times(t0_ns, rate_hz, np.arange(a, b))
 
 
+def index_past_holes(a: int, b: int, holes: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Time indices of the intact samples ``a .. b-1`` of a file that lost samples in holes.
+
+    ``holes`` are (index of the first intact sample after the hole, samples the
+    hole held): each intact sample moves on by the samples lost before it, so
+    an index-timed channel keeps its true times after a damaged block.
+    """
+    idx = np.arange(a, b, dtype=np.int64)
+    out = idx.copy()
+    for at, lost in holes:
+        out[idx >= at] += lost
+    return out
+
+
 def indexed_times(t0_ns: int, rate_hz: float, index: np.ndarray) -> np.ndarray:
     """int64 times, ns, of the samples with time indices ``index`` at ``rate_hz`` from ``t0_ns``."""
     return t0_ns + np.rint(index * (1e9 / rate_hz)).astype(np.int64)

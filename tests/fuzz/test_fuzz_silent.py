@@ -26,13 +26,13 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import textwrap
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fuzz_kit import (
+    BASE_CHANNELS,
     CSV_CHANNELS,
     HUNT_SPAN_S,
     RATE_HZ,
@@ -265,17 +265,8 @@ def test_a_file_name_that_cannot_name_a_run_is_refused(tmp_path, stem):
 
 # --- messages name run and file ----------------------------------------------------------
 
-ONE_CHANNEL = textwrap.dedent(
-    """
-    [[channels]]
-    name = "bf1_lat"
-    source = "/bogie1/frame/accel:y"
-    role = "bogie_frame"
-    direction = "lateral"
-    unit = "g"
-    bogie = 1
-    """
-)
+#: the base runs' bogie-1 frame channel alone (its MCAP source)
+ONE_CHANNEL = "[[channels]]" + BASE_CHANNELS.split("[[channels]]")[1]
 
 
 def _json_mcap(path: Path, messages: list[dict]) -> Path:

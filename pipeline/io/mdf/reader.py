@@ -49,13 +49,13 @@ from pipeline.io.mdf.salvage import (
     damaged_blocks,
     leave_out,
     lost_issue,
-    shifted_index,
 )
 from pipeline.io.resolve import (
     TimedGroup,
     check_unit,
     declared_rate_note,
     group_blocks,
+    index_past_holes,
     indexed_times,
     not_found,
     one_line,
@@ -153,6 +153,7 @@ class MdfRunSource(RunSource):
         """The configured channels of group ``g`` as a :class:`TimedGroup`."""
         lost = [lb for lb in self._lost if lb.group == g]
         n = int(mdf.groups[g].channel_group.cycles_nr) - sum(lb.records for lb in lost)
+        holes = [(lb.at_record, lb.records) for lb in lost]
         sel = [(None, g, self._where[c.name][1]) for c in chans]
         has_master = mdf.masters_db.get(g) is not None
         rate = None
@@ -172,7 +173,7 @@ class MdfRunSource(RunSource):
             if has_master:
                 t = seconds_to_ns(sigs[0].timestamps, t0_ns)
             elif lost:
-                t = indexed_times(0, rate, shifted_index(a, b, lost))
+                t = indexed_times(0, rate, index_past_holes(a, b, holes))
             else:
                 t = regular_times(0, rate, a, b)
             return t, [self._valid(c, s) for c, s in zip(chans, sigs, strict=True)]

@@ -10,13 +10,15 @@ payload inflates to the size the header states. A damaged block is removed
 from asammdf's block list of the group, so the records before and after it
 are read as they are; with a master channel their times jump over the lost
 records (a gap the wide lane counts), without one the lost records are
-added back to the sample index (:func:`shifted_index`). Only whole-record
+added back to the sample index
+(:func:`pipeline.io.resolve.index_past_holes`). Only whole-record
 blocks can be left out (a block that splits a record would misalign every
 record after it: the file is refused then).
 
-The check inflates every deflated block of the groups read once more
-(about 1 s per 350 MB of uncompressed data); uncompressed blocks cost one
-24-byte header read each.
+The check inflates every deflated block of the groups read once more: 0.9 s
+for 10 min of six 2 kHz channels (67 MB of records) against 2.3 s to read
+them, measured on the 2-core development machine; uncompressed blocks cost
+one 24-byte header read each.
 """
 
 from __future__ import annotations
@@ -24,8 +26,6 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 #: asammdf's block types (``asammdf.blocks.v4_constants``): DT, DZ deflate, DZ transposed
 _DT, _DZ_DEFLATE, _DZ_TRANSPOSED = 0, 1, 2
@@ -124,15 +124,6 @@ def leave_out(mdf, lost: list[LostBlock]) -> None:
     """Remove the ``lost`` blocks from the open ``mdf``'s block lists (asammdf reads the rest)."""
     for lb in sorted(lost, key=lambda b: -b.index):
         del mdf.groups[lb.group].data_blocks[lb.index]
-
-
-def shifted_index(a: int, b: int, lost: list[LostBlock]) -> np.ndarray:
-    """Time indices of intact records ``a .. b-1``: each moved on by the records lost before it."""
-    idx = np.arange(a, b, dtype=np.int64)
-    out = idx.copy()
-    for lb in lost:
-        out[idx >= lb.at_record] += lb.records
-    return out
 
 
 def lost_issue(lb: LostBlock, rate_hz: float | None, n_channels: int) -> str:

@@ -48,13 +48,14 @@ from pipeline.io.resolve import (
     check_unit,
     declared_rate_note,
     group_blocks,
+    index_past_holes,
     indexed_times,
     not_found,
     one_line,
     regular_times,
     seconds_to_ns,
 )
-from pipeline.io.tdms.salvage import HoleSize, hole_issue, hole_sizes, shifted_index
+from pipeline.io.tdms.salvage import HoleSize, hole_issue, hole_sizes
 from pipeline.io.tdms.segments import BoundedFile, SegmentChain, walk_segments
 
 DEFAULT_TIME_CHANNELS = DEFAULT_TIME_NAMES
@@ -203,12 +204,12 @@ class TdmsRunSource(RunSource):
             else:
                 t0_ns, rate = 0, key[2]
 
-            holes = self._holes.get(key, [])
+            holes = [(hs.at_sample, hs.lost) for hs in self._holes.get(key, [])]
 
             def times(a: int, b: int) -> np.ndarray:
                 if not holes:
                     return regular_times(t0_ns, rate, a, b)
-                return indexed_times(t0_ns, rate, shifted_index(a, b, holes))
+                return indexed_times(t0_ns, rate, index_past_holes(a, b, holes))
 
         def read(a: int, b: int) -> tuple[np.ndarray, list[np.ndarray]]:
             return times(a, b), [d.read_data(a, b - a) for d in data]

@@ -20,8 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from pipeline.io.tdms.segments import BoundedFile, Hole, SegmentChain
 
 
@@ -74,15 +72,6 @@ def hole_sizes(path: Path, chain: SegmentChain, count: Callable[[object], int]) 
         lost_bytes = h.end - h.start
         lost = int(round(n_seg * lost_bytes / size)) if size > 0 else 0
         out.append(HoleSize(h, before, lost, exact=lost_bytes % size == 0))
-    return out
-
-
-def shifted_index(a: int, b: int, holes: list[HoleSize]) -> np.ndarray:
-    """The time indices of intact samples ``a .. b-1``: each moved on by the samples lost before it."""
-    idx = np.arange(a, b, dtype=np.int64)
-    out = idx.copy()
-    for hs in holes:
-        out[idx >= hs.at_sample] += hs.lost
     return out
 
 
