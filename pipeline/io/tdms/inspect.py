@@ -89,6 +89,11 @@ def inspect_tdms(path: Path) -> RunInventory:
     """Every numeric channel of the TDMS file at ``path``."""
     chain = segment_chain(path)
     notes = (truncation_issue(chain),) if chain.damage is not None else ()
+    notes += tuple(
+        f"damaged TDMS segment after segment {h.after_segments} ({h.why}; bytes {h.start} to "
+        f"{h.end}): skipped, counts and spans are of the intact segments"
+        for h in chain.holes
+    )
     groups: list[GroupInfo] = []
     sources: list[SourceInfo] = []
     with open_tdms(path, chain) as f:
