@@ -170,4 +170,5 @@ def _say_failures(bad: list[RunOutcome], out: Path) -> None:
         kind = "error" if o.status == "failed" else "internal error"
         kept = " (its earlier outputs are kept but left out of the campaign tables)"
         stale = kept if (out / o.name / MANIFEST).exists() else ""
-        print(f"railvib: {kind}: {o.message}{stale}", file=sys.stderr)
+        hint = " (set RAILVIB_DEBUG=1 for the traceback)" if o.status == "crashed" else ""
+        print(f"railvib: {kind}: {o.message}{stale}{hint}", file=sys.stderr)

@@ -298,7 +298,7 @@ def _bad_runs(d: Path) -> dict[str, tuple[Path, str]]:
         "rate0": (rate0, "rate_hz=0"),
         "nested": (nested, "1-D array"),
         "ms": (ms, "time_column = 'time_ms'"),
-        "tdms": (tdms, "TDMS"),
+        "tdms": (tdms, "first TDMS segment is damaged"),
         "cut": (cut, "truncated MDF4 file"),
     }
 
@@ -349,7 +349,7 @@ def test_a_later_stage_error_and_an_internal_error_name_the_run_file(tmp_path, m
     lines = got.err.strip().splitlines()
     assert got.rc == 1 and len(lines) == 1, got.err
     assert lines[0].startswith("railvib: internal error: ") and str(run) in lines[0]
-    assert "ZeroDivisionError" in lines[0]
+    assert "ZeroDivisionError" in lines[0] and "RAILVIB_DEBUG=1" in lines[0]
 
 
 def test_a_library_warning_is_a_run_issue_not_stderr(tmp_path, monkeypatch, capfd):

@@ -220,11 +220,17 @@ class TdmsRunSource(RunSource):
 def segment_chain(path: Path) -> SegmentChain:
     """The file's segment chain (:func:`~pipeline.io.tdms.segments.walk_segments`), errors as exit 2."""
     try:
-        return walk_segments(path)
+        chain = walk_segments(path)
     except OSError as exc:
         raise IngestError(f"{path}: cannot open: {exc.strerror or exc}") from None
     except ValueError as exc:
         raise IngestError(f"{path}: not a TDMS file: {exc}") from None
+    if chain.holes and chain.holes[0].start == 0:
+        raise IngestError(
+            f"{path}: the first TDMS segment is damaged ({chain.holes[0].why}); it holds the "
+            "channels' definitions, so the segments after it cannot be read"
+        )
+    return chain
 
 
 def truncation_issue(chain: SegmentChain) -> str:

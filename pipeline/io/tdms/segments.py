@@ -118,9 +118,9 @@ def walk_segments(path: Path) -> SegmentChain:
                 segments.append((pos, end))
                 pos = end
                 continue
-            if not segments and why != "incomplete segment":
-                raise ValueError("no TDMS segment lead-in ('TDSm') at the start")
             nxt = _resync(fh, pos, size)
+            if not segments and why != "incomplete segment" and nxt is None:
+                raise ValueError("no TDMS segment lead-in ('TDSm') at the start")
             if nxt is None:  # nothing intact after it: the file was cut short here
                 what = f"{why} at byte {pos}" if why != "incomplete segment" else None
                 what = what or f"incomplete segment {len(segments) + 1} at byte {pos}"
