@@ -377,3 +377,32 @@ def test_stderr_is_silent_with_report_and_recording(tmp_path):
     got.processed()
     assert got.err == "", got.err
     assert (tmp_path / "out" / "quiet" / "report.html").exists()
+
+
+# --- run names: any text (hypothesis) ----------------------------------------------------
+
+
+def test_every_accepted_run_name_is_one_visible_folder_name(tmp_path):
+    """Whatever ``[run] name`` holds, an accepted one makes one non-hidden folder of exactly that name."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from pipeline.config import parse_config
+    from pipeline.errors import ConfigError
+
+    alphabet = st.characters(codec="utf-8", exclude_categories=("Cs",))
+
+    @settings(max_examples=60, deadline=None, derandomize=True)
+    @given(st.text(alphabet, min_size=1, max_size=12))
+    def check(name: str) -> None:
+        try:
+            parse_config({"run": {"name": name}})
+        except ConfigError as exc:
+            assert "run.name" in str(exc) and "\n" not in str(exc)
+            return
+        folder = tmp_path / name
+        assert folder.name == name and folder.parent == tmp_path
+        assert not name.startswith(".") and name.strip()
+        assert all(ord(c) >= 32 and ord(c) != 127 for c in name), repr(name)
+
+    check()
