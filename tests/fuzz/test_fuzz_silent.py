@@ -134,9 +134,12 @@ def _damage_mdf_block(path: Path, index: int, what: str) -> None:
 def campaign(tmp_path_factory) -> tuple[Path, Outcome]:
     d = tmp_path_factory.mktemp("silent")
     runs = []
-    tdms = write_tdms_run(d / "tdms_hole.tdms", _groups(), segment_s=1.0)
-    _wipe_tdms_segment(tdms, int(DAMAGED_S[0]))
-    runs.append(tdms)
+    for name, time_channel in (("tdms_hole", False), ("tdms_hole_tc", True)):
+        tdms = write_tdms_run(
+            d / f"{name}.tdms", _groups(), segment_s=1.0, time_channel=time_channel
+        )
+        _wipe_tdms_segment(tdms, int(DAMAGED_S[0]))
+        runs.append(tdms)
     for name, comp, what in (("mdf_dz", 2, "payload"), ("mdf_id", 0, "id")):
         mdf = write_mdf_run(d / f"{name}.mf4", _groups(), compression=comp, fragment_bytes=1 << 16)
         _damage_mdf_block(mdf, 6, what)  # 2048 records a block at 32 bytes a record: 6.144 s on
@@ -173,19 +176,23 @@ def json_rows(out: Path, run: str, table: str) -> list[dict]:
     return pq.read_table(out / run / f"{table}.parquet").to_pylist()
 
 
-def test_damaged_tdms_segment_is_a_gap_with_the_data_after_it_at_its_true_times(campaign):
+@pytest.mark.parametrize("run", ["tdms_hole", "tdms_hole_tc"])
+def test_damaged_tdms_segment_is_a_gap_with_the_data_after_it_at_its_true_times(campaign, run):
+    """Timed by waveform properties (the lost samples added back) or by a time channel (its own times)."""
     out, _ = campaign
     for ch in (*FRAMES, "speed"):
-        row = quality_issue(out, "tdms_hole", ch, "damaged TDMS segment")
+        row = quality_issue(out, run, ch, "damaged TDMS segment")
         assert row["gap_count"] == 1
         assert row["gap_total_s"] == pytest.approx(DAMAGED_S[1] - DAMAGED_S[0], abs=0.11)
-    row = quality_issue(out, "tdms_hole", "bf1_lat", "damaged TDMS segment")
+    row = quality_issue(out, run, "bf1_lat", "damaged TDMS segment")
     # the second after the hole keeps its times: the run still ends at 8 s, not 7 s
     assert row["t_end_s"] == pytest.approx(SECONDS - 1 / RATE_HZ, abs=1e-6)
     assert row["n_samples"] == (SECONDS - 1) * RATE_HZ
-    issues = run_manifest(out, "tdms_hole")["issues"]
-    assert any("damaged TDMS segment" in i and "1 s lost on 4 channels" in i for i in issues)
-    _hunting_kept(out, "tdms_hole")
+    issues = run_manifest(out, run)["issues"]
+    assert any("damaged TDMS segment" in i and "bytes" in i for i in issues), issues
+    if run == "tdms_hole":  # sized from its neighbour segment: exactly one of the logger's
+        assert any("1 s lost on 4 channels" in i for i in issues), issues
+    _hunting_kept(out, run)
 
 
 @pytest.mark.parametrize("run", ["mdf_dz", "mdf_id"])
