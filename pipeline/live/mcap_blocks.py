@@ -2,7 +2,7 @@
 
 The reading rules are the MCAP reader's (:mod:`pipeline.io.mcap.reader`):
 ``TOPIC:FIELD`` sources split by its :func:`~pipeline.io.mcap.reader.parse_source`,
-messages decoded by its decoder factories (json, protobuf, cdr), an array
+messages decoded by its decoders (:func:`~pipeline.io.mcap.decode.decoder_for`: json, protobuf, cdr), an array
 FIELD timed by the ``t0_ns`` and ``rate_hz`` beside it (else at the message's
 top level), a scalar FIELD by ``header.stamp`` (the reader's
 :func:`~pipeline.io.mcap.reader.message_stamp_ns`), else the log time.
@@ -20,7 +20,8 @@ import numpy as np
 from pipeline.config import Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block
-from pipeline.io.mcap.reader import decoder_factories, message_stamp_ns, parse_source
+from pipeline.io.mcap.decode import SchemaError, decoder_for
+from pipeline.io.mcap.reader import message_stamp_ns, parse_source
 
 
 def _field(msg: object, path: tuple[str, ...]) -> tuple[object, object, bool]:
@@ -60,7 +61,6 @@ class BlockMaker:
         for ch in cfg.channels:
             topic, fld = parse_source(ch)
             self._by_topic.setdefault(topic, []).append((ch, fld))
-        self._factories = decoder_factories()
         self._decoders: dict[int, Callable[[bytes], object]] = {}
         self.seen_topics: set[str] = set()
 
@@ -94,10 +94,12 @@ class BlockMaker:
             ) from None
 
     def _decoder(self, channel, schema) -> Callable[[bytes], object]:
-        for f in self._factories:
-            d = f.decoder_for(channel.message_encoding, schema)
-            if d is not None:
-                return d
+        try:
+            d = decoder_for(channel.message_encoding, schema)
+        except SchemaError as exc:
+            raise IngestError(f"{self.path}: topic {channel.topic!r}: {exc}") from None
+        if d is not None:
+            return d
         raise IngestError(
             f"{self.path}: topic {channel.topic!r}: unsupported message encoding "
             f"{channel.message_encoding!r}; railvib reads json, protobuf and cdr"
