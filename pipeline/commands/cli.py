@@ -203,7 +203,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except InputError as exc:
         msg = _one_line(str(exc))
-        run = getattr(args, "run", None)  # inspect: one run; its file is in every line
+        # inspect: one run, its file in every line (watch and init name their files themselves,
+        # and a config error of watch is found before the run is looked at)
+        run = getattr(args, "run", None) if getattr(args, "command", None) == "inspect" else None
         if run and str(run) not in msg:
             msg = f"{run}: {msg}"
         print(f"{PROG}: error: {msg}", file=sys.stderr)

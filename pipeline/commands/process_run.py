@@ -173,7 +173,9 @@ def process_run(
         return RunOutcome(run_path, name, "failed", naming_run(str(exc), name, run_path))
     except OSError as exc:  # unreadable input, unwritable output, a full disk
         where = exc.filename or run_path
-        msg = naming_run(f"{where}: {exc.strerror or exc}", name, run_path)
+        msg = f"{where}: {exc.strerror or exc}"
+        if not str(where).startswith(str(out / name)):  # an output error names its output path
+            msg = naming_run(msg, name, run_path)
         return RunOutcome(run_path, name, "failed", msg)
     except Exception as exc:  # an internal error: reported, and the campaign goes on
         if os.environ.get("RAILVIB_DEBUG"):

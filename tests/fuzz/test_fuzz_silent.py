@@ -302,8 +302,8 @@ def _bad_runs(d: Path) -> dict[str, tuple[Path, str]]:
     cut = write_mdf_run(d / "cut.mf4", _groups(2.0))
     cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
     return {
-        "rate0": (rate0, "rate_hz=0"),
-        "nested": (nested, "1-D array"),
+        "rate0": (rate0, "'rate_hz' = 0"),
+        "nested": (nested, "holds a non-number"),
         "ms": (ms, "time_column = 'time_ms'"),
         "tdms": (tdms, "first TDMS segment is damaged"),
         "cut": (cut, "truncated MDF4 file"),
@@ -321,7 +321,9 @@ def test_every_refusal_names_its_run_file(tmp_path):
     # renamed by [run] name: the line names the run too
     named = write_base_config(tmp_path / "n.toml", ONE_CHANNEL, '[run]\nname = "day7"\n')
     path = runs["rate0"][0]
-    process_here([path], named, tmp_path / "named").refused("run 'day7'", str(path), "rate_hz=0")
+    process_here([path], named, tmp_path / "named").refused(
+        "run 'day7'", str(path), "'rate_hz' = 0"
+    )
 
 
 def test_millisecond_advice_works_when_followed(tmp_path):
