@@ -139,22 +139,59 @@ def rolling_rms(x: np.ndarray, half_width: np.ndarray) -> np.ndarray:
     return out
 
 
-def window_half_widths(
-    times_s: np.ndarray, speed: Channel | None, hcfg: HuntingConfig, fs: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Half-width in samples of the window at each sample, and where the time window was forced."""
+def window_duration_s(v_ms: np.ndarray, hcfg: HuntingConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Rolling-rms window length at speeds ``v_ms`` (m/s, NaN unknown), s, and where it is forced.
+
+    ``en14363_window_m / |v|`` capped at :data:`MAX_WINDOW_FACTOR` x ``en14363_window_s``;
+    ``en14363_window_s`` where the speed is unknown. ``forced``: not the distance window.
+    """
     fixed = hcfg.en14363_window_s
-    if speed is None:
-        return np.full(times_s.size, int(round(fixed * fs / 2))), np.ones(times_s.size, bool)
-    v = np.abs(interp_channel(speed, times_s))
+    v = np.abs(np.asarray(v_ms, dtype=np.float64))
     cap = MAX_WINDOW_FACTOR * fixed
     with np.errstate(divide="ignore", invalid="ignore"):
         dur = np.where(v > 0, hcfg.en14363_window_m / v, np.inf)
     unknown = ~np.isfinite(v)
     # standstill or a crawl: the cap, not the 100 m window, sets the length
     capped = ~unknown & (dur > cap)
-    dur = np.where(unknown, fixed, np.minimum(dur, cap))
-    return np.round(dur * fs / 2).astype(np.int64), unknown | capped
+    return np.where(unknown, fixed, np.minimum(dur, cap)), unknown | capped
+
+
+def window_half_widths(
+    times_s: np.ndarray, speed: Channel | None, hcfg: HuntingConfig, fs: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Half-width in samples of the window at each sample, and where the time window was forced."""
+    if speed is None:
+        fixed = hcfg.en14363_window_s
+        return np.full(times_s.size, int(round(fixed * fs / 2))), np.ones(times_s.size, bool)
+    dur, forced = window_duration_s(interp_channel(speed, times_s), hcfg)
+    return np.round(dur * fs / 2).astype(np.int64), forced
+
+
+class SectionTracker:
+    """The speed-section rule read once a second, causally (:func:`speed_sections`).
+
+    :meth:`push` takes the speed at each 1 s grid time in turn and says
+    whether a section starts there: the speed moved by more than
+    :data:`SECTION_SPEED_CHANGE` from the reference (the speed where the last
+    change was seen), and the current section is at least :data:`MIN_SECTION_S` old.
+    """
+
+    def __init__(self, t0_s: float) -> None:
+        self.start_s = float(t0_s)  # start of the current section
+        self.ref = math.nan
+
+    def push(self, t_s: float, v_ms: float) -> bool:
+        """Read the speed ``v_ms`` (m/s, NaN unknown) at ``t_s``; True when a section starts."""
+        if not math.isfinite(v_ms):
+            return False
+        if not math.isfinite(self.ref):
+            self.ref = v_ms
+        elif abs(v_ms - self.ref) > SECTION_SPEED_CHANGE * max(self.ref, SECTION_SPEED_FLOOR_MS):
+            self.ref = v_ms
+            if t_s - self.start_s >= MIN_SECTION_S:  # a short section joins the next change's
+                self.start_s = t_s
+                return True
+        return False
 
 
 def speed_sections(times_s: np.ndarray, speed: Channel | None) -> list[tuple[int, int]]:
@@ -170,26 +207,16 @@ def speed_sections(times_s: np.ndarray, speed: Channel | None) -> list[tuple[int
         return [(0, n)]
     grid = np.arange(times_s[0], times_s[-1], 1.0)
     v = np.abs(interp_channel(speed, grid))
-    starts, ref = [times_s[0]], math.nan
-    for t, vi in zip(grid, v, strict=True):
-        if not math.isfinite(vi):
-            continue
-        if not math.isfinite(ref):
-            ref = vi
-        elif abs(vi - ref) > SECTION_SPEED_CHANGE * max(ref, SECTION_SPEED_FLOOR_MS):
-            starts.append(t)
-            ref = vi
-    keep = [starts[0]]
-    for t in starts[1:]:
-        if t - keep[-1] >= MIN_SECTION_S:  # a short section joins the next change's
-            keep.append(t)
+    tracker = SectionTracker(times_s[0])
+    keep = [times_s[0]] + [t for t, vi in zip(grid, v, strict=True) if tracker.push(t, vi)]
     if len(keep) > 1 and times_s[-1] - keep[-1] < MIN_SECTION_S:
         del keep[-1]  # a short last section joins the one before
     idx = [int(np.searchsorted(times_s, e)) for e in keep] + [n]
     return [(a, b) for a, b in zip(idx[:-1], idx[1:], strict=True) if b > a]
 
 
-def _section_f0(x: np.ndarray, fs: float, hcfg: HuntingConfig, whole_f0: float) -> float:
+def section_f0(x: np.ndarray, fs: float, hcfg: HuntingConfig, whole_f0: float) -> float:
+    """``f0`` of one section's samples ``x``, Hz (module docstring); ``whole_f0`` when none."""
     if hcfg.en14363_f0_hz:
         return float(hcfg.en14363_f0_hz)
     # under two 0.1 Hz segments, one segment over the whole section (none of it left out)
@@ -213,7 +240,7 @@ def en14363_signal(ch: Channel, hcfg: HuntingConfig, speed: Channel | None) -> E
     out = {k: np.full(n, np.nan) for k in ("x_bp", "f0_hz", "band_low_hz", "band_high_hz")}
     clipped = np.zeros(n, dtype=bool)
     for i0, i1 in sections:
-        f0 = whole if len(sections) == 1 else _section_f0(x[i0:i1], fs, hcfg, whole)
+        f0 = whole if len(sections) == 1 else section_f0(x[i0:i1], fs, hcfg, whole)
         if not math.isfinite(f0):
             continue
         band, clip = en14363_band(f0)

@@ -117,12 +117,13 @@ def cmd_watch(args: argparse.Namespace) -> int:
 
 
 def _say_criteria(cfg) -> None:
+    from pipeline.live.session import en14363_limit
+
     crit = cfg.analysis.hunting.criterion
-    if crit in ("en14363", "both"):
+    if crit in ("en14363", "both") and en14363_limit(cfg) is None:
         print(
-            "railvib watch: en14363 (rolling rms about the section's PSD peak) is judged on the "
-            "finished run only (--out); live alarms use the peak count"
-            + ("" if crit == "both" else ": none with criterion = 'en14363'"),
+            "railvib watch: en14363 needs the bogie mass ([vehicle] bogie_mass_kg) or "
+            "analysis.hunting.en14363_limit_ms2; not judged live (process cannot either)",
             file=sys.stderr,
         )
 

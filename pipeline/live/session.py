@@ -28,11 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.analysis.en14363 import en14363_limit_ms2
 from pipeline.analysis.hunting import HUNTING_ROLES, PEAK_COUNT_CRITERIA
 from pipeline.config import Config
 from pipeline.io.base import Block
 from pipeline.live.alarms import Decision, PeakCountWatch
 from pipeline.live.lane import CausalBandpass, LiveChannel, TrackTail
+from pipeline.live.rms_watch import RmsWatch
 
 #: seconds between polls of a file that has not grown
 POLL_S = 0.05
@@ -50,10 +52,17 @@ class WatchSummary:
 
 
 def live_criteria(criterion: str) -> tuple[str, ...]:
-    """The criteria judged live: the peak count (``en14363`` is judged on the finished run)."""
-    if criterion in PEAK_COUNT_CRITERIA:
-        return (criterion,)
-    return ("uic515",) if criterion == "both" else ()
+    """The criteria judged live: those of ``process`` (``both``: uic515 and en14363)."""
+    return ("uic515", "en14363") if criterion == "both" else (criterion,)
+
+
+def en14363_limit(cfg: Config) -> float | None:
+    """The en14363 rms limit, m/s^2, as ``process`` takes it; None without a bogie mass."""
+    hcfg = cfg.analysis.hunting
+    if hcfg.en14363_limit_ms2:
+        return float(hcfg.en14363_limit_ms2)
+    mass_t = cfg.vehicle.stability_bogie_mass_t if cfg.vehicle is not None else None
+    return en14363_limit_ms2(mass_t) if mass_t is not None else None
 
 
 def warm_up(band_hz: tuple[float, float] = (0.5, 10.0)) -> None:
@@ -69,13 +78,24 @@ def warm_up(band_hz: tuple[float, float] = (0.5, 10.0)) -> None:
 
 
 class _Detector:
-    """Band-pass and peak count of one channel and criterion."""
+    """Band-pass and peak count (or en14363 rolling rms) of one channel and criterion."""
 
     def __init__(
-        self, lane: LiveChannel, cfg: Config, criterion: str, run_t0_ns: int, first: int
+        self,
+        lane: LiveChannel,
+        cfg: Config,
+        criterion: str,
+        run_t0_ns: int,
+        first: int,
+        speed: TrackTail | None = None,
     ) -> None:
         hcfg = cfg.analysis.hunting
         self.criterion = criterion
+        if criterion not in PEAK_COUNT_CRITERIA:
+            t0 = float(lane.time_s(first, run_t0_ns))
+            self.rms = RmsWatch(hcfg, en14363_limit(cfg), lane.rate_hz, t0, lane.delay_s, speed)
+            return
+        self.rms = None
         self.bp = CausalBandpass(tuple(hcfg.band_hz), lane.rate_hz)
         t0 = float(lane.time_s(first, run_t0_ns))
         dec = lane.delay_s
@@ -84,7 +104,16 @@ class _Detector:
         )
 
     def feed(self, y: np.ndarray) -> list[Decision]:
+        if self.rms is not None:
+            return self.rms.feed(y)
         return self.watch.feed(self.bp.process(y))
+
+    def close(self) -> list[Decision]:
+        """What the end of the run decides (an open event ends there, as offline)."""
+        if self.rms is not None:
+            return self.rms.close()
+        d = self.watch.close()
+        return [] if d is None else [d]
 
 
 class Watch:
@@ -112,6 +141,8 @@ class Watch:
         self.status = status
         self.lanes = {c.name: LiveChannel(c, cfg.analysis.rate_hz) for c in cfg.channels}
         self.criteria = live_criteria(cfg.analysis.hunting.criterion)
+        if en14363_limit(cfg) is None:  # process cannot judge it either (no bogie mass)
+            self.criteria = tuple(c for c in self.criteria if c != "en14363")
         self.detectors: dict[str, list[_Detector]] = {}
         self.tracks: dict[str, TrackTail] = {}
         for role in ("speed", "position"):
@@ -193,8 +224,7 @@ class Watch:
             self._consume(lane, n_before, lane.finish())
         for name, dets in self.detectors.items():
             for det in dets:
-                d = det.watch.close()  # an event open at the end ends there, as offline
-                if d is not None:
+                for d in det.close():
                     self._say(self.lanes[name], det, d)
 
     def _consume(self, lane: LiveChannel, n_before: int, y: np.ndarray) -> None:
@@ -211,11 +241,16 @@ class Watch:
             return
         if name not in self.detectors:
             self.detectors[name] = [
-                _Detector(lane, self.cfg, c, self.run_t0_ns, n_before) for c in self.criteria
+                _Detector(lane, self.cfg, c, self.run_t0_ns, n_before, self._speed_tail())
+                for c in self.criteria
             ]
         for det in self.detectors[name]:
             for d in det.feed(y):
                 self._say(lane, det, d)
+
+    def _speed_tail(self) -> TrackTail | None:
+        c = next((c for c in self.cfg.channels if c.role == "speed"), None)
+        return self.tracks.get(c.name) if c is not None else None
 
     def _say(self, lane: LiveChannel, det: _Detector, d: Decision) -> None:
         c = lane.cfg
