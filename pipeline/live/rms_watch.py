@@ -115,11 +115,12 @@ class RmsWatch:
         """Run time of absolute sample ``i``, s."""
         return self.t0_s + i / self.fs
 
-    def delay_s(self) -> float:
-        """The lane's delay at ``f0``: decimator plus band-pass group delay, s."""
-        if self.bp is None or not math.isfinite(self.f0):
+    def delay_s(self, f_hz: float) -> float:
+        """The lane's delay at ``f_hz`` (else at ``f0``): decimator plus band-pass group delay, s."""
+        f = f_hz if math.isfinite(f_hz) else self.f0
+        if self.bp is None or not math.isfinite(f):
             return self.lane_delay_s
-        return self.lane_delay_s + self.bp.group_delay_s(self.f0)
+        return self.lane_delay_s + self.bp.group_delay_s(f)
 
     def feed(self, x: np.ndarray) -> list[Decision]:
         """Add samples (m/s^2, NaN gaps); the alarms and clears they decide, in order."""
@@ -240,9 +241,9 @@ class RmsWatch:
 
     def _alarm(self, c0: int, h: int, rms: float) -> Decision:
         self.in_event, self.start, self.end, self.peak = True, c0, c0, 0.0
-        d = self.delay_s()
         decided = min(c0 + h, self.n - 1)
         f = self._frequency(decided)
+        d = self.delay_s(f)
         return Decision(
             "alarm",
             t_s=self.t(decided),
@@ -256,8 +257,8 @@ class RmsWatch:
 
     def _clear(self, c: int, h: int) -> Decision:
         self.in_event = False
-        d = self.delay_s()
         f = self._frequency(self.end)
+        d = self.delay_s(f)
         part = self._event_part(self.end)
         part = part[np.isfinite(part)]
         rms = float(np.sqrt(np.mean(part**2))) if part.size else math.nan

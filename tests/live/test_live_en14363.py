@@ -81,9 +81,13 @@ def test_live_en14363_alarms_match_the_offline_events(with_speed):
             half_s = hcfg.en14363_window_s / 2
         decidable = ev.t_start_s + half_s  # the centred window's last sample, offline
         assert ev.t_start_s < a.t_s <= decidable + 1.0
-        assert a.t_start_s == pytest.approx(ev.t_start_s, abs=0.2)
-        assert c.t_end_s == pytest.approx(ev.t_end_s, abs=0.25)
-        assert a.extra["f0_hz"] == pytest.approx(ev.f0_hz, abs=0.5)
+        # without speed the band (about the whole run's f0 offline) can differ: looser
+        tol = 0.2 if with_speed else 0.5
+        assert a.t_start_s == pytest.approx(ev.t_start_s, abs=tol)
+        assert c.t_end_s == pytest.approx(ev.t_end_s, abs=tol + 0.05)
+        if with_speed:  # without speed the run is one section: offline f0 is the whole run's
+            assert a.extra["f0_hz"] == pytest.approx(ev.f0_hz, abs=0.5)
         assert c.frequency_hz == pytest.approx(ev.frequency_hz, abs=0.1)
-        assert c.extra["rms_ms2"] == pytest.approx(ev.rms_ms2, rel=0.1)
-        assert c.peak_ms2 == pytest.approx(ev.peak_ms2, rel=0.1)
+        rel = 0.1 if with_speed else 0.2
+        assert c.extra["rms_ms2"] == pytest.approx(ev.rms_ms2, rel=rel)
+        assert c.peak_ms2 == pytest.approx(ev.peak_ms2, rel=rel)
