@@ -166,6 +166,8 @@ class RmsWatch:
             f0 = float(h.en14363_f0_hz)
         else:
             x = self.raw[max(0, self.sec0 - self.raw0) :]
+            ok = np.flatnonzero(np.isfinite(x))
+            x = x[ok[0] :] if ok.size else x[:0]  # not the lane's settling samples (NaN)
             f0 = psd_peak_frequency(x, self.fs, h.band_hz)
             if self.n_sections > 1:
                 f0 = section_f0(x, self.fs, h, f0)

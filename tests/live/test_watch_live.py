@@ -82,7 +82,7 @@ def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
     args = ("--seconds", "20", "--speed", "2.5", "--pause-at", "12", "--pause-s", "1.5")
     writer = _start_writer(run, log, *args, "--late-topic", "bf1", "--late-topic-at", "2")
     try:
-        cfg = _config(tmp_path)
+        cfg = _config(tmp_path, BOTH)
         code, lines, err = _watch(
             capsys, str(run), "--config", str(cfg), "--idle-timeout", "4", "--out", str(out)
         )
@@ -90,28 +90,48 @@ def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
         writer.wait(timeout=60)
     assert code == 0, err
     assert "stopped (footer)" in err  # ended by itself at the footer, not the idle timeout
-    events = _events(out, "live")
-    events = events[events.criterion == "uic515"]
-    alarms = [ln for ln in lines if ln["state"] == "alarm"]
-    clears = [ln for ln in lines if ln["state"] == "clear"]
-    # the truth: two events on bogie 1; the near miss (bogie 2), the impact and the axle box never
-    assert list(events.channel) == ["bf1_lat", "bf1_lat"]
-    assert [a["channel"] for a in alarms] == list(events.channel)
-    assert [c["channel"] for c in clears] == list(events.channel)
-    n_req = 2 * 6
     flushes = np.array(json.loads(log.read_text()))  # (wall time, newest sample's run time)
-    for a, c, ev in zip(alarms, clears, events.itertuples(), strict=True):
-        # decided offline at the end of the 12th qualifying half-cycle
-        decided = ev.t_start_s + (n_req - 0.5) / (2 * ev.frequency_hz)
-        assert ev.t_start_s < a["t_s"] <= decided + 1.0
-        assert a["t_start_s"] == pytest.approx(ev.t_start_s, abs=0.1)
-        assert c["t_end_s"] == pytest.approx(ev.t_end_s, abs=0.15)
-        assert a["frequency_hz"] == pytest.approx(ev.frequency_hz, abs=0.1)
-        assert a["speed_kmh"] == pytest.approx(lw.SPEED_KMH) and a["position_km"] > 100.0
-        reached = flushes[np.searchsorted(flushes[:, 1], a["t_s"]), 0]
-        latency = _wall(a) - reached
-        assert 0.0 <= latency <= 1.0, f"alarm printed {latency:.2f} s after its data was written"
-    assert not any(abs(a["t_s"] - lw.IMPACT[0] - 1) < 2 for a in alarms)
+    all_events = _events(out, "live")
+    for crit in ("uic515", "en14363"):
+        events = all_events[all_events.criterion == crit]
+        alarms = [ln for ln in lines if ln["state"] == "alarm" and ln["criterion"] == crit]
+        clears = [ln for ln in lines if ln["state"] == "clear" and ln["criterion"] == crit]
+        # the truth: two events on bogie 1; the near miss (bogie 2), the impact and the axle box never
+        assert list(events.channel) == ["bf1_lat", "bf1_lat"], crit
+        assert [a["channel"] for a in alarms] == list(events.channel)
+        assert [c["channel"] for c in clears] == list(events.channel)
+        for a, c, ev in zip(alarms, clears, events.itertuples(), strict=True):
+            decided = _decidable_s(crit, ev)
+            assert ev.t_start_s < a["t_s"] <= decided + 1.0, crit
+            assert a["t_start_s"] == pytest.approx(
+                ev.t_start_s, abs=0.2 if crit == "en14363" else 0.1
+            )
+            assert c["t_end_s"] == pytest.approx(
+                ev.t_end_s, abs=0.25 if crit == "en14363" else 0.15
+            )
+            assert c["frequency_hz"] == pytest.approx(ev.frequency_hz, abs=0.1)
+            assert a["speed_kmh"] == pytest.approx(lw.SPEED_KMH) and a["position_km"] > 100.0
+            reached = flushes[np.searchsorted(flushes[:, 1], a["t_s"]), 0]
+            latency = _wall(a) - reached
+            assert 0.0 <= latency <= 1.0, (
+                f"alarm printed {latency:.2f} s after its data was written"
+            )
+        assert not any(abs(a["t_s"] - lw.IMPACT[0] - 1) < 2 for a in alarms)
+    en = [ln for ln in lines if ln["criterion"] == "en14363"]
+    assert all(ln["threshold_ms2"] == EN_LIMIT and ln["f0_hz"] > 0 for ln in en)
+
+
+#: both criteria; en14363 at a limit between the near miss (4.2) and axle box (5.1) rms and the events (7.8, 8.5)
+EN_LIMIT = 5.5
+BOTH = f'[analysis.hunting]\ncriterion = "both"\nen14363_limit_ms2 = {EN_LIMIT}\n'
+
+
+def _decidable_s(crit: str, ev) -> float:
+    """When the event could first be decided offline, s of run time."""
+    if crit == "en14363":  # the centred 100 m window's last sample
+        return ev.t_start_s + 100.0 / (lw.SPEED_KMH / 3.6) / 2
+    n_req = 2 * 6  # the end of the 12th qualifying half-cycle
+    return ev.t_start_s + (n_req - 0.5) / (2 * ev.frequency_hz)
 
 
 def test_a_pause_longer_than_the_idle_timeout_ends_the_watch(tmp_path, capsys):
