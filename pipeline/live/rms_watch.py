@@ -10,8 +10,9 @@ Sections
 ``f0``
     Every :data:`F0_EVERY_S` of data, the offline estimate on the section *so
     far* (:func:`~pipeline.analysis.en14363.psd_peak_frequency` while the run
-    is one section, :func:`~pipeline.analysis.en14363.section_f0` after), at
-    most its last :data:`F0_KEEP_S`. When the band changes, the causal filter
+    is one section, :func:`~pipeline.analysis.en14363.section_f0` after;
+    :class:`SectionSpectrum` accumulates the 0.1 Hz Welch sums of a long
+    section segment by segment). When the band changes, the causal filter
     is rebuilt and the kept samples are filtered again with it.
 Signal
     :class:`~pipeline.live.lane.CausalBandpass` of the band (the offline
@@ -35,6 +36,7 @@ import math
 
 import numpy as np
 
+from model import spectral
 from pipeline.analysis.en14363 import (
     SectionTracker,
     en14363_band,
@@ -53,10 +55,61 @@ from pipeline.live.lane import CausalBandpass
 
 #: seconds of data between two f0 estimates of the section so far
 F0_EVERY_S = 0.5
-#: longest stretch of a section its f0 is estimated on, s (bounded memory)
-F0_KEEP_S = 300.0
+#: longest event whose band-passed samples are kept whole, s (bounded memory)
+EVENT_KEEP_S = 300.0
 #: band-passed seconds kept beyond the rms window (event peak, rms and frequency)
 Y_KEEP_S = 30.0
+
+
+class SectionSpectrum:
+    """``f0`` of a section so far, as :mod:`pipeline.analysis.en14363` estimates it on the whole.
+
+    Short (under one 0.1 Hz segment, or under two for a later section): the
+    offline function on every sample so far. Longer: the 0.1 Hz Welch sums
+    (:func:`model.spectral.spectral_sums`, segments from the section's first
+    finite sample, half-overlapping) accumulated one complete segment at a
+    time, so the estimate is the offline one at a cost per segment, not per section.
+    """
+
+    def __init__(self, fs: float, hcfg: HuntingConfig, first: bool) -> None:
+        self.fs, self.hcfg, self.first = fs, hcfg, first
+        self.nfft = spectral.segment_length(fs, 0.1)
+        self.step = self.nfft - self.nfft // 2
+        self.buf = np.empty(0)  # samples not yet in a complete segment (all while short)
+        self.n = 0  # samples since the first finite one
+        self.sums = np.zeros(self.nfft // 2 + 1)
+        self.win: np.ndarray | None = None
+        self.f0 = math.nan
+
+    def add(self, x: np.ndarray) -> None:
+        """Append the section's next samples (leading NaN, the lane's settling, left out)."""
+        if self.n == 0:
+            ok = np.flatnonzero(np.isfinite(x))
+            x = x[ok[0] :] if ok.size else x[:0]
+        self.buf = np.concatenate([self.buf, x])
+        self.n += x.size
+
+    def estimate(self) -> float:
+        """The section's ``f0`` so far, Hz (the previous one when none is found)."""
+        short = self.n < (self.nfft if self.first else 2 * self.nfft)
+        if short:
+            f0 = psd_peak_frequency(self.buf, self.fs, self.hcfg.band_hz)
+            if not self.first:
+                f0 = section_f0(self.buf, self.fs, self.hcfg, f0)
+        else:
+            if self.win is None:
+                self.win = spectral.window(self.nfft)
+            ss = spectral.spectral_sums(self.buf, None, self.win, self.step, self.nfft)
+            self.sums += ss.sxx
+            done = ss.n_used + ss.n_skipped
+            self.buf = self.buf[done * self.step :]
+            f = np.fft.rfftfreq(self.nfft, 1.0 / self.fs)
+            band = (f >= self.hcfg.band_hz[0]) & (f <= self.hcfg.band_hz[1])
+            ok = band.any() and self.sums[band].any()
+            f0 = float(f[band][np.argmax(self.sums[band])]) if ok else math.nan
+        if math.isfinite(f0):
+            self.f0 = f0
+        return self.f0
 
 
 class RmsWatch:
@@ -99,6 +152,7 @@ class RmsWatch:
         self.raw, self.raw0 = np.empty(0), 0
         self.y, self.y0 = np.empty(0), 0
         self.sec0, self.n_sections = 0, 1
+        self.spectrum = SectionSpectrum(self.fs, hcfg, first=True)
         self.f0 = math.nan
         self.band: tuple[float, float] | None = None
         self.bp: CausalBandpass | None = None
@@ -133,6 +187,7 @@ class RmsWatch:
     def _step(self, x: np.ndarray) -> list[Decision]:
         self.raw = np.concatenate([self.raw, x])
         self.n += x.size
+        self.spectrum.add(x)  # a section starting in this step takes its samples from raw
         self._sections()
         if self.n >= self.f0_due:
             self._update_f0()
@@ -157,20 +212,14 @@ class RmsWatch:
             if v is not None and self.tracker.push(g, abs(v)):
                 self.sec0 = int(math.ceil((g - self.t0_s) * self.fs - 1e-9))
                 self.n_sections += 1
+                self.spectrum = SectionSpectrum(self.fs, self.hcfg, first=False)
+                self.spectrum.add(self.raw[max(0, self.sec0 - self.raw0) : self.n - self.raw0])
                 self.f0_due = 0
 
     def _update_f0(self) -> None:
         self.f0_due = self.n + int(F0_EVERY_S * self.fs)
         h = self.hcfg
-        if h.en14363_f0_hz:
-            f0 = float(h.en14363_f0_hz)
-        else:
-            x = self.raw[max(0, self.sec0 - self.raw0) :]
-            ok = np.flatnonzero(np.isfinite(x))
-            x = x[ok[0] :] if ok.size else x[:0]  # not the lane's settling samples (NaN)
-            f0 = psd_peak_frequency(x, self.fs, h.band_hz)
-            if self.n_sections > 1:
-                f0 = section_f0(x, self.fs, h, f0)
+        f0 = float(h.en14363_f0_hz) if h.en14363_f0_hz else self.spectrum.estimate()
         if not math.isfinite(f0) or f0 == self.f0:
             return
         band, _ = en14363_band(f0)
@@ -293,11 +342,11 @@ class RmsWatch:
         keep_y = self.n - (2 * h + 1) - int(Y_KEEP_S * self.fs)
         if self.in_event:
             keep_y = min(keep_y, self.start)
-        keep_y = max(keep_y, self.n - int(F0_KEEP_S * self.fs))
+        keep_y = max(keep_y, self.n - int(EVENT_KEEP_S * self.fs))
         if keep_y > self.y0:
             self.y = self.y[keep_y - self.y0 :]
             self.y0 = keep_y
-        keep_raw = min(max(self.sec0, self.n - int(F0_KEEP_S * self.fs)), self.y0)
+        keep_raw = self.y0
         if keep_raw > self.raw0:
             self.raw = self.raw[keep_raw - self.raw0 :]
             self.raw0 = keep_raw

@@ -91,3 +91,32 @@ def test_live_en14363_alarms_match_the_offline_events(with_speed):
         rel = 0.1 if with_speed else 0.2
         assert c.extra["rms_ms2"] == pytest.approx(ev.rms_ms2, rel=rel)
         assert c.peak_ms2 == pytest.approx(ev.peak_ms2, rel=rel)
+
+
+@pytest.mark.parametrize("first", [True, False])
+def test_section_spectrum_grown_piecewise_is_the_offline_f0_of_the_section_so_far(first):
+    from pipeline.analysis.en14363 import psd_peak_frequency, section_f0
+    from pipeline.live.rms_watch import SectionSpectrum
+
+    hcfg = HuntingConfig(criterion="en14363")
+    rng = np.random.default_rng(5)
+    # two lines: 4.3 Hz the first 30 s, then a stronger 6.1 Hz (the peak moves as the section grows)
+    t = np.arange(int(70 * FS)) / FS
+    x = rng.standard_normal(t.size) + 3 * np.sin(2 * np.pi * 4.3 * t)
+    x += np.where(t > 30, 8 * np.sin(2 * np.pi * 6.1 * t), 0.0)
+    x[:40] = np.nan  # the lane's settling samples: not part of the section's spectrum
+    spec = SectionSpectrum(FS, hcfg, first=first)
+    cuts = np.cumsum(rng.integers(20, 900, 400))
+    seen = []
+    for a, b in zip(np.concatenate([[0], cuts]), cuts, strict=False):
+        if a >= x.size:
+            break
+        spec.add(x[a:b])
+        if b % 5 == 0 or b >= x.size:
+            so_far = x[40 : min(b, x.size)]
+            whole = psd_peak_frequency(so_far, FS, hcfg.band_hz)
+            truth = whole if first else section_f0(so_far, FS, hcfg, whole)
+            if math.isfinite(truth):
+                assert spec.estimate() == pytest.approx(truth, abs=1e-9), b
+                seen.append(truth)
+    assert seen and seen[-1] == pytest.approx(6.1, abs=0.05) and min(seen) < 5  # the peak moved
