@@ -21,6 +21,7 @@ delay of :meth:`CausalBandpass.group_delay_s` (``docs/hunting.md``, "Live").
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -118,10 +119,7 @@ class CausalBandpass:
     """
 
     def __init__(self, band_hz: tuple[float, float], rate_hz: float, order: int = 4) -> None:
-        from pipeline.dsp.filters import bandpass_sos
-
-        sos = bandpass_sos(band_hz, rate_hz, order, zero_phase=True)
-        self.sos = np.vstack([sos, sos])
+        self.sos = _forward_twice_sos(tuple(map(float, band_hz)), float(rate_hz), order)
         self.rate_hz = float(rate_hz)
         self._zi: np.ndarray | None = None
 
@@ -148,6 +146,15 @@ class CausalBandpass:
         _, h = signal.sosfreqz(self.sos, worN=w, fs=self.rate_hz)
         dphi = np.unwrap(np.angle(h))
         return float(-(dphi[1] - dphi[0]) / (2 * math.pi * (w[1] - w[0])))
+
+
+@functools.lru_cache(maxsize=64)
+def _forward_twice_sos(band_hz: tuple[float, float], rate_hz: float, order: int) -> np.ndarray:
+    """The offline band-pass's SOS twice over, designed once per band (en14363 bands recur)."""
+    from pipeline.dsp.filters import bandpass_sos
+
+    sos = bandpass_sos(band_hz, rate_hz, order, zero_phase=True)
+    return np.vstack([sos, sos])  # shared between filters, which only read it
 
 
 class TrackTail:

@@ -36,8 +36,8 @@ from pipeline.live.alarms import Decision, PeakCountWatch
 from pipeline.live.lane import CausalBandpass, LiveChannel, TrackTail
 from pipeline.live.rms_watch import RmsWatch
 
-#: seconds between polls of a file that has not grown
-POLL_S = 0.05
+#: seconds between polls of a file that has not grown (an empty poll is one fstat and a read)
+POLL_S = 0.02
 
 
 @dataclass
@@ -69,12 +69,23 @@ def warm_up(band_hz: tuple[float, float] = (0.5, 10.0)) -> None:
     """Import and build what the lane needs now, not when the first data arrive.
 
     scipy.signal's first import costs about a second (several on a busy
-    machine); paid during the watch it would delay the first alarms.
+    machine), and each first call (a window, a filter design, the frequency
+    refinement) imports more; paid during the watch they would delay the
+    first alarms. Two seconds of a 7 Hz oscillation through both criteria
+    take every path an alarm takes.
     """
+    import mcap.stream_reader  # noqa: F401  (the follower's chunk reader: ~50 ms, and lz4)
+
+    from pipeline.config import HuntingConfig
     from pipeline.dsp.decimate import StreamDecimator
 
     StreamDecimator(2000.0, 500.0).process(np.zeros(64))
-    CausalBandpass(band_hz, 500.0).group_delay_s(5.0)
+    t = np.arange(1000) / 500.0
+    x = 10.0 * np.sin(2 * np.pi * 7.0 * t)
+    hcfg = HuntingConfig()
+    bp = CausalBandpass(band_hz, 500.0)
+    PeakCountWatch(hcfg, 500.0, 0.0, bp.group_delay_s).feed(bp.process(x))
+    RmsWatch(hcfg, 1.0, 500.0, 0.0, 0.0).feed(x)
 
 
 class _Detector:
