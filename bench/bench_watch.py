@@ -9,7 +9,8 @@ Two figures, each from whole ``railvib watch`` processes as a user types them:
    watcher is started first; the writer waits until it says it is watching.
    Latency of an alarm = the time it was printed (its ``wall_time_utc``)
    minus the time the writer's flush put the sample that completed the
-   criterion (``t_s``) into the file. p50 and p99 over the alarms of each run.
+   criterion (``t_s``) into the file. p50 and p99 over the alarms of each run,
+   both criteria (``uic515`` and ``en14363``) judged.
 2. **keep-up** (target >= 20x real time): ``railvib watch`` on finished runs
    of 10 channels (8 at 2 kHz, 2 at 5 kHz, JSON batches), pinned to one core
    (``taskset -c 0`` where available), a long one and one a quarter as long:
@@ -58,7 +59,7 @@ def latency_run(tmp: Path, seconds: float, speed: float) -> list[float]:
         tmp / f"go_{speed:g}",
     )
     cfg = tmp / "live.toml"
-    cfg.write_text(lw.CHANNELS_TOML)
+    cfg.write_text(BOTH + lw.CHANNELS_TOML)
     writer = subprocess.Popen(
         [
             sys.executable,
@@ -109,11 +110,14 @@ def latency_run(tmp: Path, seconds: float, speed: float) -> list[float]:
     for a in alarms:
         k = int(np.searchsorted(flushes[:, 1], a["t_s"]))
         lat.append(_wall(a) - flushes[k, 0])
-    expected = len(lw.periodic_events(seconds, 10.0))
+    expected = 2 * len(lw.periodic_events(seconds, 10.0))  # uic515 and en14363 on bogie 1
     if len(alarms) != expected:
         raise SystemExit(f"{len(alarms)} alarms, expected {expected}")
     return lat
 
+
+#: both criteria; the en14363 limit between the near miss's and axle box's rms and bogie 1's
+BOTH = '[analysis.hunting]\ncriterion = "both"\nen14363_limit_ms2 = 5.5\n'
 
 KEEPUP_TOML = "\n".join(
     f'[[channels]]\nname = "ch{i}"\nsource = "/s{i}/accel:y"\nrole = "bogie_frame"\n'
@@ -165,7 +169,7 @@ def keepup(tmp: Path, seconds: float) -> dict[str, tuple[float, float]]:
     steady-state cost of 3/4 ``seconds`` of data without the start-up.
     """
     cfg = tmp / "keepup.toml"
-    cfg.write_text(KEEPUP_TOML)
+    cfg.write_text(BOTH + KEEPUP_TOML)
     runs = {"short": keepup_file(tmp, seconds / 4), "long": keepup_file(tmp, seconds)}
     times: dict[str, list] = {}
     for _ in range(3):
