@@ -110,6 +110,8 @@ def latency_run(tmp: Path, seconds: float, speed: float) -> list[float]:
     for a in alarms:
         k = int(np.searchsorted(flushes[:, 1], a["t_s"]))
         lat.append(_wall(a) - flushes[k, 0])
+        if os.environ.get("BENCH_WATCH_DEBUG"):
+            print(a["criterion"], a["channel"], a["t_s"], round(lat[-1], 3), file=sys.stderr)
     expected = 2 * len(lw.periodic_events(seconds, 10.0))  # uic515 and en14363 on bogie 1
     if len(alarms) != expected:
         raise SystemExit(f"{len(alarms)} alarms, expected {expected}")

@@ -13,6 +13,7 @@ into one block per channel.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 
 import numpy as np
@@ -21,6 +22,17 @@ from pipeline.config import Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block
 from pipeline.io.mcap.reader import decoder_factories, message_stamp_ns, parse_source
+
+
+def json_loads(data: bytes) -> object:
+    """The reader's ``json.loads``, by orjson (7x faster on sample arrays: the live lane's
+    largest cost); a message orjson refuses (``NaN`` tokens, which json accepts) by json."""
+    import orjson
+
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError:
+        return json.loads(data)
 
 
 def _field(msg: object, path: tuple[str, ...]) -> tuple[object, object, bool]:
@@ -94,6 +106,8 @@ class BlockMaker:
             ) from None
 
     def _decoder(self, channel, schema) -> Callable[[bytes], object]:
+        if channel.message_encoding == "json":
+            return json_loads
         for f in self._factories:
             d = f.decoder_for(channel.message_encoding, schema)
             if d is not None:

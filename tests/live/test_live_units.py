@@ -244,3 +244,15 @@ def test_live_view_streams_the_recordings_entities_and_each_alarm(tmp_path):
     # 8 s of the lane, min/max-binned to 20 ms: at most 2 points per bin, at least one
     assert 400 <= rows["/bogie/bf1_lat"] <= 800
     assert rows["/track/speed_kmh"] > 0
+
+
+def test_live_json_decoding_is_the_readers_including_nan_tokens():
+    import json
+
+    from pipeline.live.mcap_blocks import json_loads as live_loads
+
+    msg = {"t0_ns": 12, "rate_hz": 2000.0, "y": [0.1, -2.5e-3, 7]}
+    assert live_loads(json.dumps(msg).encode()) == msg
+    # Python's json writes NaN as a bare token; orjson refuses it, the fallback reads it
+    out = live_loads(b'{"y": [NaN, 1.0]}')
+    assert np.isnan(out["y"][0]) and out["y"][1] == 1.0

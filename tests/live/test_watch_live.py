@@ -173,24 +173,26 @@ def test_writer_killed_mid_chunk_then_out_salvages_the_truncated_run(tmp_path, c
     assert quality.issues.str.contains("file truncated").all()
 
 
-def _partial_mcap(tmp_path: Path) -> Path:
-    """A run cut before its summary: what a logger leaves mid-run."""
-    done = tmp_path / "done.mcap"
-    proc = subprocess.run(
-        [sys.executable, str(WRITER), str(done), "--seconds", "4", "--speed", "1000"],
-        cwd=HERE,
-        check=True,
-    )
-    assert proc.returncode == 0
-    data = done.read_bytes()
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    """An 11 s run written at once by the writer (one child for every test that reads it)."""
+    done = tmp_path_factory.mktemp("finished") / "done.mcap"
+    cmd = [sys.executable, str(WRITER), str(done), "--seconds", "11", "--speed", "1000"]
+    subprocess.run(cmd, cwd=HERE, check=True)
+    return done
+
+
+def _partial_mcap(tmp_path: Path, finished: Path) -> Path:
+    """The run cut before its summary, in the middle of a record, before any hunting (< 4 s)."""
+    data = finished.read_bytes()
     part = tmp_path / "part.mcap"
-    part.write_bytes(data[: len(data) * 2 // 3])
+    part.write_bytes(data[: len(data) // 4])
     return part
 
 
 @pytest.mark.parametrize("fault", ["truncate", "replace"])
-def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, fault):
-    part = _partial_mcap(tmp_path)
+def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, fault, finished):
+    part = _partial_mcap(tmp_path, finished)
 
     def spoil() -> None:
         if fault == "truncate":
@@ -218,13 +220,13 @@ def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, 
     )
 
 
-def test_bad_config_is_exit_2_before_anything_is_watched(tmp_path, capsys):
+def test_bad_config_is_exit_2_before_anything_is_watched(tmp_path, capsys, finished):
     bad = _config(tmp_path, "[analysis.hunting]\npeak_treshold_ms2 = 8.0\n")
     missing = tmp_path / "not-yet.mcap"  # the config is judged first: the run is never looked at
     code, lines, err = _watch(capsys, str(missing), "--config", str(bad))
     assert code == 2 and lines == []
     assert err.startswith("railvib: error:") and "peak_treshold_ms2" in err and "not-yet" not in err
-    part = _partial_mcap(tmp_path)
+    part = _partial_mcap(tmp_path, finished)
     cfg = _config(tmp_path)
     cfg.write_text(cfg.read_text().replace('"/bogie2/frame/accel:y"', '"bogie2_y"'))
     code, lines, err = _watch(capsys, str(part), "--config", str(cfg))
@@ -268,13 +270,8 @@ def test_a_csv_file_growing_row_by_row(tmp_path, capsys):
     assert lines[0]["speed_kmh"] is None  # no speed channel: null, not a guess
 
 
-def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
-    done = tmp_path / "done.mcap"
-    subprocess.run(
-        [sys.executable, str(WRITER), str(done), "--seconds", "11", "--speed", "1000"],
-        cwd=HERE,
-        check=True,
-    )
+def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys, finished):
+    done = finished
     cfg = str(_config(tmp_path))
     _, whole, _ = _watch(capsys, str(done), "--config", cfg)
     t0 = time.monotonic()
@@ -292,8 +289,8 @@ def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
     assert [ln["state"] for ln in whole] == ["alarm", "clear"]
 
 
-def test_sigint_stops_the_watch_cleanly(tmp_path):
-    part = _partial_mcap(tmp_path)
+def test_sigint_stops_the_watch_cleanly(tmp_path, finished):
+    part = _partial_mcap(tmp_path, finished)
     cmd = [sys.executable, "-m", "pipeline.commands.cli", "watch", str(part)]
     cmd += ["--config", str(_config(tmp_path)), "--idle-timeout", "60"]
     proc = subprocess.Popen(
@@ -306,4 +303,4 @@ def test_sigint_stops_the_watch_cleanly(tmp_path):
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert "stopped (interrupted)" in err and "Traceback" not in err
-    assert out == ""  # the 2.7 s written hold no hunting: nothing on stdout
+    assert out == ""  # the 2.75 s written hold no hunting: nothing on stdout
