@@ -6,7 +6,9 @@ each poll go through the channel's :class:`~pipeline.live.lane.LiveChannel`,
 and the lateral bogie-frame and axle-box channels (the offline criterion's
 channels, :data:`~pipeline.analysis.hunting.HUNTING_ROLES`) through a
 :class:`~pipeline.live.lane.CausalBandpass` and a
-:class:`~pipeline.live.alarms.PeakCountWatch`. Every decision is handed to
+:class:`~pipeline.live.alarms.PeakCountWatch` (``uic515``/``gbt5599``), or a
+:class:`~pipeline.live.rms_watch.RmsWatch` (``en14363``, its own band-pass
+about the section's ``f0``); ``both`` runs one of each. Every decision is handed to
 ``emit`` at once. The watch ends at the MCAP footer, after ``idle_timeout_s``
 without growth, or on SIGINT (KeyboardInterrupt), whichever comes first.
 
