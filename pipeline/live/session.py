@@ -104,6 +104,7 @@ class _Detector:
     ) -> None:
         hcfg = cfg.analysis.hunting
         self.criterion = criterion
+        self.said_problem = False
         if criterion not in PEAK_COUNT_CRITERIA:
             t0 = float(lane.time_s(first, run_t0_ns))
             self.rms = RmsWatch(hcfg, en14363_limit(cfg), lane.rate_hz, t0, lane.delay_s, speed)
@@ -260,6 +261,11 @@ class Watch:
         for det in self.detectors[name]:
             for d in det.feed(y):
                 self._say(lane, det, d)
+            if det.rms is not None and det.rms.problem and not det.said_problem:
+                det.said_problem = True  # as process notes it: this band is not judged
+                print(
+                    f"railvib watch: channel {name!r}: en14363: {det.rms.problem}", file=sys.stderr
+                )
 
     def _speed_tail(self) -> TrackTail | None:
         c = next((c for c in self.cfg.channels if c.role == "speed"), None)

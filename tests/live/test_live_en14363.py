@@ -120,3 +120,12 @@ def test_section_spectrum_grown_piecewise_is_the_offline_f0_of_the_section_so_fa
                 assert spec.estimate() == pytest.approx(truth, abs=1e-9), b
                 seen.append(truth)
     assert seen and seen[-1] == pytest.approx(6.1, abs=0.05) and min(seen) < 5  # the peak moved
+
+
+def test_a_band_above_nyquist_is_not_judged_and_says_so():
+    # en14363_f0_hz = 249 Hz at 500 Hz: f0 + 2 Hz is past Nyquist; process notes "not evaluated"
+    hcfg = HuntingConfig(criterion="en14363", en14363_f0_hz=249.0, band_hz=(0.5, 10.0))
+    watch = RmsWatch(hcfg, LIMIT, FS, 0.0, 0.0)
+    t = np.arange(int(5 * FS)) / FS
+    assert watch.feed(20 * np.sin(2 * np.pi * 7 * t)) + watch.close() == []
+    assert watch.problem and "en14363 band" in watch.problem
