@@ -79,7 +79,7 @@ def _events(out: Path, run: str) -> pd.DataFrame:
 
 def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
     run, log, out = tmp_path / "live.mcap", tmp_path / "log.json", tmp_path / "out"
-    args = ("--seconds", "20", "--speed", "2.5", "--pause-at", "12", "--pause-s", "1.5")
+    args = ("--seconds", "20", "--speed", "4", "--pause-at", "12", "--pause-s", "1.5")
     writer = _start_writer(run, log, *args, "--late-topic", "bf1", "--late-topic-at", "2")
     try:
         cfg = _config(tmp_path, BOTH)
