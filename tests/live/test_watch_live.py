@@ -39,6 +39,8 @@ from pipeline.live.session import warm_up
 warm_up()
 
 WRITER = Path(__file__).with_name("live_writer.py")
+#: --out without report.html and recording.rrd: the tables are what these tests compare
+FAST_OUT = ("--no-report", "--no-rerun")
 HERE = Path(__file__).resolve().parents[2]
 
 
@@ -84,7 +86,15 @@ def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
     try:
         cfg = _config(tmp_path, BOTH)
         code, lines, err = _watch(
-            capsys, str(run), "--config", str(cfg), "--idle-timeout", "4", "--out", str(out)
+            capsys,
+            str(run),
+            "--config",
+            str(cfg),
+            "--idle-timeout",
+            "4",
+            "--out",
+            str(out),
+            *FAST_OUT,
         )
     finally:
         writer.wait(timeout=60)
@@ -157,7 +167,15 @@ def test_writer_killed_mid_chunk_then_out_salvages_the_truncated_run(tmp_path, c
     writer = _start_writer(run, None, "--seconds", "14", "--speed", "10", "--kill-at", "11.5")
     cfg = _config(tmp_path)
     code, lines, err = _watch(
-        capsys, str(run), "--config", str(cfg), "--idle-timeout", "1.5", "--out", str(out)
+        capsys,
+        str(run),
+        "--config",
+        str(cfg),
+        "--idle-timeout",
+        "1.5",
+        "--out",
+        str(out),
+        *FAST_OUT,
     )
     assert writer.wait(timeout=30) == -9  # SIGKILL, half-way through a write
     assert code == 0, err
