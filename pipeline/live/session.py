@@ -6,7 +6,9 @@ each poll go through the channel's :class:`~pipeline.live.lane.LiveChannel`,
 and the lateral bogie-frame and axle-box channels (the offline criterion's
 channels, :data:`~pipeline.analysis.hunting.HUNTING_ROLES`) through a
 :class:`~pipeline.live.lane.CausalBandpass` and a
-:class:`~pipeline.live.alarms.PeakCountWatch`. Every decision is handed to
+:class:`~pipeline.live.alarms.PeakCountWatch` (``uic515``/``gbt5599``), or a
+:class:`~pipeline.live.rms_watch.RmsWatch` (``en14363``, its own band-pass
+about the section's ``f0``); ``both`` runs one of each. Every decision is handed to
 ``emit`` at once. The watch ends at the MCAP footer, after ``idle_timeout_s``
 without growth, or on SIGINT (KeyboardInterrupt), whichever comes first.
 
@@ -28,14 +30,16 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.analysis.en14363 import en14363_limit_ms2
 from pipeline.analysis.hunting import HUNTING_ROLES, PEAK_COUNT_CRITERIA
 from pipeline.config import Config
 from pipeline.io.base import Block
 from pipeline.live.alarms import Decision, PeakCountWatch
 from pipeline.live.lane import CausalBandpass, LiveChannel, TrackTail
+from pipeline.live.rms_watch import RmsWatch
 
-#: seconds between polls of a file that has not grown
-POLL_S = 0.05
+#: seconds between polls of a file that has not grown (an empty poll is one fstat and a read)
+POLL_S = 0.02
 
 
 @dataclass
@@ -50,32 +54,62 @@ class WatchSummary:
 
 
 def live_criteria(criterion: str) -> tuple[str, ...]:
-    """The criteria judged live: the peak count (``en14363`` is judged on the finished run)."""
-    if criterion in PEAK_COUNT_CRITERIA:
-        return (criterion,)
-    return ("uic515",) if criterion == "both" else ()
+    """The criteria judged live: those of ``process`` (``both``: uic515 and en14363)."""
+    return ("uic515", "en14363") if criterion == "both" else (criterion,)
+
+
+def en14363_limit(cfg: Config) -> float | None:
+    """The en14363 rms limit, m/s^2, as ``process`` takes it; None without a bogie mass."""
+    hcfg = cfg.analysis.hunting
+    if hcfg.en14363_limit_ms2:
+        return float(hcfg.en14363_limit_ms2)
+    mass_t = cfg.vehicle.stability_bogie_mass_t if cfg.vehicle is not None else None
+    return en14363_limit_ms2(mass_t) if mass_t is not None else None
 
 
 def warm_up(band_hz: tuple[float, float] = (0.5, 10.0)) -> None:
     """Import and build what the lane needs now, not when the first data arrive.
 
     scipy.signal's first import costs about a second (several on a busy
-    machine); paid during the watch it would delay the first alarms.
+    machine), and each first call (a window, a filter design, the frequency
+    refinement) imports more; paid during the watch they would delay the
+    first alarms. Two seconds of a 7 Hz oscillation through both criteria
+    take every path an alarm takes.
     """
+    import mcap.stream_reader  # noqa: F401  (the follower's chunk reader: ~50 ms, and lz4)
+
+    from pipeline.config import HuntingConfig
     from pipeline.dsp.decimate import StreamDecimator
 
     StreamDecimator(2000.0, 500.0).process(np.zeros(64))
-    CausalBandpass(band_hz, 500.0).group_delay_s(5.0)
+    t = np.arange(1000) / 500.0
+    x = 10.0 * np.sin(2 * np.pi * 7.0 * t)
+    hcfg = HuntingConfig()
+    bp = CausalBandpass(band_hz, 500.0)
+    PeakCountWatch(hcfg, 500.0, 0.0, bp.group_delay_s).feed(bp.process(x))
+    RmsWatch(hcfg, 1.0, 500.0, 0.0, 0.0).feed(x)
 
 
 class _Detector:
-    """Band-pass and peak count of one channel and criterion."""
+    """Band-pass and peak count (or en14363 rolling rms) of one channel and criterion."""
 
     def __init__(
-        self, lane: LiveChannel, cfg: Config, criterion: str, run_t0_ns: int, first: int
+        self,
+        lane: LiveChannel,
+        cfg: Config,
+        criterion: str,
+        run_t0_ns: int,
+        first: int,
+        speed: TrackTail | None = None,
     ) -> None:
         hcfg = cfg.analysis.hunting
         self.criterion = criterion
+        self.said_problem = False
+        if criterion not in PEAK_COUNT_CRITERIA:
+            t0 = float(lane.time_s(first, run_t0_ns))
+            self.rms = RmsWatch(hcfg, en14363_limit(cfg), lane.rate_hz, t0, lane.delay_s, speed)
+            return
+        self.rms = None
         self.bp = CausalBandpass(tuple(hcfg.band_hz), lane.rate_hz)
         t0 = float(lane.time_s(first, run_t0_ns))
         dec = lane.delay_s
@@ -84,7 +118,16 @@ class _Detector:
         )
 
     def feed(self, y: np.ndarray) -> list[Decision]:
+        if self.rms is not None:
+            return self.rms.feed(y)
         return self.watch.feed(self.bp.process(y))
+
+    def close(self) -> list[Decision]:
+        """What the end of the run decides (an open event ends there, as offline)."""
+        if self.rms is not None:
+            return self.rms.close()
+        d = self.watch.close()
+        return [] if d is None else [d]
 
 
 class Watch:
@@ -112,6 +155,8 @@ class Watch:
         self.status = status
         self.lanes = {c.name: LiveChannel(c, cfg.analysis.rate_hz) for c in cfg.channels}
         self.criteria = live_criteria(cfg.analysis.hunting.criterion)
+        if en14363_limit(cfg) is None:  # process cannot judge it either (no bogie mass)
+            self.criteria = tuple(c for c in self.criteria if c != "en14363")
         self.detectors: dict[str, list[_Detector]] = {}
         self.tracks: dict[str, TrackTail] = {}
         for role in ("speed", "position"):
@@ -193,8 +238,7 @@ class Watch:
             self._consume(lane, n_before, lane.finish())
         for name, dets in self.detectors.items():
             for det in dets:
-                d = det.watch.close()  # an event open at the end ends there, as offline
-                if d is not None:
+                for d in det.close():
                     self._say(self.lanes[name], det, d)
 
     def _consume(self, lane: LiveChannel, n_before: int, y: np.ndarray) -> None:
@@ -211,11 +255,21 @@ class Watch:
             return
         if name not in self.detectors:
             self.detectors[name] = [
-                _Detector(lane, self.cfg, c, self.run_t0_ns, n_before) for c in self.criteria
+                _Detector(lane, self.cfg, c, self.run_t0_ns, n_before, self._speed_tail())
+                for c in self.criteria
             ]
         for det in self.detectors[name]:
             for d in det.feed(y):
                 self._say(lane, det, d)
+            if det.rms is not None and det.rms.problem and not det.said_problem:
+                det.said_problem = True  # as process notes it: this band is not judged
+                print(
+                    f"railvib watch: channel {name!r}: en14363: {det.rms.problem}", file=sys.stderr
+                )
+
+    def _speed_tail(self) -> TrackTail | None:
+        c = next((c for c in self.cfg.channels if c.role == "speed"), None)
+        return self.tracks.get(c.name) if c is not None else None
 
     def _say(self, lane: LiveChannel, det: _Detector, d: Decision) -> None:
         c = lane.cfg

@@ -39,6 +39,8 @@ from pipeline.live.session import warm_up
 warm_up()
 
 WRITER = Path(__file__).with_name("live_writer.py")
+#: --out without report.html and recording.rrd: the tables are what these tests compare
+FAST_OUT = ("--no-report", "--no-rerun")
 HERE = Path(__file__).resolve().parents[2]
 
 
@@ -79,39 +81,67 @@ def _events(out: Path, run: str) -> pd.DataFrame:
 
 def test_live_run_alarms_match_process_within_a_second(tmp_path, capsys):
     run, log, out = tmp_path / "live.mcap", tmp_path / "log.json", tmp_path / "out"
-    args = ("--seconds", "20", "--speed", "2.5", "--pause-at", "12", "--pause-s", "1.5")
+    args = ("--seconds", "20", "--speed", "4", "--pause-at", "12", "--pause-s", "1.5")
     writer = _start_writer(run, log, *args, "--late-topic", "bf1", "--late-topic-at", "2")
     try:
-        cfg = _config(tmp_path)
+        cfg = _config(tmp_path, BOTH)
         code, lines, err = _watch(
-            capsys, str(run), "--config", str(cfg), "--idle-timeout", "4", "--out", str(out)
+            capsys,
+            str(run),
+            "--config",
+            str(cfg),
+            "--idle-timeout",
+            "4",
+            "--out",
+            str(out),
+            *FAST_OUT,
         )
     finally:
         writer.wait(timeout=60)
     assert code == 0, err
     assert "stopped (footer)" in err  # ended by itself at the footer, not the idle timeout
-    events = _events(out, "live")
-    events = events[events.criterion == "uic515"]
-    alarms = [ln for ln in lines if ln["state"] == "alarm"]
-    clears = [ln for ln in lines if ln["state"] == "clear"]
-    # the truth: two events on bogie 1; the near miss (bogie 2), the impact and the axle box never
-    assert list(events.channel) == ["bf1_lat", "bf1_lat"]
-    assert [a["channel"] for a in alarms] == list(events.channel)
-    assert [c["channel"] for c in clears] == list(events.channel)
-    n_req = 2 * 6
     flushes = np.array(json.loads(log.read_text()))  # (wall time, newest sample's run time)
-    for a, c, ev in zip(alarms, clears, events.itertuples(), strict=True):
-        # decided offline at the end of the 12th qualifying half-cycle
-        decided = ev.t_start_s + (n_req - 0.5) / (2 * ev.frequency_hz)
-        assert ev.t_start_s < a["t_s"] <= decided + 1.0
-        assert a["t_start_s"] == pytest.approx(ev.t_start_s, abs=0.1)
-        assert c["t_end_s"] == pytest.approx(ev.t_end_s, abs=0.15)
-        assert a["frequency_hz"] == pytest.approx(ev.frequency_hz, abs=0.1)
-        assert a["speed_kmh"] == pytest.approx(lw.SPEED_KMH) and a["position_km"] > 100.0
-        reached = flushes[np.searchsorted(flushes[:, 1], a["t_s"]), 0]
-        latency = _wall(a) - reached
-        assert 0.0 <= latency <= 1.0, f"alarm printed {latency:.2f} s after its data was written"
-    assert not any(abs(a["t_s"] - lw.IMPACT[0] - 1) < 2 for a in alarms)
+    all_events = _events(out, "live")
+    for crit in ("uic515", "en14363"):
+        events = all_events[all_events.criterion == crit]
+        alarms = [ln for ln in lines if ln["state"] == "alarm" and ln["criterion"] == crit]
+        clears = [ln for ln in lines if ln["state"] == "clear" and ln["criterion"] == crit]
+        # the truth: two events on bogie 1; the near miss (bogie 2), the impact and the axle box never
+        assert list(events.channel) == ["bf1_lat", "bf1_lat"], crit
+        assert [a["channel"] for a in alarms] == list(events.channel)
+        assert [c["channel"] for c in clears] == list(events.channel)
+        for a, c, ev in zip(alarms, clears, events.itertuples(), strict=True):
+            decided = _decidable_s(crit, ev)
+            assert ev.t_start_s < a["t_s"] <= decided + 1.0, crit
+            assert a["t_start_s"] == pytest.approx(
+                ev.t_start_s, abs=0.2 if crit == "en14363" else 0.1
+            )
+            assert c["t_end_s"] == pytest.approx(
+                ev.t_end_s, abs=0.25 if crit == "en14363" else 0.15
+            )
+            assert c["frequency_hz"] == pytest.approx(ev.frequency_hz, abs=0.1)
+            assert a["speed_kmh"] == pytest.approx(lw.SPEED_KMH) and a["position_km"] > 100.0
+            reached = flushes[np.searchsorted(flushes[:, 1], a["t_s"]), 0]
+            latency = _wall(a) - reached
+            assert 0.0 <= latency <= 1.0, (
+                f"alarm printed {latency:.2f} s after its data was written"
+            )
+        assert not any(abs(a["t_s"] - lw.IMPACT[0] - 1) < 2 for a in alarms)
+    en = [ln for ln in lines if ln["criterion"] == "en14363"]
+    assert all(ln["threshold_ms2"] == EN_LIMIT and ln["f0_hz"] > 0 for ln in en)
+
+
+#: both criteria; en14363 at a limit between the near miss (4.2) and axle box (5.1) rms and the events (7.8, 8.5)
+EN_LIMIT = 5.5
+BOTH = f'[analysis.hunting]\ncriterion = "both"\nen14363_limit_ms2 = {EN_LIMIT}\n'
+
+
+def _decidable_s(crit: str, ev) -> float:
+    """When the event could first be decided offline, s of run time."""
+    if crit == "en14363":  # the centred 100 m window's last sample
+        return ev.t_start_s + 100.0 / (lw.SPEED_KMH / 3.6) / 2
+    n_req = 2 * 6  # the end of the 12th qualifying half-cycle
+    return ev.t_start_s + (n_req - 0.5) / (2 * ev.frequency_hz)
 
 
 def test_a_pause_longer_than_the_idle_timeout_ends_the_watch(tmp_path, capsys):
@@ -137,7 +167,15 @@ def test_writer_killed_mid_chunk_then_out_salvages_the_truncated_run(tmp_path, c
     writer = _start_writer(run, None, "--seconds", "14", "--speed", "10", "--kill-at", "11.5")
     cfg = _config(tmp_path)
     code, lines, err = _watch(
-        capsys, str(run), "--config", str(cfg), "--idle-timeout", "1.5", "--out", str(out)
+        capsys,
+        str(run),
+        "--config",
+        str(cfg),
+        "--idle-timeout",
+        "1.5",
+        "--out",
+        str(out),
+        *FAST_OUT,
     )
     assert writer.wait(timeout=30) == -9  # SIGKILL, half-way through a write
     assert code == 0, err
@@ -153,24 +191,26 @@ def test_writer_killed_mid_chunk_then_out_salvages_the_truncated_run(tmp_path, c
     assert quality.issues.str.contains("file truncated").all()
 
 
-def _partial_mcap(tmp_path: Path) -> Path:
-    """A run cut before its summary: what a logger leaves mid-run."""
-    done = tmp_path / "done.mcap"
-    proc = subprocess.run(
-        [sys.executable, str(WRITER), str(done), "--seconds", "4", "--speed", "1000"],
-        cwd=HERE,
-        check=True,
-    )
-    assert proc.returncode == 0
-    data = done.read_bytes()
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    """An 11 s run written at once by the writer (one child for every test that reads it)."""
+    done = tmp_path_factory.mktemp("finished") / "done.mcap"
+    cmd = [sys.executable, str(WRITER), str(done), "--seconds", "11", "--speed", "1000"]
+    subprocess.run(cmd, cwd=HERE, check=True)
+    return done
+
+
+def _partial_mcap(tmp_path: Path, finished: Path) -> Path:
+    """The run cut before its summary, in the middle of a record, before any hunting (< 4 s)."""
+    data = finished.read_bytes()
     part = tmp_path / "part.mcap"
-    part.write_bytes(data[: len(data) * 2 // 3])
+    part.write_bytes(data[: len(data) // 4])
     return part
 
 
 @pytest.mark.parametrize("fault", ["truncate", "replace"])
-def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, fault):
-    part = _partial_mcap(tmp_path)
+def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, fault, finished):
+    part = _partial_mcap(tmp_path, finished)
 
     def spoil() -> None:
         if fault == "truncate":
@@ -198,13 +238,13 @@ def test_a_file_truncated_or_replaced_while_watched_is_exit_2(tmp_path, capsys, 
     )
 
 
-def test_bad_config_is_exit_2_before_anything_is_watched(tmp_path, capsys):
+def test_bad_config_is_exit_2_before_anything_is_watched(tmp_path, capsys, finished):
     bad = _config(tmp_path, "[analysis.hunting]\npeak_treshold_ms2 = 8.0\n")
     missing = tmp_path / "not-yet.mcap"  # the config is judged first: the run is never looked at
     code, lines, err = _watch(capsys, str(missing), "--config", str(bad))
     assert code == 2 and lines == []
     assert err.startswith("railvib: error:") and "peak_treshold_ms2" in err and "not-yet" not in err
-    part = _partial_mcap(tmp_path)
+    part = _partial_mcap(tmp_path, finished)
     cfg = _config(tmp_path)
     cfg.write_text(cfg.read_text().replace('"/bogie2/frame/accel:y"', '"bogie2_y"'))
     code, lines, err = _watch(capsys, str(part), "--config", str(cfg))
@@ -248,13 +288,8 @@ def test_a_csv_file_growing_row_by_row(tmp_path, capsys):
     assert lines[0]["speed_kmh"] is None  # no speed channel: null, not a guess
 
 
-def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
-    done = tmp_path / "done.mcap"
-    subprocess.run(
-        [sys.executable, str(WRITER), str(done), "--seconds", "11", "--speed", "1000"],
-        cwd=HERE,
-        check=True,
-    )
+def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys, finished):
+    done = finished
     cfg = str(_config(tmp_path))
     _, whole, _ = _watch(capsys, str(done), "--config", cfg)
     t0 = time.monotonic()
@@ -272,8 +307,8 @@ def test_replay_plays_a_finished_file_as_if_written(tmp_path, capsys):
     assert [ln["state"] for ln in whole] == ["alarm", "clear"]
 
 
-def test_sigint_stops_the_watch_cleanly(tmp_path):
-    part = _partial_mcap(tmp_path)
+def test_sigint_stops_the_watch_cleanly(tmp_path, finished):
+    part = _partial_mcap(tmp_path, finished)
     cmd = [sys.executable, "-m", "pipeline.commands.cli", "watch", str(part)]
     cmd += ["--config", str(_config(tmp_path)), "--idle-timeout", "60"]
     proc = subprocess.Popen(
@@ -286,4 +321,4 @@ def test_sigint_stops_the_watch_cleanly(tmp_path):
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert "stopped (interrupted)" in err and "Traceback" not in err
-    assert out == ""  # the 2.7 s written hold no hunting: nothing on stdout
+    assert out == ""  # the 2.75 s written hold no hunting: nothing on stdout
