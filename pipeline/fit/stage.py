@@ -20,6 +20,7 @@ PSD peak in the hunting band.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -92,10 +93,8 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
     except SegmentError as exc:  # NaN gaps or a dead channel: no mode fit, said why
         modes, mskipped, vehicle_id = [], [{"reason": f"no car-body mode fit: {exc}"}], vehicle
     clipped = unreliable_channels(run)
-    for row in rows:  # a clipped channel's fit is marked, not dropped
-        why = [clipped[c] for c in (row.get("carbody_channel"), row.get("channel")) if c in clipped]
-        if why:
-            row["unreliable"] = "; ".join(why)
+    mark_unreliable(rows, clipped)
+    mark_unreliable(modes, clipped)
     out["equipment"], out["carbody_modes"] = rows, modes
     out["skipped"] = skipped + mskipped
     out["model_vs_measurement"] = model_vs_measurement(run, cfg, vehicle_id, equipment, identified)
@@ -150,3 +149,23 @@ def _run_info(run: Run, events: list[HuntingEvent]) -> dict:
         v = spd[0].samples[np.isfinite(spd[0].samples)]
         info["mean_speed_kmh"] = float(v.mean() * 3.6) if v.size else None
     return info
+
+
+def mark_unreliable(rows: list[dict], clipped: Mapping[str, str]) -> None:
+    """Mark each fit row that used a clipped channel: ``unreliable`` holds the reasons.
+
+    A suspension row names its ``carbody_channel`` and ``channel``, a car-body
+    mode row its ``inputs`` (bogie-frame groups) and ``outputs``; the fit is
+    kept, not dropped (``clipped``: :func:`pipeline.wide.quality.unreliable_channels`).
+    """
+    for row in rows:
+        inputs = [c for group in row.get("inputs") or () for c in group]
+        used = [
+            row.get("carbody_channel"),
+            row.get("channel"),
+            *inputs,
+            *(row.get("outputs") or ()),
+        ]
+        why = list(dict.fromkeys(clipped[c] for c in used if isinstance(c, str) and c in clipped))
+        if why:
+            row["unreliable"] = "; ".join(why)

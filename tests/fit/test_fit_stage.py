@@ -226,3 +226,23 @@ def test_campaign_trend_flags_a_run_outside_the_design_range(cfg, tmp_path):
     assert campaign_trend(tmp_path).num_rows == 2
     with pytest.raises(InputError, match="no such file"):
         read_fit(tmp_path / "nope" / "fit.json")
+
+
+def test_fits_that_used_a_clipped_channel_are_marked_not_dropped():
+    from pipeline.fit.stage import mark_unreliable
+
+    clipped = {"cb_lat": "channel 'cb_lat' clipped", "bf2_lat": "channel 'bf2_lat' clipped"}
+    suspension = [
+        {"carbody_channel": "cb_lat", "channel": "eq_lat"},
+        {"carbody_channel": "cb_vert", "channel": "eq_vert"},
+    ]
+    modes = [
+        {"inputs": [["bf1_lat"], ["bf2_lat"]], "outputs": ["cb_lat", "cb_rear_lat"]},
+        {"inputs": [["bf1_vert"]], "outputs": ["cb_vert"]},
+    ]
+    mark_unreliable(suspension, clipped)
+    mark_unreliable(modes, clipped)
+    assert suspension[0]["unreliable"] == "channel 'cb_lat' clipped"
+    assert "unreliable" not in suspension[1]
+    assert modes[0]["unreliable"] == "channel 'bf2_lat' clipped; channel 'cb_lat' clipped"
+    assert "unreliable" not in modes[1] and len(suspension) == len(modes) == 2
