@@ -200,10 +200,9 @@ def peak_count_spans(x_bp: np.ndarray, threshold: float, n_peaks: int) -> list[_
     gap = np.zeros(idx.size, dtype=bool)
     if idx.size > 1:
         # NaN samples from each peak to the next, counted from the NaN positions (no
-        # whole-run int64 copy); the last count runs to the record's end, as reduceat's does
+        # whole-run int64 copy); a NaN after the last peak breaks nothing
         nan_at = np.flatnonzero(np.isnan(x_bp))
-        ends = np.append(idx[1:-1], x_bp.size)
-        gap[1:] = np.searchsorted(nan_at, ends) - np.searchsorted(nan_at, idx[:-1]) > 0
+        gap[1:] = np.searchsorted(nan_at, idx[1:]) - np.searchsorted(nan_at, idx[:-1]) > 0
     return qualifying_runs(idx, val, gap, threshold, n_peaks)
 
 

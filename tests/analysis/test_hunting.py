@@ -156,3 +156,17 @@ def test_half_cycle_peaks_hysteresis() -> None:
     x[np.abs(x) < 0.05] = 0.01 * np.sign(np.sin(np.arange(1000)))[np.abs(x) < 0.05]  # chatter
     idx, val = half_cycle_peaks(x, 0.1)
     assert np.all(np.abs(val) > 0.99) and np.all(np.diff(np.sign(val)) != 0)
+
+
+def test_a_gap_after_the_last_peak_does_not_cut_it_off_its_run():
+    from pipeline.analysis.hunting import peak_count_spans
+
+    fs, f = 500.0, 7.0
+    t = np.arange(int(4 * fs)) / fs
+    x = 10.0 * np.sin(2 * np.pi * f * t) * (t < 2.0)  # 14 cycles above threshold, then quiet
+    with_gap = x.copy()
+    with_gap[int(3 * fs) : int(3.2 * fs)] = np.nan  # a gap well after the last peak
+    clean, gapped = peak_count_spans(x, 8.0, 12), peak_count_spans(with_gap, 8.0, 12)
+    assert len(clean) == 1 and clean == gapped
+    # the run reaches the burst's last cycles (a half-cycle peak is decided at the next crossing)
+    assert clean[0].i1 / fs > 2.0 - 1.5 / f and clean[0].n_peaks >= 26
