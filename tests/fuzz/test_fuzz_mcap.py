@@ -27,6 +27,7 @@ from fuzz_kit import (
 )
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from railvib_testkit import channel_toml
 
 from pipeline.commands.cli import main
 from pipeline.config import load_config
@@ -36,15 +37,9 @@ from pipeline.io.registry import open_run
 from pipeline.wide.lane import read_run
 
 TOPIC = "/bogie1/frame/accel"
-ONE_CHANNEL = """
-[[channels]]
-name = "bf1_lat"
-source = "/bogie1/frame/accel:y"
-role = "bogie_frame"
-direction = "lateral"
-unit = "g"
-bogie = 1
-"""
+ONE_CHANNEL = "\n" + channel_toml(
+    "bf1_lat", f"{TOPIC}:y", "bogie_frame", "g", direction="lateral", bogie=1
+)
 N_BATCHES, BATCH = 20, 200  # 2 s of 0.1 s batches at 2 kHz
 
 
