@@ -135,11 +135,15 @@ def seconds_to_ns(t_s: np.ndarray, t0_ns: int = 0) -> np.ndarray:
     t = np.asarray(t_s)
     if t.dtype.kind == "M":  # datetime64 (TDMS timestamps)
         return t.astype("datetime64[ns]").astype(np.int64)
-    x = np.asarray(t, dtype=np.float64) * 1e9
-    if not np.isfinite(x).all():
+    x = np.multiply(t, 1e9, dtype=np.float64)
+    # one sum, not a boolean array: a NaN or an infinity anywhere makes it non-finite
+    if not np.isfinite(np.add.reduce(x)):
         raise ValueError("time holds NaN or infinite values")
-    np.rint(x, out=x)
-    return x.astype(np.int64) + t0_ns
+    ns = np.empty(x.shape, dtype=np.int64)
+    np.rint(x, out=ns, casting="unsafe")
+    if t0_ns:
+        ns += t0_ns
+    return ns
 
 
 def declared_rate_note(notes: SourceNotes, ch: ChannelConfig) -> None:
@@ -164,6 +168,8 @@ class TimedGroup:
     n_samples: int
     read: Callable[[int, int], tuple[np.ndarray, list[np.ndarray]]]
     rate_hz: float | None = None
+    #: ``read`` returns new arrays that nothing else holds: the SI scale is applied in place
+    owned: bool = False
 
 
 def group_blocks(path: Path, group: TimedGroup, chunk: int | None = None) -> Iterator[Block]:
@@ -179,7 +185,10 @@ def group_blocks(path: Path, group: TimedGroup, chunk: int | None = None) -> Ite
                     f"{path}: channel {ch.name!r}: {vals.size} samples against {t_ns.size} "
                     f"times in {group.label}"
                 )
-            yield Block(ch.name, t_ns, vals * ch.to_si if ch.to_si != 1.0 else vals, group.rate_hz)
+            if ch.to_si != 1.0:
+                owned = group.owned and vals is not t_ns and vals.flags.writeable
+                vals = np.multiply(vals, ch.to_si, out=vals if owned else None)
+            yield Block(ch.name, t_ns, vals, group.rate_hz)
 
 
 def as_samples(path: Path, ch: ChannelConfig, raw: object) -> np.ndarray:

@@ -308,3 +308,30 @@ def test_simulate_writes_each_lab_format_the_reader_reads(tmp_path, suffix):
     assert got["bf1_lat"][1].size == 4000 and got["speed"][1].size == 20
     np.testing.assert_allclose(got["speed"][1], 200 / 3.6)
     assert np.all(np.diff(got["bf1_lat"][0]) == 500_000)  # 2 kHz, ns
+
+
+def test_seconds_to_ns_rounds_to_the_nearest_ns_and_refuses_non_finite_times():
+    t = np.arange(10_001) / 3000.0  # 1/3000 s is no whole number of ns
+    want = np.array([round(i * 1e9 / 3000) for i in range(t.size)], dtype=np.int64)
+    np.testing.assert_array_equal(resolve.seconds_to_ns(t), want)
+    np.testing.assert_array_equal(resolve.seconds_to_ns(t, START_NS), want + START_NS)
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match="NaN or infinite"):
+            resolve.seconds_to_ns(np.r_[t[:5], bad, t[6:10]])
+
+
+@pytest.mark.parametrize("version", ["v5", "v7.3"])
+def test_mat_channel_scaled_in_place_leaves_its_time_variable_alone(tmp_path, version):
+    """A channel that reads its own time variable (unit g): values scaled, times not."""
+    path = write_mat_run(tmp_path / "r.mat", _groups(), version)
+    chans = channel_toml("tt", "frame.time", "bogie_frame", "g", direction="lateral", bogie=1)
+    chans += channel_toml(
+        "bf1_lat", "frame.bf1_lat", "bogie_frame", "g", direction="lateral", bogie=2
+    )
+    cfg = load_config(write_config(tmp_path / "c.toml", chans, '[input]\ntime_column = "time"\n'))
+    _, got = _collect(path, cfg, chunk=700)
+    t, v = got["tt"]
+    secs = np.arange(6000) / 2000
+    np.testing.assert_array_equal(t, np.rint(secs * 1e9).astype(np.int64))
+    np.testing.assert_allclose(v, secs * G0, rtol=1e-12)
+    np.testing.assert_allclose(got["bf1_lat"][1], _groups()[0].channels["bf1_lat"] * G0, atol=1e-12)

@@ -79,6 +79,7 @@ class MatV5:
             EOFError,
         )
         self._path = path
+        self._names: list[str] | None = None
         try:
             if heads is None:  # every variable (inspect)
                 self._vars = scipy.io.loadmat(path, simplify_cells=True)
@@ -117,6 +118,8 @@ class MatV5:
         file's other top-level variables that ``whosmat`` lists as numeric vectors."""
         import scipy.io
 
+        if self._names is not None:
+            return list(self._names)
         loaded = [n for n in _leaves(self._vars, "") if self.get(n) is not None]
         rest = [
             name
@@ -124,7 +127,8 @@ class MatV5:
             if name not in self._vars and cls in NUMERIC_CLASSES
             and len(shape) <= 2 and min(shape, default=0) == 1
         ]  # fmt: skip
-        return loaded + sorted(rest)
+        self._names = loaded + sorted(rest)
+        return list(self._names)
 
 
 def _leaves(node: dict, prefix: str) -> Iterator[str]:
@@ -149,6 +153,7 @@ class MatV73:
             self._f = h5py.File(path, "r")
         except OSError as exc:
             raise MatFormatError(one_line(exc)) from None
+        self._names: list[str] | None = None  # listed once: each channel's lookup may ask
 
     def close(self) -> None:
         self._f.close()
@@ -168,6 +173,8 @@ class MatV73:
         """The numeric vectors' paths, as :meth:`get` takes them (no text, no references)."""
         import h5py
 
+        if self._names is not None:
+            return list(self._names)
         out: list[str] = []
 
         def visit(name: str, obj) -> None:
@@ -177,7 +184,8 @@ class MatV73:
                     out.append(dotted)
 
         self._f.visititems(visit)
-        return out
+        self._names = out
+        return list(out)
 
 
 def open_mat(path: Path, heads: set[str] | None) -> MatV5 | MatV73:

@@ -156,4 +156,5 @@ class MatRunSource(RunSource):
             return times(a, b), [d.read(a, b) for d in data]
 
         label = f"time variable {key[1]!r}" if key[0] == "var" else f"rate {rate:g} Hz"
-        return TimedGroup(label, chans, n, read, rate)
+        # h5py returns a new array per slice; a v5 file's slices are views of the loaded variables
+        return TimedGroup(label, chans, n, read, rate, owned=mat.version == "v7.3")
