@@ -19,11 +19,18 @@ Figures, each against a floor measured in the same run:
    (``timings_s``) of the median run, and the rest of the whole process
    (interpreter start-up, imports, config, campaign tables).
 4. **campaign**: 4 runs on 2 workers against the same 4 on 1; target >= 1.6x.
+5. **start-up** (``--only startup``): railvib's fixed cost, i.e. ``railvib
+   process`` on a 10-second run (protobuf MCAP and CSV directory) less the
+   floor script on the same run, in seconds (wall and CPU), median of
+   ``--startup-repeat`` (5) alternating pairs; and ``railvib --help`` beside a
+   bare ``python -c pass``. On a run that short the work is a few tens of
+   milliseconds: the difference is start-up, imports, config, hashing,
+   ``run.json`` and the campaign tables.
 
 The load average is printed beside the figures (the machine is shared).
 Peak memory is ``bench_memory.py``'s.
 
-Run: ``python bench/bench_scale.py [--minutes 6] [--repeat 3] [--only whole|inprocess|campaign]``.
+Run: ``python bench/bench_scale.py [--minutes 6] [--repeat 3] [--only whole|inprocess|campaign|startup]``.
 """
 
 from __future__ import annotations
@@ -211,6 +218,40 @@ def in_process(paths: dict[str, Path], root: Path, repeat: int) -> dict:
     return res
 
 
+def startup(root: Path, repeat: int) -> dict:
+    """Railvib's fixed cost over the floor on a 10-s run, and ``railvib --help``; seconds."""
+    paths = bi.write_runs(root / "short", 10.0, kinds=("protobuf-mcap", "csv"))
+    res: dict[str, dict] = {}
+    for kind, run in paths.items():
+        cfg, out = _config_file(root, kind), root / f"short-{kind}"
+        floor = [sys.executable, "-c", FLOOR, kind, str(run)]
+        f, o = _alternate(floor, _railvib(run, cfg, out), repeat, _wall)
+        fixed = [b[0] - a[0] for a, b in zip(f, o, strict=True)]
+        fixed_cpu = [b[1] - a[1] for a, b in zip(f, o, strict=True)]
+        res[kind] = {"floor": f, "process": o}
+        res[kind] |= {
+            "fixed_s": statistics.median(fixed),
+            "fixed_cpu_s": statistics.median(fixed_cpu),
+        }
+        print(
+            f"start-up       {kind:14s} 10-s run: railvib {statistics.median(x[0] for x in o):5.2f} s "
+            f"vs floor {statistics.median(x[0] for x in f):5.2f} s: fixed cost "
+            f"{res[kind]['fixed_s']:5.2f} s wall, {res[kind]['fixed_cpu_s']:5.2f} s CPU "
+            f"(median of {repeat} pairs) [load {_load()}]"
+        )
+    bare = [sys.executable, "-c", "pass"]
+    cli = [sys.executable, "-c", "from pipeline.commands.cli import main; raise SystemExit(main())"]
+    b, h = _alternate(bare, [*cli, "--help"], repeat, _wall)
+    res["help"] = {"python": b, "help": h}
+    bm, hm = (statistics.median(x[0] for x in v) for v in (b, h))
+    hc = statistics.median(x[1] for x in h)
+    print(
+        f"start-up       railvib --help {hm:5.2f} s wall ({hc:4.2f} s CPU) vs python -c pass "
+        f"{bm:5.2f} s [load {_load()}]"
+    )
+    return res
+
+
 def campaign(root: Path, minutes: float) -> dict:
     d = root / "camp"
     runs = []
@@ -237,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--long-minutes", type=float, help=argparse.SUPPRESS)  # now bench_memory's
     ap.add_argument("--campaign-minutes", type=float, default=15.0)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--only", choices=("whole", "inprocess", "campaign"), default=None)
+    ap.add_argument("--startup-repeat", type=int, default=5)
+    ap.add_argument("--only", choices=("whole", "inprocess", "campaign", "startup"), default=None)
     ap.add_argument(
         "--kinds", default=",".join(bi.KINDS), help="comma-separated: " + ",".join(bi.KINDS)
     )
@@ -245,7 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, object] = {"load_before": _load()}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        if args.only != "campaign":
+        if args.only in (None, "startup"):
+            results["startup"] = startup(root, args.startup_repeat)
+        if args.only not in ("campaign", "startup"):
             kinds = tuple(args.kinds.split(","))
             paths = bi.write_runs(root / "runs", args.minutes * 60, kinds=kinds)
         if args.only in (None, "whole"):
