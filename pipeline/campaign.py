@@ -16,6 +16,7 @@ from pathlib import Path
 import pyarrow as pa
 
 from pipeline import tables
+from pipeline.errors import InputError
 from pipeline.outdir import campaign_generation, publish_generation
 from pipeline.results import Results
 from pipeline.results.fitdocs import read_fit
@@ -31,6 +32,7 @@ __all__ = [
     "read_fit",
     "rebuild_campaign_tables",
     "trend_table",
+    "union_table",
 ]
 
 
@@ -46,12 +48,40 @@ def rebuild_campaign_tables(out: Path, exclude: Sequence[str] = ()) -> list[str]
     run_dirs = complete_run_dirs(out, exclude)
 
     def write(folder: Path) -> None:
-        with Results(run_dirs) as res:
-            for tname in tables.TABLE_NAMES:
-                tables.write_table(conform(res.table(tname), tname), folder / f"{tname}.parquet")
+        for tname in tables.TABLE_NAMES:
+            tables.write_table(union_table(run_dirs, tname), folder / f"{tname}.parquet")
 
     publish_generation(Path(out), run_dirs, write, [f"{t}.parquet" for t in tables.TABLE_NAMES])
     return [d.name for d in run_dirs]
+
+
+def union_table(run_dirs: Sequence[Path], name: str) -> pa.Table:
+    """Campaign table ``name``: each run folder's ``name.parquet``, conformed, in run order.
+
+    The same rows, columns and order as the ``name`` view of
+    :class:`~pipeline.results.Results` over ``run_dirs`` (each file's rows as
+    it holds them), read with pyarrow alone: ``process`` already has it loaded,
+    and DuckDB's import would cost more than the tables take to read.
+
+    Raises
+    ------
+    InputError
+        A run's table that is not readable Parquet, naming the file.
+    """
+    import pyarrow.parquet as pq
+
+    parts = []
+    for d in run_dirs:
+        path = Path(d) / f"{name}.parquet"
+        if not path.is_file():  # a run written before the table existed
+            continue
+        try:
+            parts.append(conform(pq.ParquetFile(path).read(), name))
+        except pa.ArrowException as exc:
+            raise InputError(
+                f"{path}: not a readable table: {' '.join(str(exc).split())}"
+            ) from None
+    return pa.concat_tables(parts) if parts else tables.empty_table(name)
 
 
 def conform(table: pa.Table, name: str) -> pa.Table:
@@ -61,9 +91,11 @@ def conform(table: pa.Table, name: str) -> pa.Table:
     is null; a column the schema does not know is left out.
     """
     schema = tables.SCHEMAS[name]
+    names = set(table.column_names)
+    # a column already of its type is kept as it is (a cast would import pyarrow.compute)
     cols = [
-        table.column(f.name).cast(f.type)
-        if f.name in table.column_names
+        (c if (c := table.column(f.name)).type == f.type else c.cast(f.type))
+        if f.name in names
         else pa.nulls(table.num_rows, f.type)
         for f in schema
     ]
