@@ -79,7 +79,8 @@ DEFAULT_EXCITATION_HZ = {"electromagnetic": 50.0, "rotating": 20.0, "impact": 20
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+    # built on first validation: Config inlines every table, so each is compiled once, not twice
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, defer_build=True)
 
 
 def run_name_problem(name: str) -> str | None:
