@@ -1,0 +1,71 @@
+"""The fixed cost of ``railvib process``: what a run that needs no query engine does not import.
+
+``process --no-report --no-rerun`` on an MCAP run writes its campaign tables
+with pyarrow alone (no DuckDB, no pyarrow.compute, no pandas) and builds the
+config's models once (deferred: the nested tables are compiled inside
+``Config``, not each on its own at import). Checked in a child interpreter,
+as a user runs it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from railvib_testkit import channel_toml, write_config
+
+from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
+
+ROOT = Path(__file__).resolve().parents[1]
+NOT_ON_THE_PROCESS_PATH = ("duckdb", "pyarrow.compute", "pyarrow.dataset", "pandas")
+
+
+def _child(code: str) -> dict:
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=180
+    )
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_process_without_report_imports_no_query_engine(tmp_path):
+    t = np.arange(6000) / 2000
+    series = ArraySeries("/bogie1/frame/accel", {"y": 0.3 * np.sin(2 * np.pi * 7.6 * t)}, 2000.0, 0)
+    run = tmp_path / "a.mcap"
+    write_mcap_run(run, [series])
+    ch = channel_toml(
+        "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
+    )
+    cfg = write_config(tmp_path / "c.toml", ch)
+    out = tmp_path / "o"
+    argv = ["process", str(run), "-c", str(cfg), "-o", str(out), "-q", "--no-report", "--no-rerun"]
+    code = (
+        "import sys, json\nfrom pipeline.commands.cli import main\n"
+        f"assert main({argv!r}) == 0\n"
+        "print(json.dumps(sorted(sys.modules)))"
+    )
+    mods = set(_child(code))
+    assert [m for m in NOT_ON_THE_PROCESS_PATH if m in mods] == []
+    # the campaign tables were written all the same: one row of quality for the one channel
+    import pyarrow.parquet as pq
+
+    quality = pq.read_table(out / "quality.parquet")
+    assert quality.column("channel").to_pylist() == ["bf1_lat"]
+
+
+def test_the_config_models_are_compiled_on_first_validation_only():
+    code = (
+        "import json, pipeline.config as c\n"
+        "before = [m.__pydantic_complete__ for m in (c.Config, c.ChannelConfig)]\n"
+        "cfg = c.parse_config({'channels': [{'name': 'x', 'source': 's', 'role': 'speed', "
+        "'unit': 'km/h'}]})\n"
+        "print(json.dumps([before, cfg.channels[0].to_si]))"
+    )
+    before, to_si = _child(code)
+    assert before == [False, False]
+    assert abs(to_si - 1 / 3.6) < 1e-12
