@@ -79,8 +79,7 @@ DEFAULT_EXCITATION_HZ = {"electromagnetic": 50.0, "rotating": 20.0, "impact": 20
 
 
 class _Strict(BaseModel):
-    # built on first validation: Config inlines every table, so each is compiled once, not twice
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, defer_build=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
 
 
 def run_name_problem(name: str) -> str | None:

@@ -1,10 +1,8 @@
 """The fixed cost of ``railvib process``: what a run that needs no query engine does not import.
 
 ``process --no-report --no-rerun`` on an MCAP run writes its campaign tables
-with pyarrow alone (no DuckDB, no pyarrow.compute, no pandas) and builds the
-config's models once (deferred: the nested tables are compiled inside
-``Config``, not each on its own at import). Checked in a child interpreter,
-as a user runs it.
+with pyarrow alone (no DuckDB, no pyarrow.compute, no pyarrow.dataset, no
+pandas). Checked in a child interpreter, as a user runs it.
 """
 
 from __future__ import annotations
@@ -56,16 +54,3 @@ def test_process_without_report_imports_no_query_engine(tmp_path):
 
     quality = pq.read_table(out / "quality.parquet")
     assert quality.column("channel").to_pylist() == ["bf1_lat"]
-
-
-def test_the_config_models_are_compiled_on_first_validation_only():
-    code = (
-        "import json, pipeline.config as c\n"
-        "before = [m.__pydantic_complete__ for m in (c.Config, c.ChannelConfig)]\n"
-        "cfg = c.parse_config({'channels': [{'name': 'x', 'source': 's', 'role': 'speed', "
-        "'unit': 'km/h'}]})\n"
-        "print(json.dumps([before, cfg.channels[0].to_si]))"
-    )
-    before, to_si = _child(code)
-    assert before == [False, False]
-    assert abs(to_si - 1 / 3.6) < 1e-12
