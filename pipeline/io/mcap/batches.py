@@ -2,9 +2,34 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pipeline.io.base import Block
+
+
+@dataclass
+class BatchRows:
+    """Batches of one topic in one window of a read, in arrival order, as columns.
+
+    Attributes
+    ----------
+    t0 : numpy.ndarray of int64
+        First-sample time of each batch, ns.
+    rate : numpy.ndarray of float64
+        Sample rate of each batch, Hz.
+    arrays : dict
+        Field name -> the batches' samples, one float64 array (protobuf) or
+        list of floats (JSON) per batch.
+    sizes : dict
+        Field name -> int64 array of the batches' sample counts.
+    """
+
+    t0: np.ndarray
+    rate: np.ndarray
+    arrays: dict[str, list]
+    sizes: dict[str, np.ndarray]
 
 
 class Pending:
@@ -54,6 +79,21 @@ class Pending:
             arr = np.asarray(values, dtype=np.float64)
             self.arrays.append(arr)
             self.n += arr.size
+
+    def add_batches(self, batches: list, n: int) -> None:
+        """Successive batches of ``n`` samples in all, as :meth:`add_batch` one by one adds them."""
+        if not batches:
+            return
+        if isinstance(batches[0], np.ndarray) and not self.vals:
+            self.arrays.extend(batches)  # float64 already: add_batch's asarray is a no-op
+            self.n += n
+        elif isinstance(batches[0], list) and not self.arrays:
+            for b in batches:
+                self.vals.extend(b)
+            self.n += n
+        else:
+            for b in batches:
+                self.add_batch(b)
 
     def add_scalar(self, t_ns: int, value: float) -> None:
         self.times.append(t_ns)

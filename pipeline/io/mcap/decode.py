@@ -71,7 +71,34 @@ class JsonDecoder:
         typed = _typed_batch(fields)
         self.checked: type | None = typed[0] if typed else None
         self._typed = typed[1] if typed else None
+        self._fields = tuple(dict.fromkeys(fields))
         self._first = True
+
+    def batch(self, datas: list[bytes]) -> tuple | None:
+        """Many typed batches of the topic at once: (BatchRows, count); None unless all typed.
+
+        Each message is still decoded on its own (a joined buffer would let a
+        message that is not one JSON value borrow its neighbour's bytes); the
+        saving is the per-message work around the decoder.
+        """
+        if self._typed is None:
+            return None
+        import numpy as np
+
+        from pipeline.io.mcap.batches import BatchRows
+
+        dec = self._typed.decode
+        try:
+            msgs = [dec(d) for d in datas]
+        except Exception:  # noqa: BLE001 - a message out of the typed layout: per message
+            return None
+        self._first = False
+        k = len(msgs)
+        t0 = np.fromiter([m.t0_ns for m in msgs], np.int64, k)
+        rate = np.fromiter([m.rate_hz for m in msgs], np.float64, k)
+        arrays = {f: [getattr(m, f) for m in msgs] for f in self._fields}
+        sizes = {f: np.fromiter(map(len, a), np.int64, k) for f, a in arrays.items()}
+        return BatchRows(t0, rate, arrays, sizes), k
 
     def __call__(self, data: bytes) -> object:
         if self._typed is not None:

@@ -44,7 +44,8 @@ class WireBatch:
             raise AttributeError(name) from None
 
 
-def _varint(data: bytes, i: int) -> tuple[int, int]:
+def varint(data: bytes, i: int) -> tuple[int, int]:
+    """The varint at ``data[i]`` and the index after it; ValueError beyond 10 bytes."""
     b = data[i]
     if b < 0x80:  # one byte: every tag and most lengths of this layout
         return b, i + 1
@@ -98,6 +99,12 @@ class WireBatchDecoder:
         self._layout = layout
         self._names = [n for n, k in layout.values() if k.startswith("<")]
 
+    def batch(self, datas: list[bytes]) -> tuple | None:
+        """Many messages of the topic at once (:func:`pipeline.io.mcap.protovec.decode_rows`)."""
+        from pipeline.io.mcap.protovec import decode_rows
+
+        return decode_rows(datas, self._layout, self._names, self, WireBatch)
+
     def __call__(self, data: bytes) -> object:
         try:
             got = self._wire(data)
@@ -110,11 +117,11 @@ class WireBatchDecoder:
         arrays: dict[str, np.ndarray] = {}
         i, n = 0, len(data)
         while i < n:
-            key, i = _varint(data, i)
+            key, i = varint(data, i)
             num, wt = key >> 3, key & 7
             spec = self._layout.get(num)
             if wt == 0:
-                v, i = _varint(data, i)
+                v, i = varint(data, i)
                 if spec is not None and spec[1] == "int":
                     vals[spec[0]] = v - (1 << 64) if v >= 1 << 63 else v  # two's complement int64
                 elif spec is not None and spec[1] == "uint":
@@ -134,7 +141,7 @@ class WireBatchDecoder:
                     return None
                 i += 4
             elif wt == 2:
-                length, i = _varint(data, i)
+                length, i = varint(data, i)
                 if i + length > n:
                     return None
                 if spec is not None and spec[1].startswith("<"):

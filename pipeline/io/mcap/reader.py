@@ -57,6 +57,7 @@ from pipeline.io.mcap.fields import (
 )
 from pipeline.io.mcap.ledger import Ledger
 from pipeline.io.mcap.source import split_topic_field
+from pipeline.io.mcap.window import add_following, rows_valid, windows
 from pipeline.io.resolve import not_found
 
 BLOCK_SAMPLES = 32768  # samples gathered per channel before a block is emitted
@@ -182,6 +183,8 @@ class McapRunSource(RunSource):
             self._by_topic.setdefault(s.topic, []).append(s)
         self._topic_ids: dict[int, str] | None = None  # MCAP channel id -> topic (from the summary)
         self.ledger = Ledger({s.cfg.name: s.topic for s in self._sources}, RESEND_WINDOW)
+        self.vectorised = 0  # batch messages decoded by wire template or in one typed pass
+        self.taken = 0  # batches added on arrays (add_following), not one by one
 
     # -- records ---------------------------------------------------------------------------
 
@@ -251,30 +254,109 @@ class McapRunSource(RunSource):
         except OSError as exc:
             raise IngestError(f"{self.path}: cannot open: {exc.strerror}") from None
         with fh:
-            for rec in self._records(fh):
-                if isinstance(rec, Damage):
-                    self._on_damage(rec)
+            for recs in windows(self._records(fh)):
+                if isinstance(recs, Damage):
+                    self._on_damage(recs)
                     continue
-                schema, channel, message = rec
-                decode = decoders.get(channel.id)
-                if decode is None:
-                    decode = decoders[channel.id] = self._decoder(schema, channel)
-                msg = self._decode(decode, channel, message.data)
-                seen.add(channel.topic)
-                for src in self._by_topic[channel.topic]:
-                    try:
-                        blk = self._extract(src, msg, message, pending, decode)
-                    except FieldError as exc:
-                        raise IngestError(
-                            f"{self.path}: topic {src.topic!r} (channel {src.cfg.name!r}): {exc}"
-                        ) from None
-                    if blk is not None:
-                        yield blk
+                yield from self._window(recs, decoders, pending, seen)
         for name, p in pending.items():
             if p.n:
                 yield p.block(name, self._source(name).cfg.to_si)
         self._finish_notes()
         self._check_seen(seen)
+
+    def _window(self, recs: list, decoders: dict, pending: dict, seen: set) -> Iterator[Block]:
+        """One window of messages: batch topics on arrays, the rest message by message."""
+        plan = self._plan(recs, decoders, pending)
+        for rec in recs:
+            if plan is None or rec[1].topic not in plan:
+                yield from self._message(rec, decoders, pending, seen)
+        for topic, (rows, datas) in (plan or {}).items():
+            seen.add(topic)
+            for src in self._by_topic[topic]:
+                yield from self._add_rows(src, rows, datas, pending)
+
+    def _plan(self, recs: list, decoders: dict, pending: dict) -> dict | None:
+        """Topic -> (its batches as rows, their messages) where all of a window's are batches.
+
+        None sends the whole window message by message: a decoder that
+        cannot be made, a message that cannot be decoded or fails a check
+        (the per-message path then raises its error in file order).
+        """
+        by_topic: dict[str, list] = {}
+        for rec in recs:
+            by_topic.setdefault(rec[1].topic, []).append(rec)
+        plan: dict = {}
+        for topic, group in by_topic.items():
+            schema, channel, _ = group[0]
+            if any(r[1].id != channel.id for r in group) or any(
+                (p := pending.get(s.cfg.name)) is not None and p.rate is None
+                for s in self._by_topic[topic]
+            ):
+                continue  # two channels of one topic, or a scalar channel so far
+            decode = decoders.get(channel.id)
+            if decode is None:
+                try:
+                    decode = decoders[channel.id] = self._decoder(schema, channel)
+                except IngestError:
+                    return None
+            batch = getattr(decode, "batch", None)
+            datas = [r[2].data for r in group]
+            try:
+                got = batch(datas) if batch is not None else None
+            except Exception:  # noqa: BLE001 - a message the decoder refuses: per message
+                return None
+            if got is not None:
+                if not rows_valid(got[0]):
+                    return None
+                plan[topic] = (got[0], datas)
+                self.vectorised += got[1]
+        return plan
+
+    def _add_rows(self, src: _Source, rows, datas: list, pending: dict) -> Iterator[Block]:
+        """A window's batches of ``src``: the contiguous ones at once, the rest one by one."""
+        name = src.cfg.name
+        p, out, m = add_following(
+            name,
+            src.cfg.to_si,
+            pending.get(name),
+            rows,
+            src.path[0],
+            datas,
+            self.ledger,
+            BLOCK_SAMPLES,
+        )
+        pending[name] = p
+        self.taken += m
+        yield from out
+        vals = rows.arrays[src.path[0]]
+        for i in range(m, len(vals)):
+            t0, rate = int(rows.t0[i]), float(rows.rate[i])
+            blk = self._checked(src, self._add_batch, src, t0, rate, vals[i], datas[i], pending)
+            if blk is not None:
+                yield blk
+
+    def _message(self, rec: tuple, decoders: dict, pending: dict, seen: set) -> Iterator[Block]:
+        """One message through the per-message path (the reference)."""
+        schema, channel, message = rec
+        decode = decoders.get(channel.id)
+        if decode is None:
+            decode = decoders[channel.id] = self._decoder(schema, channel)
+        msg = self._decode(decode, channel, message.data)
+        seen.add(channel.topic)
+        for src in self._by_topic[channel.topic]:
+            blk = self._checked(src, self._extract, src, msg, message, pending, decode)
+            if blk is not None:
+                yield blk
+
+    def _checked(self, src: _Source, func, *args) -> Block | None:
+        """``func(*args)``, its :class:`FieldError` as an error naming file, topic and channel."""
+        try:
+            return func(*args)
+        except FieldError as exc:
+            raise IngestError(
+                f"{self.path}: topic {src.topic!r} (channel {src.cfg.name!r}): {exc}"
+            ) from None
 
     def _decode(self, decode, channel, data: bytes) -> object:
         try:
