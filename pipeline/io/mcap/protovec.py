@@ -36,6 +36,23 @@ class _Template:
     arrays: tuple  # (name, dtype, start, length)
 
 
+def varint(data: bytes, i: int) -> tuple[int, int]:
+    """The varint at ``data[i]`` and the index after it; ValueError beyond 10 bytes."""
+    b = data[i]
+    if b < 0x80:  # one byte: every tag and most lengths of this layout
+        return b, i + 1
+    out = shift = 0
+    while True:
+        b = data[i]
+        i += 1
+        out |= (b & 0x7F) << shift
+        if b < 0x80:
+            return out, i
+        shift += 7
+        if shift > 63:
+            raise ValueError("varint longer than 10 bytes")
+
+
 def _varint_end(data: bytes, i: int) -> int:
     """Index after the varint at ``i``; ValueError beyond 9 bytes (10-byte values: per message)."""
     for j in range(i, min(i + 9, len(data))):
@@ -52,8 +69,6 @@ def template(data: bytes, layout: dict) -> _Template | None:
     repeated array field, a truncation) or a varint is 10 bytes long: such
     messages go through the per-message decoder.
     """
-    from pipeline.io.mcap.protowire import varint
-
     fixed: list[int] = []
     cont: list[int] = []
     last: list[int] = []

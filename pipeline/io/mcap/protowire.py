@@ -22,6 +22,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pipeline.io.mcap.protovec import decode_rows, varint
+
 _SIGNED, _UNSIGNED = {3, 5}, {4, 13}  # int64, int32; uint64, uint32 (plain varints)
 _DOUBLE, _FLOAT = 1, 2  # FieldDescriptorProto.Type
 _REPEATED = 3  # FieldDescriptorProto.Label
@@ -42,23 +44,6 @@ class WireBatch:
             return self.arrays[name]
         except KeyError:
             raise AttributeError(name) from None
-
-
-def varint(data: bytes, i: int) -> tuple[int, int]:
-    """The varint at ``data[i]`` and the index after it; ValueError beyond 10 bytes."""
-    b = data[i]
-    if b < 0x80:  # one byte: every tag and most lengths of this layout
-        return b, i + 1
-    out = shift = 0
-    while True:
-        b = data[i]
-        i += 1
-        out |= (b & 0x7F) << shift
-        if b < 0x80:
-            return out, i
-        shift += 7
-        if shift > 63:
-            raise ValueError("varint longer than 10 bytes")
 
 
 def _layout(descriptor, fields: tuple[str, ...]) -> dict[int, tuple[str, str]] | None:
@@ -101,8 +86,6 @@ class WireBatchDecoder:
 
     def batch(self, datas: list[bytes]) -> tuple | None:
         """Many messages of the topic at once (:func:`pipeline.io.mcap.protovec.decode_rows`)."""
-        from pipeline.io.mcap.protovec import decode_rows
-
         return decode_rows(datas, self._layout, self._names, self, WireBatch)
 
     def __call__(self, data: bytes) -> object:
