@@ -32,6 +32,24 @@ class BatchRows:
     sizes: dict[str, np.ndarray]
 
 
+_OFFSETS: dict[tuple[int, float], np.ndarray] = {}
+
+
+def _offsets(n: int, rate: float) -> np.ndarray:
+    """Sample time offsets of a block, ns: ``rint(arange(n) * 1e9 / rate)`` (read-only, cached).
+
+    Blocks of a run mostly share their size and rate: the offsets are made once.
+    """
+    got = _OFFSETS.get((n, rate))
+    if got is None:
+        got = np.rint(np.arange(n) * (1e9 / rate)).astype(np.int64)
+        got.flags.writeable = False
+        if len(_OFFSETS) >= 64:  # a handful of sizes and rates per run: keep it small
+            _OFFSETS.clear()
+        _OFFSETS[(n, rate)] = got
+    return got
+
+
 class Pending:
     """Samples of one channel gathered from successive messages into one block.
 
@@ -87,9 +105,13 @@ class Pending:
         if isinstance(batches[0], np.ndarray) and not self.vals:
             self.arrays.extend(batches)  # float64 already: add_batch's asarray is a no-op
             self.n += n
-        elif isinstance(batches[0], list) and not self.arrays:
-            for b in batches:
-                self.vals.extend(b)
+        elif isinstance(batches[0], list):  # typed JSON: floats, straight into one array
+            from itertools import chain
+
+            if self.vals:  # keep arrival order, as add_batch does
+                self.arrays.append(np.asarray(self.vals, dtype=np.float64))
+                self.vals = []
+            self.arrays.append(np.fromiter(chain.from_iterable(batches), np.float64, n))
             self.n += n
         else:
             for b in batches:
@@ -111,7 +133,7 @@ class Pending:
         if to_si != 1.0:
             vals = vals * to_si
         if self.rate is not None:
-            t = self.t0 + np.rint(np.arange(vals.size) * (1e9 / self.rate)).astype(np.int64)
+            t = self.t0 + _offsets(vals.size, self.rate)
             blk = Block(name, t, vals, self.rate)
             self.t0 = self.t0 + int(round(vals.size * 1e9 / self.rate))
         else:

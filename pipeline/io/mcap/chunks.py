@@ -127,6 +127,31 @@ def _decompress(chunk) -> bytes:
     return data
 
 
+class RawMessage:
+    """A Message record cut out of a chunk: the attributes of :class:`mcap.records.Message`.
+
+    A slotted object is made in half the time of the mcap dataclass, once per message.
+    """
+
+    __slots__ = ("channel_id", "sequence", "log_time", "publish_time", "data")
+
+    def __init__(
+        self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
+    ) -> None:
+        self.channel_id = channel_id
+        self.sequence = sequence
+        self.log_time = log_time
+        self.publish_time = publish_time
+        self.data = data
+
+
+def message_types() -> tuple[type, ...]:
+    """The types of the Message records this module yields (chunked and unchunked)."""
+    from mcap.records import Message
+
+    return (RawMessage, Message)
+
+
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 
 
@@ -138,8 +163,9 @@ def _split_records(data: bytes) -> list:
     channels, a few per file, are parsed by the mcap package.
     """
     from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Message, Schema
+    from mcap.records import Channel, Schema
 
+    unpack_head, head = _MESSAGE_HEAD.unpack_from, _MESSAGE_HEAD.size
     out: list = []
     i, n = 0, len(data)
     while i < n:
@@ -149,13 +175,8 @@ def _split_records(data: bytes) -> list:
         if end > n:
             raise ValueError(f"record at chunk byte {i - 9} runs past the end of its chunk")
         if op == _OP_MESSAGE:
-            cid, seq, log_time, pub = _MESSAGE_HEAD.unpack_from(data, i)
-            body = data[i + _MESSAGE_HEAD.size : end]
-            out.append(
-                Message(
-                    channel_id=cid, log_time=log_time, data=body, publish_time=pub, sequence=seq
-                )
-            )
+            cid, seq, log_time, pub = unpack_head(data, i)
+            out.append(RawMessage(cid, seq, log_time, pub, data[i + head : end]))
         elif op in (_OP_SCHEMA, _OP_CHANNEL):
             rec = (Schema if op == _OP_SCHEMA else Channel).read(
                 ReadDataStream(io.BytesIO(data[i:end]))
@@ -204,8 +225,6 @@ def indexed_messages(fh, summary, topics: set[str]) -> Iterator[tuple | Damage]:
     order; overlapping ones are merged in log-time order (then stable in
     file order), loading each chunk when the merge reaches its start time.
     """
-    from mcap.records import Message
-
     wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
     size = file_size(fh)
     chunks = [
@@ -230,7 +249,7 @@ def indexed_messages(fh, summary, topics: set[str]) -> Iterator[tuple | Damage]:
                 ci.message_end_time,
                 ids,
             )
-        return [r for r in recs if isinstance(r, Message) and r.channel_id in wanted]
+        return [r for r in recs if type(r) is RawMessage and r.channel_id in wanted]
 
     def item(m: object) -> tuple:
         channel = summary.channels[m.channel_id]
@@ -289,13 +308,13 @@ class _Linear:
 
     def take(self, rec: object) -> tuple | None:
         """Note a schema or channel; a wanted message as ``(schema, channel, message)``."""
-        from mcap.records import Channel, Message, Schema
+        from mcap.records import Channel, Schema
 
         if isinstance(rec, Schema):
             self.schemas[rec.id] = rec
         elif isinstance(rec, Channel):
             self.channels[rec.id] = rec
-        elif isinstance(rec, Message):
+        elif isinstance(rec, message_types()):
             ch = self.channels.get(rec.channel_id)
             if ch is not None and (self.topics is None or ch.topic in self.topics):
                 self.n += 1

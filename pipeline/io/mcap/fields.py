@@ -56,11 +56,15 @@ def describe(value: object) -> str:
 
 def is_integer(value: object) -> bool:
     """True for Python and numpy integers, False for bools."""
+    if type(value) is int:  # the common case, without the slow ABC check
+        return True
     return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
 
 
 def is_real(value: object) -> bool:
     """True for Python and numpy integers and floats, False for bools."""
+    if type(value) is float or type(value) is int:  # the common cases, without the ABC check
+        return True
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 

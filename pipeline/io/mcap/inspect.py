@@ -32,6 +32,7 @@ from pipeline.io.mcap.chunks import (
     damage_reason,
     file_size,
     linear_messages,
+    message_types,
     read_indexed_chunk,
     summary_crc_error,
 )
@@ -87,8 +88,6 @@ def _sample_indexed(fh, summary, notes: list[str]) -> dict[int, Sample]:
 
     A damaged chunk among those sampled is skipped and noted, as ``process`` skips it.
     """
-    from mcap.records import Message
-
     order = sorted(
         summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset)
     )
@@ -113,7 +112,7 @@ def _sample_indexed(fh, summary, notes: list[str]) -> dict[int, Sample]:
             )
             continue
         for m in records:
-            if isinstance(m, Message) and m.channel_id in got:
+            if isinstance(m, message_types()) and m.channel_id in got:
                 got[m.channel_id].append((m.log_time, m.data))
         for cid, msgs in got.items():
             out[cid] += [msgs[j] for j in _spread(len(msgs), MESSAGES_PER_CHUNK)]

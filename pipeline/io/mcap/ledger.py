@@ -18,6 +18,8 @@ t0_ns and samples)".
 
 from __future__ import annotations
 
+import numpy as np
+
 from pipeline.io.mcap.chunks import Damage
 
 
@@ -87,6 +89,23 @@ class Ledger:
             sent[t0_ns] = data
             if len(sent) > self.window:
                 del sent[next(iter(sent))]  # the oldest: dicts keep insertion order
+
+    def remember_many(self, name: str, t0_ns: np.ndarray, datas: list[bytes]) -> None:
+        """:meth:`remember` of successive batches (int64 ``t0_ns``, their messages) in order.
+
+        Batches later than every remembered one, in increasing order (a
+        contiguous run), are all new: only the last ``window`` of them stay.
+        """
+        sent = self._sent.setdefault(name, {})
+        rising = t0_ns.size < 2 or bool((np.diff(t0_ns) > 0).all())
+        if not rising or (sent and t0_ns.size and int(t0_ns[0]) <= max(sent)):
+            for t, data in zip(t0_ns.tolist(), datas, strict=True):
+                self.remember(name, t, data)
+            return
+        keep = max(t0_ns.size - self.window, 0)
+        sent.update(zip(t0_ns[keep:].tolist(), datas[keep:], strict=True))
+        if len(sent) > self.window:  # the newest `window`, in insertion order, as remember keeps
+            self._sent[name] = dict(list(sent.items())[-self.window :])
 
     def resent(self, name: str, t0_ns: int, data: bytes) -> bool:
         """True (and counted) when the batch repeats a remembered one byte for byte."""

@@ -75,9 +75,7 @@ def _take(
     if f <= s:
         return
     vals, sizes = rows.arrays[field], rows.sizes[field]
-    t0 = rows.t0[s:f].tolist()
-    for t, data in zip(t0, datas[s:f], strict=True):
-        ledger.remember(name, t, data)
+    ledger.remember_many(name, rows.t0[s:f], datas[s:f])
     for i in {s, f - 1}:  # the first pops a damaged chunk's open span; the last sets the end
         t, rate = int(rows.t0[i]), float(rows.rate[i])
         ledger.sample(name, t, t + int(round(int(sizes[i]) * 1e9 / rate)))
