@@ -70,18 +70,8 @@ def _read(path, cfg, reference: bool):
 def _same(path, cfg):
     """Read ``path`` both ways, assert identical results; the fast read's source."""
     fast, ref = _read(path, cfg, False), _read(path, cfg, True)
-    if isinstance(ref, str):
-        assert fast == ref
-        return None
+    _compare(fast, ref)
     assert not isinstance(fast, str), fast
-    assert fast[1:3] == ref[1:3]
-    assert fast[0].keys() == ref[0].keys()
-    for name, blocks in ref[0].items():
-        assert len(fast[0][name]) == len(blocks), name
-        for (t, v, r), (t2, v2, r2) in zip(fast[0][name], blocks, strict=True):
-            assert r == r2
-            np.testing.assert_array_equal(t, t2)
-            np.testing.assert_array_equal(v, v2)
     return fast[3]
 
 
@@ -277,3 +267,38 @@ def test_json_batches_out_of_the_typed_layout_equal_the_reference(tmp_path, rng,
     )
     src = _same(path, cfg)
     assert src.ledger.resends.get("bf_y") == 1
+
+
+def _compare(fast, ref):
+    if isinstance(ref, str) or isinstance(fast, str):
+        assert fast == ref
+        return
+    assert fast[1:3] == ref[1:3]
+    assert fast[0].keys() == ref[0].keys()
+    for name, blocks in ref[0].items():
+        assert len(fast[0][name]) == len(blocks)
+        for (t, v, r), (t2, v2, r2) in zip(fast[0][name], blocks, strict=True):
+            assert r == r2
+            np.testing.assert_array_equal(t, t2)
+            np.testing.assert_array_equal(v, v2)
+
+
+def test_random_byte_changes_in_batches_give_the_reference_result(tmp_path, monkeypatch):
+    """A few payload bytes changed at random (tags, lengths, t0, rate, samples): same outcome."""
+    monkeypatch.setattr(mcap_reader, "BLOCK_SAMPLES", 1000)
+    rng = np.random.default_rng(11)
+    base = _pb_run(rng, n=12, size=40)
+    cfg = _cfg(tmp_path)
+    outcomes = set()
+    for trial in range(40):
+        msgs = list(base)
+        for j in rng.choice([i for i, m in enumerate(msgs) if m[0] != "/vehicle/speed"], 2):
+            data = bytearray(msgs[j][2])
+            for pos in rng.choice(min(len(data), 40), int(rng.integers(1, 4)), replace=False):
+                data[pos] = int(rng.integers(0, 256))
+            msgs[j] = (msgs[j][0], msgs[j][1], bytes(data))
+        path = _write_pb(tmp_path / f"f{trial}.mcap", msgs)
+        fast, ref = _read(path, cfg, False), _read(path, cfg, True)
+        _compare(fast, ref)
+        outcomes.add(isinstance(ref, str))
+    assert outcomes == {True, False}  # both errors and readable damage were exercised

@@ -251,10 +251,15 @@ def indexed_messages(fh, summary, topics: set[str]) -> Iterator[tuple | Damage]:
             )
         return [r for r in recs if type(r) is RawMessage and r.channel_id in wanted]
 
+    pairs: dict[int, tuple] = {}  # channel id -> (schema, channel), looked up once
+
     def item(m: object) -> tuple:
-        channel = summary.channels[m.channel_id]
-        schema = summary.schemas.get(channel.schema_id) if channel.schema_id else None
-        return schema, channel, m
+        pair = pairs.get(m.channel_id)
+        if pair is None:
+            channel = summary.channels[m.channel_id]
+            schema = summary.schemas.get(channel.schema_id) if channel.schema_id else None
+            pair = pairs[m.channel_id] = (schema, channel)
+        return pair[0], pair[1], m
 
     if not in_order:
         yield from _merged(chunks, load, item)

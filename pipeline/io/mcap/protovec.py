@@ -194,12 +194,16 @@ def decode_rows(
         first = datas[idx[0]]
         tpl = template(first, layout) if length else None
         if tpl is not None:
-            mat = np.frombuffer(b"".join([datas[i] for i in idx]), np.uint8).reshape(-1, length)
+            joined = b"".join(datas if idx.size == k else [datas[i] for i in idx])
+            mat = np.frombuffer(joined, np.uint8).reshape(-1, length)
             ok = _matches(mat, tpl)
-            t0[idx[ok]], rate[idx[ok]], got = _group(mat[ok], tpl, names)
-            for name in names:
+            sel = idx[ok]
+            t0[sel], rate[sel], got = _group(mat if sel.size == idx.size else mat[ok], tpl, names)
+            if sel.size == k:  # one layout for the whole window: the columns as they come
+                arrays = got
+            for name in names if sel.size < k else ():
                 col = arrays[name]
-                for i, a in zip(idx[ok].tolist(), got[name], strict=True):
+                for i, a in zip(sel.tolist(), got[name], strict=True):
                     col[i] = a
             fast += int(ok.sum())
             idx = idx[~ok]
