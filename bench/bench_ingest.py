@@ -8,6 +8,9 @@ a CSV directory. For each we time
   ``pyarrow.csv.read_csv`` of every file alone);
 - railvib's ingest: every block of every channel in SI units
   (``open_run(...).blocks()``), the figure the target (<= 1.2x) is for;
+- for the MCAP runs, how many batch messages the reader decoded a window at
+  a time and how many batches it added on arrays (a fast path that stopped
+  being taken shows here as a count short of the run's batches);
 - railvib's whole wide lane (``read_run``: grid, quality, raw-rate Welch,
   envelopes and decimation to the analysis lane), for information.
 
@@ -201,6 +204,14 @@ def ingest_only(path: Path, cfg) -> int:
     return sum(b.values.size for b in open_run(path, cfg).blocks())
 
 
+def window_share(path: Path, cfg) -> tuple[int, int]:
+    """(batch messages decoded a window at a time, batches added on arrays) of an MCAP read."""
+    src = open_run(path, cfg)
+    for _ in src.blocks():
+        pass
+    return src.vectorised, src.taken
+
+
 def wide_lane(path: Path, cfg) -> int:
     return sum(c.n_samples for c in read_run(open_run(path, cfg), cfg).run)
 
@@ -278,6 +289,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"(target <= 1.2x, {n_samples / t_ing / 1e6:5.2f} M samples/s) | "
                 f"wide lane {t_wide:6.2f} s = {t_wide / t_floor:4.2f}x"
             )
+            if kind != "csv":
+                dec, taken = window_share(path, cfg)
+                results[kind].update(window_decoded=dec, window_taken=taken)
+                print(f"{'':14s} {dec} batch messages decoded by window, {taken} batches on arrays")
         if "json-mcap" in paths:
             results["json-decode"] = _decode_figures(paths["json-mcap"], args.repeat)
     out = Path(__file__).parent / "out" / "ingest.json"

@@ -23,6 +23,13 @@ is kept, and the lost span is recorded per channel and for the run. A file
 that ends early (a logger that lost power) is salvaged up to its last
 complete record and the truncation is recorded as a run issue and on every
 channel. A configured channel with no intact data left is an error.
+
+Messages are taken a window at a time (:mod:`pipeline.io.mcap.window`): the
+batches of a topic whose window holds only batches in the railvib layout are
+decoded together (protobuf by wire template, :mod:`pipeline.io.mcap.protovec`;
+JSON by the typed decoder) and their contiguous run is added on arrays; any
+other message, and any window with a message that fails a check, goes
+through the per-message path, which gives the same blocks, errors and issues.
 """
 
 from __future__ import annotations
