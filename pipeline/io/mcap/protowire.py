@@ -22,6 +22,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pipeline.io.mcap.protovec import decode_rows, varint
+
 _SIGNED, _UNSIGNED = {3, 5}, {4, 13}  # int64, int32; uint64, uint32 (plain varints)
 _DOUBLE, _FLOAT = 1, 2  # FieldDescriptorProto.Type
 _REPEATED = 3  # FieldDescriptorProto.Label
@@ -42,22 +44,6 @@ class WireBatch:
             return self.arrays[name]
         except KeyError:
             raise AttributeError(name) from None
-
-
-def _varint(data: bytes, i: int) -> tuple[int, int]:
-    b = data[i]
-    if b < 0x80:  # one byte: every tag and most lengths of this layout
-        return b, i + 1
-    out = shift = 0
-    while True:
-        b = data[i]
-        i += 1
-        out |= (b & 0x7F) << shift
-        if b < 0x80:
-            return out, i
-        shift += 7
-        if shift > 63:
-            raise ValueError("varint longer than 10 bytes")
 
 
 def _layout(descriptor, fields: tuple[str, ...]) -> dict[int, tuple[str, str]] | None:
@@ -98,6 +84,10 @@ class WireBatchDecoder:
         self._layout = layout
         self._names = [n for n, k in layout.values() if k.startswith("<")]
 
+    def batch(self, datas: list[bytes]) -> tuple | None:
+        """Many messages of the topic at once (:func:`pipeline.io.mcap.protovec.decode_rows`)."""
+        return decode_rows(datas, self._layout, self._names, self, WireBatch)
+
     def __call__(self, data: bytes) -> object:
         try:
             got = self._wire(data)
@@ -110,11 +100,11 @@ class WireBatchDecoder:
         arrays: dict[str, np.ndarray] = {}
         i, n = 0, len(data)
         while i < n:
-            key, i = _varint(data, i)
+            key, i = varint(data, i)
             num, wt = key >> 3, key & 7
             spec = self._layout.get(num)
             if wt == 0:
-                v, i = _varint(data, i)
+                v, i = varint(data, i)
                 if spec is not None and spec[1] == "int":
                     vals[spec[0]] = v - (1 << 64) if v >= 1 << 63 else v  # two's complement int64
                 elif spec is not None and spec[1] == "uint":
@@ -134,7 +124,7 @@ class WireBatchDecoder:
                     return None
                 i += 4
             elif wt == 2:
-                length, i = _varint(data, i)
+                length, i = varint(data, i)
                 if i + length > n:
                     return None
                 if spec is not None and spec[1].startswith("<"):
