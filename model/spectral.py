@@ -39,6 +39,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 SEGMENT_BATCH = 64
 #: shortest segment the estimators accept, samples
 MIN_SEGMENT = 8
+#: the transform dtype of spectra that are shown, not tabulated (see :func:`segment_ffts`)
+FAST_DTYPE = np.float32
 
 
 class SpectralParameterError(ValueError):
@@ -111,7 +113,12 @@ def enbw_hz(win: np.ndarray, rate_hz: float) -> float:
 
 
 def segment_ffts(
-    data: np.ndarray, win: np.ndarray, step: int, nfft: int, bins: np.ndarray | None = None
+    data: np.ndarray,
+    win: np.ndarray,
+    step: int,
+    nfft: int,
+    bins: np.ndarray | None = None,
+    dtype: type[np.floating] = np.float64,
 ) -> Iterator[tuple[np.ndarray, int]]:
     """Windowed, mean-removed ``rfft`` of the gap-free segments of every channel, in batches.
 
@@ -127,6 +134,12 @@ def segment_ffts(
         FFT length (>= the segment length).
     bins : numpy.ndarray, optional
         Boolean mask or indices of the frequency bins to keep (default all).
+    dtype : numpy float type
+        Precision of the transform. float64 (the default, for every estimate a
+        table reports); float32 (:data:`FAST_DTYPE`) halves the FFT's cost and
+        keeps a PSD within ~1e-6 relative down to ~120 dB below the record's
+        power (float32 rounding of the samples themselves), for spectra that
+        are only shown (the wide lane's raw-rate PSD).
 
     Yields
     ------
@@ -138,17 +151,30 @@ def segment_ffts(
     nseg = win.size
     if data.shape[1] < nseg:
         return
+    rfft = np.fft.rfft if dtype == np.float64 else _fast_rfft()
+    w = np.asarray(win, dtype=dtype)
     segs = sliding_window_view(data, nseg, axis=1)[:, ::step]  # (n_ch, n_seg, nseg)
     total = segs.shape[1]
     for i0 in range(0, total, SEGMENT_BATCH):
-        part = segs[:, i0 : i0 + SEGMENT_BATCH]
-        ok = np.isfinite(part).all(axis=(0, 2))
-        sel = part[:, ok].astype(np.float64, copy=False)  # float32 records: float64 per batch
-        centred = sel - sel.mean(axis=2, keepdims=True)
-        spec = np.fft.rfft(centred * win, n=nfft, axis=2)
+        # the batch's one copy, in the transform's dtype; centred and windowed in place
+        sel = np.array(segs[:, i0 : i0 + SEGMENT_BATCH], dtype=dtype)
+        ok = np.isfinite(sel).all(axis=(0, 2))
+        n_skip = int(ok.size - np.count_nonzero(ok))
+        if n_skip:
+            sel = sel[:, ok]
+        sel -= sel.mean(axis=2, keepdims=True, dtype=np.float64).astype(dtype, copy=False)
+        sel *= w
+        spec = rfft(sel, n=nfft, axis=2)
         if bins is not None:
             spec = spec[..., bins]
-        yield np.transpose(spec, (1, 0, 2)), int((~ok).sum())
+        yield np.transpose(spec, (1, 0, 2)), n_skip
+
+
+def _fast_rfft():
+    """``scipy.fft.rfft``: unlike numpy before 2.0 it transforms float32 in float32."""
+    from scipy import fft
+
+    return fft.rfft
 
 
 @dataclass(frozen=True)
@@ -163,13 +189,19 @@ class SpectralSums:
 
 
 def spectral_sums(
-    x: np.ndarray, y: np.ndarray | None, win: np.ndarray, step: int, nfft: int
+    x: np.ndarray,
+    y: np.ndarray | None,
+    win: np.ndarray,
+    step: int,
+    nfft: int,
+    dtype: type[np.floating] = np.float64,
 ) -> SpectralSums:
     """Segment sums of the auto spectra of ``x`` (and ``y``) and their cross spectrum.
 
     Segments start at ``0, step, 2 step, ...``; those with a non-finite sample
     in ``x`` or ``y`` are skipped. Multiply by :func:`density_scale` and divide
-    by ``n_used`` for densities.
+    by ``n_used`` for densities. ``dtype``: the transform's precision
+    (:func:`segment_ffts`); the sums are float64 either way.
     """
     nf = nfft // 2 + 1
     data = np.vstack([x, y]) if y is not None else np.asarray(x)[None, :]
@@ -177,7 +209,7 @@ def spectral_sums(
     syy = np.zeros(nf) if y is not None else None
     sxy = np.zeros(nf, dtype=complex) if y is not None else None
     used = skipped = 0
-    for spec, n_skip in segment_ffts(data, win, step, nfft):
+    for spec, n_skip in segment_ffts(data, win, step, nfft, dtype=dtype):
         fx = spec[:, 0]
         sxx += (fx.real**2 + fx.imag**2).sum(axis=0)
         if y is not None:

@@ -16,7 +16,9 @@ the wide lane (:mod:`pipeline.wide.lane`).
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
@@ -76,12 +78,13 @@ def _stage_factors(ratio: int) -> list[int]:
 class _Stage:
     """One anti-alias low-pass + keep-every-``factor``-th-sample stage."""
 
-    def __init__(self, sos: np.ndarray, factor: int, rate_in_hz: float) -> None:
-        self.sos = sos
-        self.factor = factor
-        self.rate_in_hz = rate_in_hz
-        self.zi_unit = signal.sosfilt_zi(sos)
-        self.dc_gain = float(np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)))
+    def __init__(self, design: StageDesign) -> None:
+        # copies: the design is shared by every decimator of the same rates (a cache)
+        self.sos = design.sos.copy()
+        self.factor = design.factor
+        self.rate_in_hz = design.rate_in_hz
+        self.zi_unit = design.zi_unit.copy()
+        self.dc_gain = design.dc_gain
         self.zi = np.zeros_like(self.zi_unit)
         self.count = 0  # inputs consumed so far, real or skipped
 
@@ -105,6 +108,58 @@ class _Stage:
         n_out = -(-(self.count + n) // r) - (-(-self.count // r))
         self.count += n
         return n_out
+
+
+@dataclass(frozen=True)
+class StageDesign:
+    """One designed stage: its SOS at ``rate_in_hz``, factor, unit-step state and DC gain."""
+
+    sos: np.ndarray
+    factor: int
+    rate_in_hz: float
+    zi_unit: np.ndarray
+    dc_gain: float
+
+
+@dataclass(frozen=True)
+class CascadeDesign:
+    """A decimator's stages with their total settling span (output samples) and delay (s)."""
+
+    stages: tuple[StageDesign, ...]
+    settle_samples: int
+    delay_s: float
+
+
+@functools.lru_cache(maxsize=64)
+def cascade_design(rate_in_hz: float, rate_out_hz: float) -> CascadeDesign:
+    """The stages of a ``rate_in_hz -> rate_out_hz`` decimator, designed once per pair of rates.
+
+    Every channel of a run at the same raw rate shares one design (an elliptic
+    design, its settling time and its delay cost ~15 ms a stage); callers copy
+    the arrays they keep state beside (:class:`_Stage` does).
+
+    Raises
+    ------
+    InputError
+        A rate is not positive and finite, or the ratio is not an integer.
+    """
+    ratio = decimation_ratio(rate_in_hz, rate_out_hz)
+    passband = PASSBAND_FRACTION * float(rate_out_hz)
+    factors = _stage_factors(ratio)
+    ripple = PASSBAND_RIPPLE_DB / max(1, len(factors))
+    stages: list[StageDesign] = []
+    fs = float(rate_in_hz)
+    for i, r in enumerate(factors):
+        sos = _design_stage(fs, r, passband, i == len(factors) - 1, ripple)
+        dc = float(np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)))
+        stages.append(StageDesign(sos, r, fs, signal.sosfilt_zi(sos), dc))
+        fs /= r
+    settle = sum(_settle_time_s(s.sos, s.rate_in_hz) for s in stages)
+    f_low = min(1.0, passband / 100)
+    delay = sum(_low_freq_delay_s(s.sos, s.rate_in_hz, f_low) for s in stages)
+    return CascadeDesign(
+        tuple(stages), math.ceil(settle * float(rate_out_hz)) if stages else 0, delay
+    )
 
 
 def _design_stage(
@@ -180,18 +235,10 @@ class StreamDecimator:
         self.rate_in_hz = float(rate_in_hz)
         self.rate_out_hz = float(rate_out_hz)
         self.passband_hz = PASSBAND_FRACTION * self.rate_out_hz
-        factors = _stage_factors(self.ratio)
-        ripple = PASSBAND_RIPPLE_DB / max(1, len(factors))
-        self._stages: list[_Stage] = []
-        fs = self.rate_in_hz
-        for i, r in enumerate(factors):
-            sos = _design_stage(fs, r, self.passband_hz, i == len(factors) - 1, ripple)
-            self._stages.append(_Stage(sos, r, fs))
-            fs /= r
-        settle = sum(_settle_time_s(s.sos, s.rate_in_hz) for s in self._stages)
-        self.settle_samples = math.ceil(settle * self.rate_out_hz) if self._stages else 0
-        f_low = min(1.0, self.passband_hz / 100)
-        self.delay_s = sum(_low_freq_delay_s(s.sos, s.rate_in_hz, f_low) for s in self._stages)
+        design = cascade_design(self.rate_in_hz, self.rate_out_hz)
+        self._stages = [_Stage(d) for d in design.stages]
+        self.settle_samples = design.settle_samples
+        self.delay_s = design.delay_s
         self._need_restart = True
         self._settle_left = 0
 

@@ -64,9 +64,19 @@ class WelchAccumulator:
         Frequency resolution, Hz; the actual one is :attr:`bin_width_hz` = ``rate_hz / nperseg``.
     window_name : str
         A scipy.signal window name (default ``"hann"``).
+    dtype : numpy float type
+        Precision of the segment transforms (:func:`model.spectral.segment_ffts`):
+        float64 by default; float32 (``model.spectral.FAST_DTYPE``) for a PSD
+        that is only shown, at half the cost.
     """
 
-    def __init__(self, rate_hz: float, bin_width_hz: float, window_name: str = "hann") -> None:
+    def __init__(
+        self,
+        rate_hz: float,
+        bin_width_hz: float,
+        window_name: str = "hann",
+        dtype: type[np.floating] = np.float64,
+    ) -> None:
         self.rate_hz = check_rate("rate_hz", rate_hz)
         self.nperseg = welch_segment_length(rate_hz, bin_width_hz)
         self.bin_width_hz = self.rate_hz / self.nperseg
@@ -77,6 +87,7 @@ class WelchAccumulator:
                 f"window={window_name!r} is not a scipy.signal window: {exc}"
             ) from None
         self.step = self.nperseg - self.nperseg // 2
+        self.dtype = dtype
         self.n_segments = 0
         self.n_skipped = 0
         self._buf = np.empty(0)
@@ -89,12 +100,15 @@ class WelchAccumulator:
 
     def update(self, block: np.ndarray) -> None:
         """Add the next contiguous block of samples (NaN marks a gap)."""
-        self._buf = np.concatenate((self._buf, as_1d("block", block)))
-        sums = spectral_sums(self._buf, None, self.window, self.step, self.nperseg)
+        x = as_1d("block", block)
+        # only the last segment's tail (< nperseg samples) is carried from block to block
+        self._buf = np.concatenate((self._buf, x)) if self._buf.size else x
+        sums = spectral_sums(self._buf, None, self.window, self.step, self.nperseg, self.dtype)
         self._sxx += sums.sxx
         self.n_segments += sums.n_used
         self.n_skipped += sums.n_skipped
-        self._buf = self._buf[(sums.n_used + sums.n_skipped) * self.step :]
+        # a copy: a view would keep the caller's whole block alive (and see its changes)
+        self._buf = self._buf[(sums.n_used + sums.n_skipped) * self.step :].copy()
 
     def result(self) -> tuple[np.ndarray, np.ndarray, int]:
         """``(freqs_hz, psd, n_segments)``; the PSD is NaN before any segment was used."""

@@ -266,18 +266,36 @@ class Regridder:
         t = self._close_jumps(np.asarray(t, np.int64))
         if self._clock is not None:
             t = self._clock.times(t)
-        t, v = self._reorder(t, np.asarray(v, np.float64))
-        t, v = self._drop_unordered(t, v)
+        v = np.asarray(v, np.float64)
+        dt = np.diff(t)
+        # the usual block, in strict time order after the last one: nothing to sort or drop
+        ordered = (
+            t.size > 0
+            and (self._last_t is None or t[0] > self._last_t)
+            and (dt.size == 0 or dt.min() > 0)
+        )
+        if not ordered:
+            t, v = self._reorder(t, v)
+            t, v = self._drop_unordered(t, v)
+            dt = np.diff(t)
         if t.size == 0:
             return np.empty(0)
         if self.t0_ns is None:
             self.t0_ns = int(t[0])
-        self._interval_stats(t)
-        k = (t - self.t0_ns).astype(np.float64) * (self.rate_hz / 1e9)
+        self._interval_stats(t, dt)
+        k = (t - self.t0_ns).astype(np.float64)
+        k *= self.rate_hz / 1e9
         ki = np.rint(k)
-        off = np.abs(k - ki) > ON_GRID_TOL
-        self.stats.n_off_grid += int(np.count_nonzero(off))
-        out = self._interpolate(k, v) if off.any() else self._direct(ki.astype(np.int64), v)
+        dev = k - ki
+        np.abs(dev, out=dev)
+        n_off = int(np.count_nonzero(dev > ON_GRID_TOL))
+        self.stats.n_off_grid += n_off
+        if n_off:
+            out = self._interpolate(k, v)
+        else:
+            # steps over half an interval between on-grid samples land on distinct grid points
+            distinct = dt.size == 0 or dt.min() > 0.5e9 / self.rate_hz
+            out = self._direct(ki.astype(np.int64), v, distinct)
         self._last_t, self._last_v = int(t[-1]), float(v[-1])
         return out
 
@@ -321,14 +339,25 @@ class Regridder:
         self.stats.n_reordered += int(np.count_nonzero(order != np.arange(t.size)))
         return t[order], v[order]
 
-    def _interval_stats(self, t: np.ndarray) -> None:
-        dt = np.diff(t) if self._last_t is None else np.diff(t, prepend=self._last_t)
+    def _interval_stats(self, t: np.ndarray, dt: np.ndarray) -> None:
+        """Add the block's regular sample intervals (``dt = diff(t)``, and the step from the last)."""
         nominal = 1e9 / self.rate_hz
+        if self._last_t is not None and t[0] - self._last_t < 1.5 * nominal:
+            self.stats.dt_sum_ns += float(t[0] - self._last_t)
+            self.stats.dt_count += 1
+        if dt.size and dt.max() < 1.5 * nominal:  # every step regular: their sum is the span
+            self.stats.dt_sum_ns += float(t[-1] - t[0])
+            self.stats.dt_count += int(dt.size)
+            return
         regular = dt[dt < 1.5 * nominal]
         self.stats.dt_sum_ns += float(regular.sum())
         self.stats.dt_count += int(regular.size)
 
-    def _direct(self, idx: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _direct(self, idx: np.ndarray, v: np.ndarray, distinct: bool = False) -> np.ndarray:
+        """Samples on grid points ``idx`` (non-decreasing); ``distinct``: strictly increasing."""
+        if distinct and idx[0] == self._next and int(idx[-1]) == self._next + idx.size - 1:
+            self._next += idx.size  # contiguous from the next grid point: no gap, no duplicate
+            return v.copy()
         keep = idx >= self._next  # a sample rounding onto an already emitted grid point
         if not keep.all():
             self.stats.n_duplicate += int(np.count_nonzero(~keep))

@@ -26,6 +26,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from model import spectral
 from model.roles import TRACK_ROLES
 from pipeline.config import ChannelConfig, Config
 from pipeline.dsp.timebase import CoarseTimeError
@@ -141,7 +142,10 @@ class _ChannelLane:
         from pipeline.dsp.decimate import StreamDecimator
         from pipeline.dsp.welch import WelchAccumulator
 
-        self.welch = WelchAccumulator(rate_hz, min(self.wide_bin_hz, rate_hz / 8))
+        # the raw-rate PSD is only shown (figures, recording): float32 transforms, half the cost
+        self.welch = WelchAccumulator(
+            rate_hz, min(self.wide_bin_hz, rate_hz / 8), dtype=spectral.FAST_DTYPE
+        )
         ratio = rate_hz / self.analysis_rate_hz
         if self.cfg.role in TRACK_ROLES or ratio < 1.5:
             self.out_rate_hz = rate_hz
