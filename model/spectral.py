@@ -162,7 +162,7 @@ def segment_ffts(
         n_skip = int(ok.size - np.count_nonzero(ok))
         if n_skip:
             sel = sel[:, ok]
-        sel -= sel.mean(axis=2, keepdims=True, dtype=np.float64).astype(dtype, copy=False)
+        sel -= sel.mean(axis=2, keepdims=True)  # pairwise sums: float32 keeps ~1e-7 of the mean
         sel *= w
         spec = rfft(sel, n=nfft, axis=2)
         if bins is not None:

@@ -33,6 +33,8 @@ def runs_with_flag(ok: np.ndarray) -> list[tuple[int, int, bool]]:
     """All stretches of equal ``ok`` value as ``(start, stop, value)``."""
     if ok.size == 0:
         return []
+    if ok.all():  # the usual block: one reduction instead of a diff of the whole mask
+        return [(0, int(ok.size), True)]
     edges = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
     bounds = np.concatenate(([0], edges, [ok.size]))
     return [(int(a), int(b), bool(ok[a])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]

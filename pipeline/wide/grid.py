@@ -39,6 +39,7 @@ counting what was wrong with the timestamps. Its policy, stated once:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,6 +102,23 @@ class ClockJumps:
         shift = (after_ns - before_ns - gap) // 1_000_000_000 * 1_000_000_000
         self.jumps.append(ClockJump(before_ns, after_ns, shift))
         return shift
+
+
+@dataclass(frozen=True)
+class Steps:
+    """A block's time steps ``dt = diff(t)`` (ns) with their least and largest (inf, -inf if none)."""
+
+    dt: np.ndarray
+    lo: float
+    hi: float
+
+    @classmethod
+    def of(cls, t: np.ndarray) -> Steps:
+        """The steps of the times ``t``, ns."""
+        dt = np.diff(t)
+        if dt.size == 0:
+            return cls(dt, math.inf, -math.inf)
+        return cls(dt, int(dt.min()), int(dt.max()))
 
 
 @dataclass
@@ -263,26 +281,22 @@ class Regridder:
 
     def _place(self, t: np.ndarray, v: np.ndarray) -> np.ndarray:
         self.stats.n_received += t.size
-        t = self._close_jumps(np.asarray(t, np.int64))
+        t, steps = self._close_jumps(np.asarray(t, np.int64))
         if self._clock is not None:
-            t = self._clock.times(t)
+            t, steps = self._clock.times(t), None
         v = np.asarray(v, np.float64)
-        dt = np.diff(t)
+        steps = steps or Steps.of(t)
         # the usual block, in strict time order after the last one: nothing to sort or drop
-        ordered = (
-            t.size > 0
-            and (self._last_t is None or t[0] > self._last_t)
-            and (dt.size == 0 or dt.min() > 0)
-        )
+        ordered = t.size > 0 and (self._last_t is None or t[0] > self._last_t) and steps.lo > 0
         if not ordered:
             t, v = self._reorder(t, v)
             t, v = self._drop_unordered(t, v)
-            dt = np.diff(t)
+            steps = Steps.of(t)
         if t.size == 0:
             return np.empty(0)
         if self.t0_ns is None:
             self.t0_ns = int(t[0])
-        self._interval_stats(t, dt)
+        self._interval_stats(t, steps)
         k = (t - self.t0_ns).astype(np.float64)
         k *= self.rate_hz / 1e9
         ki = np.rint(k)
@@ -294,22 +308,27 @@ class Regridder:
             out = self._interpolate(k, v)
         else:
             # steps over half an interval between on-grid samples land on distinct grid points
-            distinct = dt.size == 0 or dt.min() > 0.5e9 / self.rate_hz
-            out = self._direct(ki.astype(np.int64), v, distinct)
+            out = self._direct(ki.astype(np.int64), v, steps.lo > 0.5e9 / self.rate_hz)
         self._last_t, self._last_v = int(t[-1]), float(v[-1])
         return out
 
-    def _close_jumps(self, raw: np.ndarray) -> np.ndarray:
-        """Raw times with every clock jump closed up (see the module docstring), ns."""
+    def _close_jumps(self, raw: np.ndarray) -> tuple[np.ndarray, Steps | None]:
+        """Raw times with every clock jump closed up (see the module docstring), ns.
+
+        Also returns their :class:`Steps` when no jump was closed in the block
+        (a constant offset keeps the steps), else None.
+        """
         if raw.size == 0:
-            return raw
+            return raw, None
         prev = raw[0] if self._last_raw is None else self._last_raw
-        step = np.diff(raw, prepend=prev)
+        steps = Steps.of(raw)
+        first = int(raw[0]) - int(prev)
         fwd, back = int(CLOCK_JUMP_FORWARD_S * 1e9), int(CLOCK_JUMP_BACKWARD_S * 1e9)
-        at = np.flatnonzero((step > fwd) | (step < -back))
         self._last_raw = int(raw[-1])
-        if at.size == 0:
-            return raw - self._offset_ns if self._offset_ns else raw
+        if max(first, steps.hi) <= fwd and min(first, steps.lo) >= -back:
+            return (raw - self._offset_ns if self._offset_ns else raw), steps
+        step = np.concatenate(([first], steps.dt))
+        at = np.flatnonzero((step > fwd) | (step < -back))
         shift = np.zeros(raw.size, np.int64)
         for i in at:
             before = int(raw[i - 1]) if i else int(prev)
@@ -317,7 +336,7 @@ class Regridder:
             shift[i] += s
             self.stats.clock_jumps.append((before - self._offset_ns, int(step[i])))
             self._offset_ns += s
-        return raw - (np.cumsum(shift) + (self._offset_ns - int(shift.sum())))
+        return raw - (np.cumsum(shift) + (self._offset_ns - int(shift.sum()))), None
 
     def _snapped(self, shift: int, after_raw: int, first_raw: int) -> int:
         """``shift`` nudged (by under half a sample) to put the sample after the jump on the grid."""
@@ -339,13 +358,14 @@ class Regridder:
         self.stats.n_reordered += int(np.count_nonzero(order != np.arange(t.size)))
         return t[order], v[order]
 
-    def _interval_stats(self, t: np.ndarray, dt: np.ndarray) -> None:
-        """Add the block's regular sample intervals (``dt = diff(t)``, and the step from the last)."""
+    def _interval_stats(self, t: np.ndarray, steps: Steps) -> None:
+        """Add the block's regular sample intervals (its steps, and the step from the last)."""
         nominal = 1e9 / self.rate_hz
         if self._last_t is not None and t[0] - self._last_t < 1.5 * nominal:
             self.stats.dt_sum_ns += float(t[0] - self._last_t)
             self.stats.dt_count += 1
-        if dt.size and dt.max() < 1.5 * nominal:  # every step regular: their sum is the span
+        dt = steps.dt
+        if dt.size and steps.hi < 1.5 * nominal:  # every step regular: their sum is the span
             self.stats.dt_sum_ns += float(t[-1] - t[0])
             self.stats.dt_count += int(dt.size)
             return

@@ -61,7 +61,7 @@ class QualityAccumulator:
         self.n_nan += block.size - nf
         self.n_finite += nf
         if self.range_si is not None or self.implausible_si is not None:
-            mag = np.abs(block[finite])
+            mag = np.abs(block if nf == block.size else block[finite])
             if self.range_si is not None:
                 self.n_clipped += int(np.count_nonzero(mag >= self.range_si * (1 - CLIP_MARGIN)))
             if self.implausible_si is not None:
