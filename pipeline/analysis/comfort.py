@@ -242,25 +242,51 @@ class WeightedStats:
 
 
 def weighted_stats(aw: np.ndarray, fs: float, window_s: float = NMV_WINDOW_S) -> WeightedStats:
-    """:class:`WeightedStats` of an already weighted block ``aw`` (NaN gaps are left out)."""
+    """:class:`WeightedStats` of an already weighted block ``aw`` (NaN gaps are left out).
+
+    One pass of squares and one running sum serve every figure: the rms, the
+    5 s window rms, the running rms (its maximum is the MTVV), the VDV and the
+    crest factor (the same values as :func:`running_rms` and :func:`_windows`
+    give, without their whole-record copies).
+    """
     arr = np.asarray(aw, dtype=np.float64)
-    fin = arr[np.isfinite(arr)]
-    if fin.size == 0:
+    ok = np.isfinite(arr)
+    n_fin = int(np.count_nonzero(ok))
+    if n_fin == 0:
         nan = math.nan
         return WeightedStats(nan, nan, nan, nan, nan, nan, np.empty(0))
-    rms = float(np.sqrt(np.mean(fin**2)))
-    w = _windows(arr, _window_samples(window_s, fs, "window_s"))
-    rms5 = np.sqrt(np.mean(w**2, axis=1)) if w.shape[0] else np.empty(0)
-    rr = running_rms(arr, fs)
+    sq = np.square(arr)
+    sq[~ok] = 0.0  # a gap adds nothing to a sum (windows holding one are left out)
+    rms = float(np.sqrt(sq.sum() / n_fin))
+    n5 = _window_samples(window_s, fs, "window_s")
+    m = arr.size // n5
+    whole = ok[: m * n5].reshape(m, n5).all(axis=1)
+    rms5 = np.sqrt(sq[: m * n5].reshape(m, n5)[whole].sum(axis=1) / n5)
+    a_w95 = float(np.percentile(rms5, NMV_PERCENTILE)) if rms5.size else math.nan
+    a_w50 = float(np.percentile(rms5, 50.0)) if rms5.size else math.nan
     return WeightedStats(
         a_w_rms=rms,
-        a_w95=float(np.percentile(rms5, NMV_PERCENTILE)) if rms5.size else math.nan,
-        a_w50=float(np.percentile(rms5, 50.0)) if rms5.size else math.nan,
-        mtvv=float(np.nanmax(rr)) if np.isfinite(rr).any() else math.nan,
-        vdv=float((np.sum(fin**4) / fs) ** 0.25),
-        crest=float(np.max(np.abs(fin)) / rms) if rms > 0 else math.nan,
+        a_w95=a_w95,
+        a_w50=a_w50,
+        mtvv=_mtvv(sq, ok, fs),
+        vdv=float((np.sum(sq * sq) / fs) ** 0.25),
+        crest=float(np.sqrt(sq.max()) / rms) if rms > 0 else math.nan,
         rms5=rms5,
     )
+
+
+def _mtvv(sq: np.ndarray, ok: np.ndarray, fs: float) -> float:
+    """Largest :func:`running_rms` from the squares ``sq`` (0 at gaps, ``ok`` False there)."""
+    n = _window_samples(MTVV_TAU_S, fs, "tau_s")
+    if sq.size < n:
+        return math.nan
+    c = np.zeros(sq.size + 1)
+    np.cumsum(sq, out=c[1:])
+    bad = np.zeros(sq.size + 1, dtype=np.int32 if sq.size < 2**31 else np.int64)
+    np.cumsum(~ok, out=bad[1:])
+    s = c[n:] - c[:-n]  # the sums over the n samples ending at n - 1, n, ...
+    s = s[bad[n:] == bad[:-n]]
+    return float(np.sqrt(max(float(s.max()), 0.0) / n)) if s.size else math.nan
 
 
 # --------------------------------------------------------------------------- EN 12299

@@ -181,14 +181,31 @@ def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.n
         starts, stops = edges[:-1], edges[1:]
         mag = np.abs(seg)
         mag[(seg > 0).view(np.int8) - (seg < 0).view(np.int8) != side] = 0.0
-        peak_at = np.array(
-            [s + int(np.argmax(mag[s:e])) for s, e in zip(starts, stops, strict=True)]
-        )
+        peak_at = segment_argmax(mag, starts, stops[-1])
         idx_all.append(a + peak_at)
         val_all.append(seg[peak_at])
     if not idx_all:
         return np.empty(0, dtype=np.int64), np.empty(0)
     return np.concatenate(idx_all), np.concatenate(val_all)
+
+
+def segment_argmax(x: np.ndarray, starts: np.ndarray, stop: int) -> np.ndarray:
+    """Index of the first maximum of ``x`` in each of the adjoining ranges ``[starts[i], starts[i + 1])``.
+
+    The last range ends at ``stop``; ``x`` is finite there. The same indices as
+    ``s + argmax(x[s:e])`` range by range, in a few whole-array passes (an
+    hour's record holds ~10^5 half-cycles).
+    """
+    s0 = int(starts[0])
+    part = x[s0:stop]
+    rel = (starts - s0).astype(np.intp)
+    best = np.maximum.reduceat(part, rel)
+    lengths = np.diff(np.append(rel, part.size))
+    hit = np.flatnonzero(part == np.repeat(best, lengths))
+    # the first hit of each range: where the range number of successive hits changes
+    which = np.searchsorted(rel, hit, side="right") - 1
+    first = np.flatnonzero(np.diff(which, prepend=-1))
+    return s0 + hit[first]
 
 
 def peak_count_spans(x_bp: np.ndarray, threshold: float, n_peaks: int) -> list[_Span]:

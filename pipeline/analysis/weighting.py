@@ -50,6 +50,7 @@ m/s^2 through Wb's 0.4 Hz high-pass, lasting several seconds.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -182,6 +183,12 @@ def weighting_sos(name: str, fs: float) -> np.ndarray:
         ``fs`` is not positive, or the 100 Hz band limit is at or above ``fs / 2``
         (use :func:`weight`, which weights band-limited records in the frequency domain).
     """
+    return _weighting_sos(name, float(fs)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _weighting_sos(name: str, fs: float) -> np.ndarray:
+    """:func:`weighting_sos`, designed once per (weighting, rate): every channel reuses it."""
     wt = get_weighting(name)
     _check_fs(fs)
     if wt.f2 >= fs / 2:

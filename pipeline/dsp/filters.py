@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -51,6 +52,12 @@ def bandpass_sos(
     recording instrument would apply, instead of -6 dB.
     """
     lo, hi = check_band(band_hz, rate_hz)
+    return _bandpass_sos(lo, hi, float(rate_hz), int(order), bool(zero_phase)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _bandpass_sos(lo: float, hi: float, rate_hz: float, order: int, zero_phase: bool) -> np.ndarray:
+    """:func:`bandpass_sos` of checked edges, designed once per parameters (every channel reuses it)."""
     if zero_phase:
         k = (math.sqrt(2.0) - 1.0) ** (-1.0 / (2 * order))  # prototype cut-off scale
         fc2, bw = lo * hi, k * (hi - lo)
