@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -271,12 +272,14 @@ def main(argv: list[str] | None = None) -> int:
                 "wide_lane_s": t_wide,
                 "ingest_ratio": t_ing / t_floor,
                 "wide_lane_ratio": t_wide / t_floor,
+                "wide_minus_ingest_s": t_wide - t_ing,  # the lane's consumer: grid to decimation
                 "ingest_msamples_per_s": n_samples / t_ing / 1e6,
             }
             print(
                 f"{kind:14s} floor {t_floor:6.2f} s | ingest {t_ing:6.2f} s = {t_ing / t_floor:4.2f}x "
                 f"(target <= 1.2x, {n_samples / t_ing / 1e6:5.2f} M samples/s) | "
-                f"wide lane {t_wide:6.2f} s = {t_wide / t_floor:4.2f}x"
+                f"wide lane {t_wide:6.2f} s = {t_wide / t_floor:4.2f}x "
+                f"(minus ingest {t_wide - t_ing:5.2f} s) | load {os.getloadavg()[0]:.1f}"
             )
         if "json-mcap" in paths:
             results["json-decode"] = _decode_figures(paths["json-mcap"], args.repeat)
