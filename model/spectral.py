@@ -211,7 +211,8 @@ def spectral_sums(
     used = skipped = 0
     for spec, n_skip in segment_ffts(data, win, step, nfft, dtype=dtype):
         fx = spec[:, 0]
-        sxx += (fx.real**2 + fx.imag**2).sum(axis=0)
+        # summed in float64 for float32 transforms too: the sums then hardly depend on batching
+        sxx += (fx.real**2 + fx.imag**2).sum(axis=0, dtype=np.float64)
         if y is not None:
             fy = spec[:, 1]
             syy += (fy.real**2 + fy.imag**2).sum(axis=0)  # type: ignore[operator]

@@ -51,6 +51,11 @@ ENVELOPE_S = 0.05  # min/max envelope bin, s
 LANE_DTYPE = np.float32
 #: samples interpolated per step of :func:`to_common_grid` (bounds its float64 temporaries)
 GRID_CHUNK = 1 << 20
+#: grid samples a channel gathers before its quality, Welch, envelope and decimator run on
+#: them (512 kB of float64 a channel, within a core's L2 cache): ``sosfilt`` alone costs
+#: ~0.15 ms a call beside its per-sample work, and some readers' blocks are a few thousand
+#: samples. The values do not depend on it (every stage carries its state across blocks).
+LANE_BLOCK = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -130,6 +135,8 @@ class _ChannelLane:
         self.decimator = None
         self.welch = None
         self.out: list[np.ndarray] = []
+        self._held: list[np.ndarray] = []  # grid samples not yet consumed (< LANE_BLOCK)
+        self._n_held = 0
         self.out_rate_hz: float | None = None
         self.steps: list[str] = []
         self.time_name: str | None = None  # the file's name for the times, for messages
@@ -164,7 +171,22 @@ class _ChannelLane:
         self.time_name = blk.time_name or self.time_name
         self.origin = blk.origin or self.origin
         values = np.negative(blk.values) if self.cfg.invert else blk.values
-        self._consume(self.grid.push(blk.t_ns, values, blk.rate_hz))
+        self._hold(self.grid.push(blk.t_ns, values, blk.rate_hz))
+
+    def _hold(self, grid: np.ndarray) -> None:
+        if grid.size:
+            self._held.append(grid)
+            self._n_held += grid.size
+        if self._n_held >= LANE_BLOCK:
+            self._release()
+
+    def _release(self) -> None:
+        if not self._held:
+            return
+        x = self._held[0] if len(self._held) == 1 else np.concatenate(self._held)
+        self._held.clear()
+        self._n_held = 0
+        self._consume(x)
 
     def _consume(self, grid: np.ndarray) -> None:
         if grid.size == 0:
@@ -180,9 +202,10 @@ class _ChannelLane:
 
     def finish(self) -> None:
         try:
-            self._consume(self.grid.finish())
+            self._hold(self.grid.finish())
         except CoarseTimeError as exc:
             raise IngestError(self.time_fault(exc)) from None
+        self._release()
         st = self.grid.stats
         if st.n_received and st.n_backwards > MAX_BACKWARDS_FRACTION * st.n_received:
             raise IngestError(
@@ -404,13 +427,10 @@ def to_common_grid(x: np.ndarray, t0_s: float, rate_hz: float) -> tuple[np.ndarr
     )
     n = x.size - 3
     y = np.empty(n, dtype=x.dtype)
+    taps = np.array(h[::-1])  # np.convolve flips its kernel: y[i] = sum_j h[j] x[i + j]
     for i0 in range(0, n, GRID_CHUNK):  # in float64, a chunk at a time (x may be float32)
         i1 = min(n, i0 + GRID_CHUNK)
-        xs = np.asarray(x[i0 : i1 + 3], dtype=np.float64)
-        m = i1 - i0
-        y[i0:i1] = (
-            h[0] * xs[0:m] + h[1] * xs[1 : m + 1] + h[2] * xs[2 : m + 2] + h[3] * xs[3 : m + 3]
-        )
+        y[i0:i1] = np.convolve(np.asarray(x[i0 : i1 + 3], dtype=np.float64), taps, "valid")
     # y[i] is the value at sample position i + 1 + mu
     return y, (k0 + 1) / rate_hz, mu / rate_hz
 

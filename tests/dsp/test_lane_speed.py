@@ -8,6 +8,8 @@ in float64, a Python loop, or the textbook formula.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -138,3 +140,43 @@ def test_weighted_stats_against_the_textbook_formulas_with_a_gap() -> None:
     ]
     assert st.mtvv == pytest.approx(max(rr), rel=1e-9)
     assert st.mtvv == pytest.approx(np.nanmax(running_rms(x, fs)), rel=1e-12)
+
+
+def test_wide_lane_results_do_not_depend_on_its_block_size(tmp_path, monkeypatch) -> None:
+    from railvib_testkit import channel_toml, write_config
+
+    from pipeline.config import load_config
+    from pipeline.io.csv.writer import CsvFile, write_csv_run
+    from pipeline.io.registry import open_run
+    from pipeline.wide import lane
+
+    rng = np.random.default_rng(4)
+    t2 = np.arange(60_000) / 2000
+    keep = np.r_[0:21_000, 21_500:60_000]  # a 0.25 s gap: filters restart, segments skip
+    write_csv_run(
+        tmp_path / "r",
+        [CsvFile("a", t2[keep], {"bf": rng.normal(size=keep.size)})],
+    )
+    ch = channel_toml("bf", "bf", "bogie_frame", "m/s^2", direction="lateral", bogie=1)
+    cfg = load_config(write_config(tmp_path / "c.toml", ch))
+    src = open_run(tmp_path / "r", cfg)
+    blocks = [
+        replace(b, t_ns=b.t_ns[i : i + 3000], values=b.values[i : i + 3000])
+        for b in src.blocks()
+        for i in range(0, b.values.size, 3000)
+    ]
+    assert len(blocks) == 20
+    src.blocks = lambda: iter(blocks)  # the reader's blocks cut small: 3000 samples each
+    results = []
+    for block in (1 << 10, 1 << 14, 1 << 20):  # each block at once, ~5 together, all at the end
+        monkeypatch.setattr(lane, "LANE_BLOCK", block)
+        results.append(lane.read_run(src, cfg))
+    small, _, large = results
+    np.testing.assert_array_equal(small.run["bf"].samples, large.run["bf"].samples)
+    # the PSD's sums are added in another order (float64 rounding, 1e-16)
+    np.testing.assert_allclose(small.spectra["bf"].psd, large.spectra["bf"].psd, rtol=1e-12)
+    np.testing.assert_array_equal(small.envelopes["bf"].hi, large.envelopes["bf"].hi)
+    assert small.run.quality == large.run.quality == results[1].run.quality
+    np.testing.assert_array_equal(results[1].run["bf"].samples, large.run["bf"].samples)
+    assert small.run.quality[0].gap_count == 1
+    assert np.isnan(small.run["bf"].samples).any()  # the gap reached the analysis lane
