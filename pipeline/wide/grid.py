@@ -297,6 +297,10 @@ class Regridder:
         if self.t0_ns is None:
             self.t0_ns = int(t[0])
         self._interval_stats(t, steps)
+        if self._continues_exactly(t, steps):
+            self._next += t.size  # no gap, no duplicate, nothing off the grid
+            self._last_t, self._last_v = int(t[-1]), float(v[-1])
+            return v.copy()
         k = (t - self.t0_ns).astype(np.float64)
         k *= self.rate_hz / 1e9
         ki = np.rint(k)
@@ -311,6 +315,18 @@ class Regridder:
             out = self._direct(ki.astype(np.int64), v, steps.lo > 0.5e9 / self.rate_hz)
         self._last_t, self._last_v = int(t[-1]), float(v[-1])
         return out
+
+    def _continues_exactly(self, t: np.ndarray, steps: Steps) -> bool:
+        """The block is stamped at exactly one grid interval, its first sample on the next point.
+
+        Then every sample sits as far from its grid point as the first (to a
+        rounding of 1e-16 of its index), so the general placement would find the
+        same: grid points ``next, next + 1, ...``, none off the grid.
+        """
+        if t.size > 1 and not (steps.lo == steps.hi and steps.lo * self.rate_hz == 1e9):
+            return False
+        k0 = (int(t[0]) - self.t0_ns) * (self.rate_hz / 1e9)
+        return round(k0) == self._next and abs(k0 - self._next) < ON_GRID_TOL - 1e-6
 
     def _close_jumps(self, raw: np.ndarray) -> tuple[np.ndarray, Steps | None]:
         """Raw times with every clock jump closed up (see the module docstring), ns.
