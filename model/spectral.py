@@ -158,10 +158,12 @@ def segment_ffts(
     for i0 in range(0, total, SEGMENT_BATCH):
         # the batch's one copy, in the transform's dtype; centred and windowed in place
         sel = np.array(segs[:, i0 : i0 + SEGMENT_BATCH], dtype=dtype)
-        ok = np.isfinite(sel).all(axis=(0, 2))
-        n_skip = int(ok.size - np.count_nonzero(ok))
-        if n_skip:
-            sel = sel[:, ok]
+        n_skip = 0
+        span = data[:, i0 * step : (i0 + sel.shape[1] - 1) * step + nseg]
+        if not np.isfinite(span).all():  # the batch's samples once, not each overlap twice
+            ok = np.isfinite(sel).all(axis=(0, 2))
+            n_skip = int(ok.size - np.count_nonzero(ok))
+            sel = sel[:, ok] if n_skip else sel
         sel -= sel.mean(axis=2, keepdims=True)  # pairwise sums: float32 keeps ~1e-7 of the mean
         sel *= w
         spec = rfft(sel, n=nfft, axis=2)

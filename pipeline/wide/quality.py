@@ -62,6 +62,12 @@ class QualityAccumulator:
         self.n_finite += nf
         if self.range_si is not None or self.implausible_si is not None:
             mag = np.abs(block if nf == block.size else block[finite])
+            if mag.size == 0:
+                return
+            top = float(mag.max())  # the usual block: below both limits, no count needed
+            clip = self.range_si is not None and top >= self.range_si * (1 - CLIP_MARGIN)
+            if not clip and not (self.implausible_si is not None and top > self.implausible_si):
+                return
             if self.range_si is not None:
                 self.n_clipped += int(np.count_nonzero(mag >= self.range_si * (1 - CLIP_MARGIN)))
             if self.implausible_si is not None:
