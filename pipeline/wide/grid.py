@@ -39,6 +39,7 @@ counting what was wrong with the timestamps. Its policy, stated once:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,6 +102,23 @@ class ClockJumps:
         shift = (after_ns - before_ns - gap) // 1_000_000_000 * 1_000_000_000
         self.jumps.append(ClockJump(before_ns, after_ns, shift))
         return shift
+
+
+@dataclass(frozen=True)
+class Steps:
+    """A block's time steps ``dt = diff(t)`` (ns) with their least and largest (inf, -inf if none)."""
+
+    dt: np.ndarray
+    lo: float
+    hi: float
+
+    @classmethod
+    def of(cls, t: np.ndarray) -> Steps:
+        """The steps of the times ``t``, ns."""
+        dt = np.diff(t)
+        if dt.size == 0:
+            return cls(dt, math.inf, -math.inf)
+        return cls(dt, int(dt.min()), int(dt.max()))
 
 
 @dataclass
@@ -263,35 +281,70 @@ class Regridder:
 
     def _place(self, t: np.ndarray, v: np.ndarray) -> np.ndarray:
         self.stats.n_received += t.size
-        t = self._close_jumps(np.asarray(t, np.int64))
+        t, steps = self._close_jumps(np.asarray(t, np.int64))
         if self._clock is not None:
-            t = self._clock.times(t)
-        t, v = self._reorder(t, np.asarray(v, np.float64))
-        t, v = self._drop_unordered(t, v)
+            t, steps = self._clock.times(t), None
+        v = np.asarray(v, np.float64)
+        steps = steps or Steps.of(t)
+        # the usual block, in strict time order after the last one: nothing to sort or drop
+        ordered = t.size > 0 and (self._last_t is None or t[0] > self._last_t) and steps.lo > 0
+        if not ordered:
+            t, v = self._reorder(t, v)
+            t, v = self._drop_unordered(t, v)
+            steps = Steps.of(t)
         if t.size == 0:
             return np.empty(0)
         if self.t0_ns is None:
             self.t0_ns = int(t[0])
-        self._interval_stats(t)
-        k = (t - self.t0_ns).astype(np.float64) * (self.rate_hz / 1e9)
+        self._interval_stats(t, steps)
+        if self._continues_exactly(t, steps):
+            self._next += t.size  # no gap, no duplicate, nothing off the grid
+            self._last_t, self._last_v = int(t[-1]), float(v[-1])
+            return v.copy()
+        k = (t - self.t0_ns).astype(np.float64)
+        k *= self.rate_hz / 1e9
         ki = np.rint(k)
-        off = np.abs(k - ki) > ON_GRID_TOL
-        self.stats.n_off_grid += int(np.count_nonzero(off))
-        out = self._interpolate(k, v) if off.any() else self._direct(ki.astype(np.int64), v)
+        dev = k - ki
+        np.abs(dev, out=dev)
+        n_off = int(np.count_nonzero(dev > ON_GRID_TOL))
+        self.stats.n_off_grid += n_off
+        if n_off:
+            out = self._interpolate(k, v)
+        else:
+            # steps over half an interval between on-grid samples land on distinct grid points
+            out = self._direct(ki.astype(np.int64), v, steps.lo > 0.5e9 / self.rate_hz)
         self._last_t, self._last_v = int(t[-1]), float(v[-1])
         return out
 
-    def _close_jumps(self, raw: np.ndarray) -> np.ndarray:
-        """Raw times with every clock jump closed up (see the module docstring), ns."""
+    def _continues_exactly(self, t: np.ndarray, steps: Steps) -> bool:
+        """The block is stamped at exactly one grid interval, its first sample on the next point.
+
+        Then every sample sits as far from its grid point as the first (to a
+        rounding of 1e-16 of its index), so the general placement would find the
+        same: grid points ``next, next + 1, ...``, none off the grid.
+        """
+        if t.size > 1 and not (steps.lo == steps.hi and steps.lo * self.rate_hz == 1e9):
+            return False
+        k0 = (int(t[0]) - self.t0_ns) * (self.rate_hz / 1e9)
+        return round(k0) == self._next and abs(k0 - self._next) < ON_GRID_TOL - 1e-6
+
+    def _close_jumps(self, raw: np.ndarray) -> tuple[np.ndarray, Steps | None]:
+        """Raw times with every clock jump closed up (see the module docstring), ns.
+
+        Also returns their :class:`Steps` when no jump was closed in the block
+        (a constant offset keeps the steps), else None.
+        """
         if raw.size == 0:
-            return raw
+            return raw, None
         prev = raw[0] if self._last_raw is None else self._last_raw
-        step = np.diff(raw, prepend=prev)
+        steps = Steps.of(raw)
+        first = int(raw[0]) - int(prev)
         fwd, back = int(CLOCK_JUMP_FORWARD_S * 1e9), int(CLOCK_JUMP_BACKWARD_S * 1e9)
-        at = np.flatnonzero((step > fwd) | (step < -back))
         self._last_raw = int(raw[-1])
-        if at.size == 0:
-            return raw - self._offset_ns if self._offset_ns else raw
+        if max(first, steps.hi) <= fwd and min(first, steps.lo) >= -back:
+            return (raw - self._offset_ns if self._offset_ns else raw), steps
+        step = np.concatenate(([first], steps.dt))
+        at = np.flatnonzero((step > fwd) | (step < -back))
         shift = np.zeros(raw.size, np.int64)
         for i in at:
             before = int(raw[i - 1]) if i else int(prev)
@@ -299,7 +352,7 @@ class Regridder:
             shift[i] += s
             self.stats.clock_jumps.append((before - self._offset_ns, int(step[i])))
             self._offset_ns += s
-        return raw - (np.cumsum(shift) + (self._offset_ns - int(shift.sum())))
+        return raw - (np.cumsum(shift) + (self._offset_ns - int(shift.sum()))), None
 
     def _snapped(self, shift: int, after_raw: int, first_raw: int) -> int:
         """``shift`` nudged (by under half a sample) to put the sample after the jump on the grid."""
@@ -321,14 +374,26 @@ class Regridder:
         self.stats.n_reordered += int(np.count_nonzero(order != np.arange(t.size)))
         return t[order], v[order]
 
-    def _interval_stats(self, t: np.ndarray) -> None:
-        dt = np.diff(t) if self._last_t is None else np.diff(t, prepend=self._last_t)
+    def _interval_stats(self, t: np.ndarray, steps: Steps) -> None:
+        """Add the block's regular sample intervals (its steps, and the step from the last)."""
         nominal = 1e9 / self.rate_hz
+        if self._last_t is not None and t[0] - self._last_t < 1.5 * nominal:
+            self.stats.dt_sum_ns += float(t[0] - self._last_t)
+            self.stats.dt_count += 1
+        dt = steps.dt
+        if dt.size and steps.hi < 1.5 * nominal:  # every step regular: their sum is the span
+            self.stats.dt_sum_ns += float(t[-1] - t[0])
+            self.stats.dt_count += int(dt.size)
+            return
         regular = dt[dt < 1.5 * nominal]
         self.stats.dt_sum_ns += float(regular.sum())
         self.stats.dt_count += int(regular.size)
 
-    def _direct(self, idx: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _direct(self, idx: np.ndarray, v: np.ndarray, distinct: bool = False) -> np.ndarray:
+        """Samples on grid points ``idx`` (non-decreasing); ``distinct``: strictly increasing."""
+        if distinct and idx[0] == self._next and int(idx[-1]) == self._next + idx.size - 1:
+            self._next += idx.size  # contiguous from the next grid point: no gap, no duplicate
+            return v.copy()
         keep = idx >= self._next  # a sample rounding onto an already emitted grid point
         if not keep.all():
             self.stats.n_duplicate += int(np.count_nonzero(~keep))
