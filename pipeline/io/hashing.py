@@ -16,12 +16,18 @@ impossible; :class:`RunHashes` then hashes the file on a background thread
 while ingest runs (hashlib and file reads release the GIL), so it costs a
 second read of the file but not the wall time of one on a machine with a
 free core.
+
+A reader that parses what it reads on other cores (the CSV reader: pyarrow's
+threads) opens with ``background=True``: the bytes read are then copied (a
+memcpy, a few ms per 100 MB) and hashed on a worker thread while the parse
+runs, at most :data:`QUEUE_BYTES` of them waiting, so memory stays bounded.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
+import queue
 import threading
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,6 +36,8 @@ from typing import Any
 #: a skipped stretch up to this long is hashed at once (longer ones at the end)
 FILL_BYTES = 4 << 20
 _CHUNK = 1 << 20
+#: bytes read but not yet hashed, at most, with ``background=True`` (in pieces of _CHUNK)
+QUEUE_BYTES = 32 << 20
 
 
 def file_sha256(path: Path, start: int = 0, h: Any = None) -> str:
@@ -50,14 +58,21 @@ class HashingFile(io.RawIOBase):
     path : pathlib.Path
         The file. Unbuffered; :meth:`RunHashes.open` wraps it in an
         :class:`io.BufferedReader` for readers that read in small pieces.
+    background : bool
+        Hash on a worker thread (copies of the bytes read, in file order)
+        instead of in the reading thread.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, background: bool = False) -> None:
         super().__init__()
         self.path = Path(path)
         self._f = open(self.path, "rb", buffering=0)  # noqa: SIM115 - closed by close()
-        self._hashed = 0  # the bytes [0, _hashed) are in _h
+        self._hashed = 0  # the bytes [0, _hashed) are in _h (or queued for it)
         self._h = hashlib.sha256()
+        self._queue: queue.Queue | None = None
+        self._worker: threading.Thread | None = None
+        if background:
+            self._queue = queue.Queue(maxsize=max(1, QUEUE_BYTES // _CHUNK))
 
     def readable(self) -> bool:
         return True
@@ -87,8 +102,38 @@ class HashingFile(io.RawIOBase):
         if self._hashed < start <= self._hashed + FILL_BYTES:
             self._hash_to(start)  # a short skip: hash it now, from the file
         if start <= self._hashed < start + len(data):
-            self._h.update(data[self._hashed - start :])
+            self._update(data[self._hashed - start :], owned=False)
             self._hashed = start + len(data)
+
+    def _update(self, data: bytes | memoryview, owned: bool) -> None:
+        """Add ``data`` to the hash, now or (``background``) on the worker thread.
+
+        A queued piece is a copy unless ``owned`` (a buffer nobody else writes):
+        the caller may reuse its buffer as soon as the read returns.
+        """
+        if self._queue is None:
+            self._h.update(data)
+            return
+        if self._worker is None:
+            self._worker = threading.Thread(target=self._hash_queue, daemon=True)
+            self._worker.start()
+        for i in range(0, len(data), _CHUNK):
+            piece = data[i : i + _CHUNK]
+            self._queue.put(piece if owned else bytes(piece))
+
+    def _hash_queue(self) -> None:
+        """The worker: hash the queued pieces in order until ``None`` (hashlib frees the GIL)."""
+        assert self._queue is not None
+        while (piece := self._queue.get()) is not None:
+            self._h.update(piece)
+
+    def _drain(self) -> None:
+        """Wait until every queued piece is in the hash."""
+        if self._worker is not None:
+            assert self._queue is not None
+            self._queue.put(None)
+            self._worker.join()
+            self._worker = None
 
     def _hash_to(self, end: int | None) -> None:
         """Hash the file from the hashed prefix to ``end`` (None: to the end); position kept."""
@@ -99,7 +144,7 @@ class HashingFile(io.RawIOBase):
             chunk = self._f.read(want)
             if not chunk:
                 break
-            self._h.update(chunk)
+            self._update(chunk, owned=True)
             self._hashed += len(chunk)
         self._f.seek(pos)
 
@@ -113,10 +158,12 @@ class HashingFile(io.RawIOBase):
         if self.closed:
             return file_sha256(self.path, self._hashed, self._h.copy())
         self._hash_to(None)
+        self._drain()
         return self._h.hexdigest()
 
     def close(self) -> None:
         if not self.closed:
+            self._drain()
             self._f.close()
         super().close()
 
@@ -132,9 +179,14 @@ class RunHashes:
         self._opened: dict[Path, list[HashingFile]] = {}
         self._threads: dict[Path, tuple[threading.Thread, list[str]]] = {}
 
-    def open(self, path: Path, buffer_size: int = 1 << 16) -> io.BufferedReader:
-        """``path`` opened for reading (buffered), its in-order bytes hashed on the way."""
-        raw = HashingFile(path)
+    def open(
+        self, path: Path, buffer_size: int = 1 << 16, background: bool = False
+    ) -> io.BufferedReader:
+        """``path`` opened for reading (buffered), its in-order bytes hashed on the way.
+
+        ``background``: hashed on a worker thread (see :class:`HashingFile`).
+        """
+        raw = HashingFile(path, background)
         self._opened.setdefault(raw.path, []).append(raw)
         return io.BufferedReader(raw, buffer_size=buffer_size)
 

@@ -39,6 +39,7 @@ from pipeline.io.resolve import not_found
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
 BLOCK_BYTES = 64 << 20  # bytes of CSV text parsed at a time (fewer, larger parses run faster)
+LINE_SLACK = 64 << 10  # room after a chunk to finish its last line without a copy
 _SUFFIX_SCALE = {"_ns": 1, "_us": 1_000, "_ms": 1_000_000, "_s": 1_000_000_000}
 
 
@@ -170,17 +171,39 @@ def time_scale_ns(name: str, sample: np.ndarray, unit: str | None = None) -> int
     return 1_000_000_000
 
 
-def _to_ns(col: pa.ChunkedArray | pa.Array, scale: int, path: Path, name: str) -> np.ndarray:
-    arr = to_numpy(col)
-    if arr.dtype.kind in "iu":
-        out = arr.astype(np.int64)
-        out *= scale
-        return out
-    x = arr * float(scale)  # a new float64 array, worked on in place below
-    if not np.isfinite(x).all():
-        raise IngestError(f"{path}: time column {name!r} has empty or non-numeric cells")
-    np.rint(x, out=x)
-    return x.astype(np.int64)
+def _to_ns(col: pa.ChunkedArray, scale: int, path: Path, name: str) -> np.ndarray:
+    """A time column in int64 ns, converted chunk by chunk into one array (no joined copy)."""
+    out = np.empty(len(col), dtype=np.int64)
+    i = 0
+    for chunk in col.chunks:
+        arr = to_numpy(chunk)
+        seg = out[i : i + arr.size]
+        i += arr.size
+        if arr.dtype.kind in "iu":
+            np.multiply(arr, scale, out=seg, dtype=np.int64, casting="unsafe")
+            continue
+        x = arr * float(scale)  # a chunk-sized float64 temporary, worked on in place
+        if not np.isfinite(x).all():
+            raise IngestError(f"{path}: time column {name!r} has empty or non-numeric cells")
+        np.rint(x, out=x)
+        seg[...] = x  # float -> int64 ns (whole after rint)
+    return out
+
+
+def _to_si(col: pa.ChunkedArray, k: float) -> np.ndarray:
+    """A channel column in SI units: ``values * k``, each chunk written straight into the result.
+
+    One chunk and ``k == 1``: the column's own buffer, no copy.
+    """
+    if col.num_chunks == 1 and k == 1.0:
+        return to_numpy(col.chunk(0))
+    out = np.empty(len(col), dtype=np.float64)
+    i = 0
+    for chunk in col.chunks:
+        arr = to_numpy(chunk)
+        np.multiply(arr, k, out=out[i : i + arr.size], casting="unsafe")
+        i += arr.size
+    return out
 
 
 _NUMPY_TYPES = {"double": np.float64, "int64": np.int64, "float": np.float32, "int32": np.int32}
@@ -220,6 +243,10 @@ class CsvRunSource(RunSource):
         if not files:
             raise IngestError(f"{path}: directory has no .csv files")
         self._plan = self._plan_files(files)
+
+    def open_input(self, path: Path) -> BinaryIO:
+        """``path`` for reading, hashed on a worker thread while pyarrow parses (no second read)."""
+        return self.hashes.open(path, background=True)
 
     def _plan_files(self, files: list[Path]) -> list[tuple[Path, CsvLayout, str, dict[str, str]]]:
         """(file, layout, time column, {column: channel}) per file that holds channels."""
@@ -284,9 +311,6 @@ class CsvRunSource(RunSource):
             table = _parse_chunk(chunk, read, parse, conv)
             if table.num_rows == 0:
                 continue
-            # one contiguous chunk per column: ChunkedArray.to_numpy over many chunks
-            # is ten times slower than joining them once
-            table = table.combine_chunks()
             tcol_arr = table.column(tcol)
             if scale is None:
                 t_raw = _numeric_time(tcol_arr, f, tcol)
@@ -294,9 +318,8 @@ class CsvRunSource(RunSource):
                 _check_time_unit(self.cfg, f, tcol, t_raw, scale, lay, cols)
             t_ns = _to_ns(tcol_arr, scale, f, tcol)
             for col, ch in cols.items():
-                vals = to_numpy(table.column(col))
-                k = factors[ch]
-                yield Block(ch, t_ns, vals * k if k != 1.0 else vals, time_name=tcol, origin=f.name)
+                vals = _to_si(table.column(col), factors[ch])
+                yield Block(ch, t_ns, vals, time_name=tcol, origin=f.name)
 
 
 def _parse_chunk(
@@ -361,18 +384,24 @@ def _text_chunks(fh: BinaryIO, skip_lines: int) -> Iterator[bytes | memoryview]:
         if not line:
             return
         skipped += bool(line.strip())
-    while True:
-        buf = bytearray(fh.read(BLOCK_BYTES))
-        if not buf:
-            return
-        buf += fh.readline()  # complete the last line (grows in place, no copy of the chunk)
-        yield memoryview(buf)  # blank lines parse to no rows
+    # one buffer for every chunk: pyarrow's tables own their values, so the text can be
+    # overwritten once a chunk is parsed, and a fresh 64 MiB costs its page faults each time
+    buf = bytearray(BLOCK_BYTES + LINE_SLACK)
+    with memoryview(buf) as view:
+        while n := fh.readinto(view[:BLOCK_BYTES]):
+            tail = fh.readline() if buf[n - 1] != 0x0A else b""
+            if len(tail) <= LINE_SLACK:  # complete the last line in place
+                view[n : n + len(tail)] = tail
+                yield view[: n + len(tail)]  # blank lines parse to no rows
+            else:  # a line longer than the slack (thousands of columns): joined, once
+                yield memoryview(bytes(view[:n]) + tail)
 
 
-def _numeric_time(col: pa.Array, f: Path, name: str) -> np.ndarray:
+def _numeric_time(col: pa.ChunkedArray, f: Path, name: str) -> np.ndarray:
+    """The first chunk's time column as numbers (its unit is judged on them), once per file."""
     if not (pa.types.is_integer(col.type) or pa.types.is_floating(col.type)):
         raise IngestError(f"{f}: time column {name!r} is not numeric (type {col.type})")
-    return to_numpy(col)
+    return np.concatenate([to_numpy(c) for c in col.chunks])
 
 
 def _arrow_msg(exc: Exception) -> str:
