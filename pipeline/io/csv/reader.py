@@ -22,6 +22,7 @@ Sensor Logger write epoch ns in ``time`` next to ``seconds_elapsed``).
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -386,9 +387,14 @@ def _text_chunks(fh: BinaryIO, skip_lines: int) -> Iterator[bytes | memoryview]:
         skipped += bool(line.strip())
     # one buffer for every chunk: pyarrow's tables own their values, so the text can be
     # overwritten once a chunk is parsed, and a fresh 64 MiB costs its page faults each time
-    buf = bytearray(BLOCK_BYTES + LINE_SLACK)
+    try:
+        left = os.fstat(fh.fileno()).st_size - fh.tell()
+    except (OSError, AttributeError, ValueError):  # not a file on disk
+        left = BLOCK_BYTES
+    buf = bytearray(min(BLOCK_BYTES, max(left, 1)) + LINE_SLACK)
+    size = len(buf) - LINE_SLACK
     with memoryview(buf) as view:
-        while n := fh.readinto(view[:BLOCK_BYTES]):
+        while n := fh.readinto(view[:size]):
             tail = fh.readline() if buf[n - 1] != 0x0A else b""
             if len(tail) <= LINE_SLACK:  # complete the last line in place
                 view[n : n + len(tail)] = tail
