@@ -9,7 +9,10 @@ a CSV directory. For each we time
 - railvib's ingest: every block of every channel in SI units
   (``open_run(...).blocks()``), the figure the target (<= 1.2x) is for;
 - railvib's whole wide lane (``read_run``: grid, quality, raw-rate Welch,
-  envelopes and decimation to the analysis lane), for information.
+  envelopes and decimation to the analysis lane), for information;
+- for CSV, the SHA-256 of every file alone: ingest hashes the bytes it reads
+  (``run.json`` ``input_hash``, on a worker thread beside pyarrow's parse),
+  which the floor does not, so the figure says how much of the ingest it is.
 
 For the JSON run it also times decoding alone, on the run's batch messages
 held in memory: :func:`json.loads` (the floor's decoder), :func:`orjson.loads`
@@ -155,6 +158,15 @@ def floor_csv(path: Path) -> int:
     return sum(pacsv.read_csv(f).num_rows for f in sorted(path.glob("*.csv")))
 
 
+def sha256_csv(path: Path) -> int:
+    """The SHA-256 of every CSV file alone (what ingest hashes beside the floor's work)."""
+    import hashlib
+
+    from pipeline.io.hashing import file_sha256
+
+    return sum(len(file_sha256(f, 0, hashlib.sha256())) for f in sorted(path.glob("*.csv")))
+
+
 def _json_payloads(path: Path) -> list[tuple[tuple[str, ...], bytes]]:
     """(fields read from the message's topic, message bytes) of every batch message."""
     from mcap.reader import make_reader
@@ -277,6 +289,15 @@ def main(argv: list[str] | None = None) -> int:
                 f"{kind:14s} floor {t_floor:6.2f} s | ingest {t_ing:6.2f} s = {t_ing / t_floor:4.2f}x "
                 f"(target <= 1.2x, {n_samples / t_ing / 1e6:5.2f} M samples/s) | "
                 f"wide lane {t_wide:6.2f} s = {t_wide / t_floor:4.2f}x"
+            )
+        if "csv" in paths:
+            t_hash = _best(lambda: sha256_csv(paths["csv"]), args.repeat)
+            results["csv"] |= {
+                "sha256_s": t_hash,
+                "sha256_ratio": t_hash / results["csv"]["floor_s"],
+            }
+            print(
+                f"csv sha256     {t_hash:6.2f} s = {t_hash / results['csv']['floor_s']:4.2f}x the floor"
             )
         if "json-mcap" in paths:
             results["json-decode"] = _decode_figures(paths["json-mcap"], args.repeat)
