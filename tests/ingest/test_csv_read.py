@@ -72,18 +72,20 @@ def units_row_csv(tmp_path_factory):
 
 
 @pytest.mark.parametrize(
-    "block_bytes, slack",
+    "block_bytes, slack, arrow_block",
     [
-        (64 << 20, 64 << 10),  # one text chunk parsed as several pyarrow blocks (1 MiB each)
-        (1 << 16, 64 << 10),  # many text chunks through one reused buffer
-        (1 << 16, 4),  # every last line longer than the slack: the joined path
+        (64 << 20, 64 << 10, None),  # one text chunk, parsed as one pyarrow block
+        (64 << 20, 64 << 10, 1 << 20),  # one chunk, several pyarrow blocks joined into SI arrays
+        (1 << 16, 64 << 10, None),  # many text chunks through one reused buffer
+        (1 << 16, 4, None),  # every last line longer than the slack: the joined path
     ],
 )
 def test_blocks_are_the_written_samples_in_si_and_the_hash_is_the_files(
-    tmp_path, monkeypatch, units_row_csv, block_bytes, slack
+    tmp_path, monkeypatch, units_row_csv, block_bytes, slack, arrow_block
 ):
     monkeypatch.setattr(csv_reader, "BLOCK_BYTES", block_bytes)
     monkeypatch.setattr(csv_reader, "LINE_SLACK", slack)
+    monkeypatch.setattr(csv_reader, "ARROW_BLOCK_BYTES", arrow_block)
     path, a, b = units_row_csv
     n = N_ROWS
     blocks, by, digests = _read_all(path, tmp_path)
@@ -97,7 +99,8 @@ def test_blocks_are_the_written_samples_in_si_and_the_hash_is_the_files(
     assert digests == [(path.name, path.stat().st_size, _sha(path))]
 
 
-def test_integer_epoch_ns_time_over_several_pyarrow_blocks_is_exact(tmp_path):
+def test_integer_epoch_ns_time_over_several_pyarrow_blocks_is_exact(tmp_path, monkeypatch):
+    monkeypatch.setattr(csv_reader, "ARROW_BLOCK_BYTES", 1 << 20)
     n = 110_000
     a, b = _truth(n, 5)
     t0 = 1_700_000_000_123_456_789  # beyond float64's 2**53: any float detour would round it

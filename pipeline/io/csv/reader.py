@@ -39,7 +39,11 @@ from pipeline.io.base import Block, RunSource
 from pipeline.io.resolve import not_found
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
-BLOCK_BYTES = 64 << 20  # bytes of CSV text parsed at a time (fewer, larger parses run faster)
+# bytes of CSV text parsed at a time: measured on a 6-min and a 1-h run (4 to 64 MiB),
+# small chunks cost less CPU (their memory is reused, not faulted in anew) and bound memory
+BLOCK_BYTES = 4 << 20
+# pyarrow's block; None: the whole chunk, one array per column (no joining copy after)
+ARROW_BLOCK_BYTES: int | None = None
 LINE_SLACK = 64 << 10  # room after a chunk to finish its last line without a copy
 _SUFFIX_SCALE = {"_ns": 1, "_us": 1_000, "_ms": 1_000_000, "_s": 1_000_000_000}
 
@@ -289,7 +293,10 @@ class CsvRunSource(RunSource):
             strings_can_be_null=True,
             decimal_point=lay.decimal_point,
         )
-        read = pacsv.ReadOptions(column_names=lay.names, use_threads=True)
+        block = BLOCK_BYTES + LINE_SLACK + 1  # a chunk, its last line completed, in one block
+        read = pacsv.ReadOptions(
+            column_names=lay.names, use_threads=True, block_size=ARROW_BLOCK_BYTES or block
+        )
         try:
             with self.open_input(f) as fh:
                 yield from self._parse_chunks(fh, f, lay, tcol, cols, (read, parse, conv))
