@@ -393,7 +393,7 @@ def _text_chunks(fh: BinaryIO, skip_lines: int) -> Iterator[bytes | memoryview]:
             return
         skipped += bool(line.strip())
     # one buffer for every chunk: pyarrow's tables own their values, so the text can be
-    # overwritten once a chunk is parsed, and a fresh 64 MiB costs its page faults each time
+    # overwritten once a chunk is parsed, and fresh memory costs its page faults each time
     try:
         left = os.fstat(fh.fileno()).st_size - fh.tell()
     except (OSError, AttributeError, ValueError):  # not a file on disk
