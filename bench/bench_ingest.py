@@ -12,7 +12,10 @@ a CSV directory. For each we time
   a time and how many batches it added on arrays (a fast path that stopped
   being taken shows here as a count short of the run's batches);
 - railvib's whole wide lane (``read_run``: grid, quality, raw-rate Welch,
-  envelopes and decimation to the analysis lane), for information.
+  envelopes and decimation to the analysis lane), for information;
+- for CSV, the SHA-256 of every file alone: ingest hashes the bytes it reads
+  (``run.json`` ``input_hash``, on a worker thread beside pyarrow's parse),
+  which the floor does not, so the figure says how much of the ingest it is.
 
 For the JSON run it also times decoding alone, on the run's batch messages
 held in memory: :func:`json.loads` (the floor's decoder), :func:`orjson.loads`
@@ -159,6 +162,15 @@ def floor_csv(path: Path) -> int:
     return sum(pacsv.read_csv(f).num_rows for f in sorted(path.glob("*.csv")))
 
 
+def sha256_csv(path: Path) -> int:
+    """The SHA-256 of every CSV file alone (what ingest hashes beside the floor's work)."""
+    import hashlib
+
+    from pipeline.io.hashing import file_sha256
+
+    return sum(len(file_sha256(f, 0, hashlib.sha256())) for f in sorted(path.glob("*.csv")))
+
+
 def _json_payloads(path: Path) -> list[tuple[tuple[str, ...], bytes]]:
     """(fields read from the message's topic, message bytes) of every batch message."""
     from mcap.reader import make_reader
@@ -296,6 +308,15 @@ def main(argv: list[str] | None = None) -> int:
                 dec, taken = window_share(path, cfg)
                 results[kind].update(window_decoded=dec, window_taken=taken)
                 print(f"{'':14s} {dec} batch messages decoded by window, {taken} batches on arrays")
+        if "csv" in paths:
+            t_hash = _best(lambda: sha256_csv(paths["csv"]), args.repeat)
+            results["csv"] |= {
+                "sha256_s": t_hash,
+                "sha256_ratio": t_hash / results["csv"]["floor_s"],
+            }
+            print(
+                f"csv sha256     {t_hash:6.2f} s = {t_hash / results['csv']['floor_s']:4.2f}x the floor"
+            )
         if "json-mcap" in paths:
             results["json-decode"] = _decode_figures(paths["json-mcap"], args.repeat)
     out = Path(__file__).parent / "out" / "ingest.json"
