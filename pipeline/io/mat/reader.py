@@ -65,6 +65,10 @@ class MatRunSource(RunSource):
         except BaseException:
             mat.close()
             raise
+        # variables read by more than one channel or as a time: never scaled in place
+        paths = [p for members in self._plan.values() for _, p in members]
+        self._shared = {p for p in paths if paths.count(p) > 1}
+        self._shared |= {key[1] for key in self._plan if key[0] == "var"}
         # a v5 file is loaded whole when opened: keep it for blocks() rather than load it twice
         self._loaded = mat if mat.version == "v5" else None
         if self._loaded is None:
@@ -156,5 +160,7 @@ class MatRunSource(RunSource):
             return times(a, b), [d.read(a, b) for d in data]
 
         label = f"time variable {key[1]!r}" if key[0] == "var" else f"rate {rate:g} Hz"
-        # h5py returns a new array per slice; a v5 file's slices are views of the loaded variables
-        return TimedGroup(label, chans, n, read, rate, owned=mat.version == "v7.3")
+        # h5py returns a new array per slice; a v5 file's slices are views of its loaded
+        # variables, each read once unless it is shared
+        owned = mat.version == "v7.3" or not any(p in self._shared for _, p in members)
+        return TimedGroup(label, chans, n, read, rate, owned=owned)
