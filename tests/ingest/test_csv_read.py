@@ -140,3 +140,21 @@ def test_background_hash_is_the_files_sha256_whatever_the_reads(tmp_path, monkey
     assert hashes.sha256(path) == _sha(path)
     fh.close()
     assert hashes.sha256(path) == _sha(path)  # from the closed handle too
+
+
+@pytest.mark.parametrize("cell", ["ERR", ""], ids=["text", "empty"])
+def test_a_later_stretch_of_bad_time_cells_is_an_error_naming_file_and_column(
+    tmp_path, monkeypatch, cell
+):
+    """pyarrow types the time column per chunk: a later chunk of text or empty cells is refused."""
+    from pipeline.errors import IngestError
+
+    monkeypatch.setattr(csv_reader, "BLOCK_BYTES", 64 << 10)
+    n = 20_000
+    a, b = _truth(n, 3)
+    cells = [f"{i / 2000:.4f}" for i in range(n)]
+    cells[-3000:] = [cell] * 3000  # a whole last chunk of bad time cells
+    path = tmp_path / "run.csv"
+    _write(path, cells, np.nan_to_num(a), np.nan_to_num(b))
+    with pytest.raises(IngestError, match=rf"{path.name}: time column 'time' has empty or non"):
+        _read_all(path, tmp_path)

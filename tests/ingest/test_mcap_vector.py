@@ -302,3 +302,33 @@ def test_random_byte_changes_in_batches_give_the_reference_result(tmp_path, monk
         _compare(fast, ref)
         outcomes.add(isinstance(ref, str))
     assert outcomes == {True, False}  # both errors and readable damage were exercised
+
+
+@pytest.mark.parametrize("encoding", ["protobuf", "json"])
+def test_a_damaged_chunk_loses_the_same_span_as_the_reference(
+    tmp_path, rng, encoding, small_blocks
+):
+    """Blocks cut inside windows, then a chunk fails its CRC: the same lost seconds both ways."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+
+    arrays, scalars = _series(rng, seconds=12.0)
+    path = write_mcap_run(
+        tmp_path / "d.mcap",
+        arrays,
+        scalars,
+        encoding=encoding,
+        compression=CompressionType.NONE,
+        chunk_size=48 << 10,
+    )
+    with open(path, "rb") as fh:
+        chunks = sorted(
+            make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
+    assert len(chunks) >= 6
+    data = bytearray(path.read_bytes())
+    for bad in (chunks[2], chunks[-2]):
+        data[bad.chunk_start_offset + bad.chunk_length // 2] ^= 0x10
+    path.write_bytes(bytes(data))
+    src = _same(path, _cfg(tmp_path))
+    assert sum("failed its CRC" in i for i in src.notes.issues) == 2, src.notes.issues

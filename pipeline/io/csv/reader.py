@@ -178,6 +178,13 @@ def time_scale_ns(name: str, sample: np.ndarray, unit: str | None = None) -> int
 
 def _to_ns(col: pa.ChunkedArray, scale: int, path: Path, name: str) -> np.ndarray:
     """A time column in int64 ns, converted chunk by chunk into one array (no joined copy)."""
+    if not (pa.types.is_integer(col.type) or pa.types.is_floating(col.type)):
+        # pyarrow infers the time column's type per text chunk: a later stretch of text or
+        # empty cells reads as string or null
+        raise IngestError(
+            f"{path}: time column {name!r} has empty or non-numeric cells (a stretch of "
+            f"{len(col)} rows read as {col.type})"
+        )
     out = np.empty(len(col), dtype=np.int64)
     i = 0
     for chunk in col.chunks:

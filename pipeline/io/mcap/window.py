@@ -76,7 +76,8 @@ def _take(
         return
     vals, sizes = rows.arrays[field], rows.sizes[field]
     ledger.remember_many(name, rows.t0[s:f], datas[s:f])
-    for i in {s, f - 1}:  # the first pops a damaged chunk's open span; the last sets the end
+    # first the first batch (it pops a damaged chunk's open span), then the last (it sets the end)
+    for i in (s, f - 1) if f - 1 > s else (s,):
         t, rate = int(rows.t0[i]), float(rows.rate[i])
         ledger.sample(name, t, t + int(round(int(sizes[i]) * 1e9 / rate)))
     p.add_batches(vals[s:f], int(sizes[s:f].sum()))
