@@ -77,7 +77,7 @@ def union_table(run_dirs: Sequence[Path], name: str) -> pa.Table:
             continue
         try:
             parts.append(conform(pq.ParquetFile(path).read(), name))
-        except pa.ArrowException as exc:
+        except (pa.ArrowException, OSError) as exc:  # OSError: unreadable or gone meanwhile
             raise InputError(
                 f"{path}: not a readable table: {' '.join(str(exc).split())}"
             ) from None
