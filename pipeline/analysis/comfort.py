@@ -84,11 +84,6 @@ def sperling_factor(f_hz: np.ndarray, direction: str) -> np.ndarray:
     return np.where(f < f_mid, k_low * f**2, np.where(f < f_high, k_mid / f**2, 1.0))
 
 
-def sperling_upper_band_hz(fs: float) -> float:
-    """Upper edge of the band Sperling's sum covers at ``fs``: ``min(40, fs / 2)``, Hz."""
-    return min(SPERLING_BAND_HZ[1], fs / 2)
-
-
 def _window_samples(window_s: float, fs: float, what: str) -> int:
     if not (math.isfinite(window_s) and window_s > 0):
         raise InputError(f"{what}={window_s!r} must be a positive duration in s")
