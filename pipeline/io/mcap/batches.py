@@ -50,6 +50,18 @@ def _offsets(n: int, rate: float) -> np.ndarray:
     return got
 
 
+def continues(t0_ns, start_ns: int, rate_hz: float, n_before):
+    """Whether batches at ``t0_ns`` continue samples from ``start_ns`` at ``rate_hz``.
+
+    The one contiguity rule of the MCAP reader, for one batch (Python numbers)
+    or many (numpy arrays) alike: within a quarter of a sample interval of
+    where the ``n_before`` samples gathered before it end. Batches of another
+    rate never continue (the callers check the rate first).
+    """
+    expected = float(start_ns) + n_before * 1e9 / rate_hz
+    return abs(t0_ns - expected) <= 0.25e9 / rate_hz
+
+
 class Pending:
     """Samples of one channel gathered from successive messages into one block.
 
@@ -83,8 +95,7 @@ class Pending:
         """
         if self.rate is None:
             return False
-        expected = self.t0 + self.n * 1e9 / self.rate
-        return rate == self.rate and abs(t0 - expected) <= 0.25e9 / rate
+        return rate == self.rate and bool(continues(t0, self.t0, self.rate, self.n))
 
     def add_batch(self, values: list[float] | np.ndarray) -> None:
         if isinstance(values, list) and not self.arrays:

@@ -18,7 +18,7 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from pipeline.io.base import Block
-from pipeline.io.mcap.batches import BatchRows, Pending
+from pipeline.io.mcap.batches import BatchRows, Pending, continues
 from pipeline.io.mcap.fields import MAX_RATE_HZ, MIN_RATE_HZ
 from pipeline.io.mcap.ledger import Ledger
 
@@ -95,8 +95,8 @@ def add_following(
 ) -> tuple[Pending, list[Block], int]:
     """Add the leading batches of ``rows`` that continue ``p`` (a batch channel's, or None).
 
-    Exactly as :meth:`~pipeline.io.mcap.batches.Pending.follows` decides
-    batch by batch (the same float expressions), with a block cut after the
+    By the rule :meth:`~pipeline.io.mcap.batches.Pending.follows` applies
+    batch by batch (:func:`~pipeline.io.mcap.batches.continues`), with a block cut after the
     batch that brings the pending samples to ``block_samples``.
 
     Returns
@@ -114,7 +114,6 @@ def add_following(
     stop = k if same.all() else int(np.argmin(same))
     cs = np.concatenate(([0], np.cumsum(sizes)))
     tf = rows.t0.astype(np.float64)
-    tol = 0.25e9 / p.rate
     out: list[Block] = []
     s = 0
     while s < stop:
@@ -122,8 +121,7 @@ def add_following(
         after = before + sizes[s:stop]
         cut = np.flatnonzero(after >= block_samples)
         e = s + int(cut[0]) if cut.size else stop - 1  # last batch of this block
-        expected = float(p.t0) + before[: e - s + 1] * 1e9 / p.rate
-        follow = np.abs(tf[s : e + 1] - expected) <= tol
+        follow = continues(tf[s : e + 1], p.t0, p.rate, before[: e - s + 1])
         if fresh and s == 0:
             follow[0] = True  # a channel's first batch starts its run
         if not follow.all():
