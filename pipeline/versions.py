@@ -11,7 +11,7 @@ PACKAGES = (
     "numpy",
     "scipy",
     "pyarrow",
-    "pydantic",
+    "msgspec",
     "matplotlib",
     "jinja2",
     "rerun-sdk",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import math
 import tomllib
 
@@ -65,7 +66,7 @@ def test_valid_config_defaults_and_derived_values():
         ),
         (
             lambda d: d["equipment"][0].update(mass_kg=-3155.0),
-            "equipment[0].mass_kg=-3155.0: Input should be greater than 0",
+            "equipment[0].mass_kg=-3155.0: expected a number > 0",
         ),
         (
             lambda d: d["equipment"][0].update(position_m=25.0),
@@ -151,3 +152,79 @@ def test_file_errors(tmp_path):
 )
 def test_toml_types_are_not_coerced(mutate, expected):
     assert expected in _err(mutate)
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (
+            lambda d: d["vehicle"].update(carbody_mass_kg=math.nan),
+            "vehicle.carbody_mass_kg=nan: expected a finite number",
+        ),
+        (
+            lambda d: d["vehicle"].update(carbody_mass_kg=2e6),
+            "vehicle.carbody_mass_kg=2000000.0: expected a number <= 1000000",
+        ),
+        (
+            lambda d: d.update(simulate={"speed_kmh": math.inf}),
+            "simulate.speed_kmh=inf: expected a finite number",
+        ),
+        (
+            lambda d: d.update(analysis={"band_hz": [0.5, math.inf]}),
+            "analysis.band_hz=[0.5, inf]: expected finite numbers",
+        ),
+        (
+            lambda d: d.update(analysis={"band_hz": [0.5]}),
+            "analysis.band_hz=[0.5]: expected a list of length 2, got 1",
+        ),
+        (
+            lambda d: d["equipment"][0].update(mount_count=14.0),
+            "equipment[0].mount_count=14.0: expected an integer, got a number",
+        ),
+        (
+            lambda d: d["vehicle"]["modes"][0].update(order=0),
+            "vehicle.modes[0].order=0: expected an integer >= 1",
+        ),
+        (lambda d: d["channels"][0].update(bogie=3), "channels[0].bogie=3: expected one of 1, 2"),
+        (
+            lambda d: d["channels"][0].update(direction="up"),
+            "channels[0].direction='up': expected one of 'lateral', 'longitudinal', 'vertical'",
+        ),
+        (lambda d: d.update(channels={}), "channels: expected a list, got a table"),
+        (lambda d: d.update(bogus={}), "unknown key 'bogus'"),
+        (lambda d: d["channels"][0].pop("source"), "missing required key 'channels[0].source'"),
+        (
+            lambda d: d.update(
+                simulate={
+                    "hunting": [
+                        {"t_start_s": 5, "t_end_s": 2, "frequency_hz": 7, "amplitude_ms2": 1}
+                    ]
+                }
+            ),
+            "simulate.hunting[0]: t_end_s=2.0 must be after t_start_s=5.0",
+        ),
+    ],
+    ids=lambda x: x if isinstance(x, str) else "",
+)
+def test_bounds_finiteness_and_choices(mutate, expected):
+    """Each message says, in the config's words, what the key takes (docs/config.md, section 9)."""
+    assert expected in _err(mutate)
+
+
+def test_a_typo_of_an_optional_key_gets_no_false_suggestion():
+    # the suggestion comes only from required keys that are missing beside the unknown one
+    msg = _err(lambda d: d["equipment"][0].update(mount_dampin_ratio=0.1))
+    assert msg.endswith("unknown key 'equipment[0].mount_dampin_ratio'")
+
+
+def test_tables_are_frozen_and_round_trip_to_builtins():
+    import msgspec
+
+    c = parse_config(copy.deepcopy(BASE))
+    with pytest.raises(AttributeError):
+        c.vehicle.carbody_mass_kg = 1.0
+    dumped = json.loads(json.dumps(msgspec.to_builtins(c)))  # as the report prints it
+    assert dumped["simulate"]["start_utc"] == "2024-01-01T00:00:00Z"
+    assert dumped["analysis"]["band_hz"] == [0.5, 15.0]
+    dumped["simulate"]["start_utc"] = c.simulate.start_utc  # TOML has date-times, JSON has not
+    assert parse_config(dumped) == c  # what the report prints is the config, read back equal

@@ -15,6 +15,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from msgspec.structs import replace
 from scipy import signal
 
 from pipeline.analysis import comfort
@@ -103,10 +104,8 @@ def test_lane_dtype_float32_but_coupling_and_track_channels():
     assert np.dtype(LANE_DTYPE).itemsize == 4
     # channels that may enter the coupling table keep float64 (their phases near 0 deg)
     cb = cfg.channels[1]
-    assert lane_dtype(cb.model_copy(update={"at_equipment": "conv"})) == np.float64
-    assert (
-        lane_dtype(cb.model_copy(update={"role": "equipment", "equipment": "conv"})) == np.float64
-    )
+    assert lane_dtype(replace(cb, at_equipment="conv")) == np.float64
+    assert lane_dtype(replace(cb, role="equipment", equipment="conv")) == np.float64
     assert Channel("x", "car_body", np.zeros(3, np.float32), FS).samples.dtype == np.float32
     assert Channel("x", "car_body", np.zeros(3, np.int16), FS).samples.dtype == np.float64
 

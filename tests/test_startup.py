@@ -2,7 +2,7 @@
 
 ``process --no-report --no-rerun`` on an MCAP run writes its campaign tables
 with pyarrow alone (no DuckDB, no pyarrow.compute, no pyarrow.dataset, no
-pandas). Checked in a child interpreter, as a user runs it.
+pandas), and validates its config without pydantic. Checked in a child interpreter, as a user runs it.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from railvib_testkit import channel_toml, write_config
 from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 
 ROOT = Path(__file__).resolve().parents[1]
-NOT_ON_THE_PROCESS_PATH = ("duckdb", "pyarrow.compute", "pyarrow.dataset", "pandas")
+#: pydantic too: the config is validated by msgspec (its import and model build cost ~0.3 s)
+NOT_ON_THE_PROCESS_PATH = ("duckdb", "pyarrow.compute", "pyarrow.dataset", "pandas", "pydantic")
 
 
 def _child(code: str) -> dict:

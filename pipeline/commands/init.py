@@ -186,11 +186,13 @@ def _channel_lines(d: Drafted, active: bool, time_source: str | None = None) -> 
 def _skeleton(header: str, model: type, values: dict[str, str], why: str) -> list[str]:
     """A commented-out table with the model's required keys (``___`` where the user's value goes)."""
     lines = [f"# {header}" + " " * max(2, 44 - len(header)) + f"  # {why}"]
-    for key, field in model.model_fields.items():
-        if key in values:
-            lines.append(f"# {key} = {values[key]}")
-        elif field.is_required():
-            lines.append(f"# {key} = {PLACEHOLDER}")
+    import msgspec
+
+    for field in msgspec.structs.fields(model):
+        if field.name in values:
+            lines.append(f"# {field.name} = {values[field.name]}")
+        elif field.required:
+            lines.append(f"# {field.name} = {PLACEHOLDER}")
     return lines
 
 

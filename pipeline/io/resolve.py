@@ -16,6 +16,7 @@ file is never held whole. Errors name the file and the channel:
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -130,19 +131,61 @@ def indexed_times(t0_ns: int, rate_hz: float, index: np.ndarray) -> np.ndarray:
     return t0_ns + np.rint(index * (1e9 / rate_hz)).astype(np.int64)
 
 
-def seconds_to_ns(t_s: np.ndarray, t0_ns: int = 0) -> np.ndarray:
-    """int64 ns of float seconds (a master channel, a time variable), plus ``t0_ns``."""
-    t = np.asarray(t_s)
+#: samples converted at a time by :func:`times_to_ns`: its float64 scratch stays in cache
+_NS_STEP = 1 << 15
+
+
+def times_to_ns(
+    t: np.ndarray, t0_ns: int = 0, *, unit_ns: int = 1_000_000_000, out: np.ndarray | None = None
+) -> np.ndarray:
+    """int64 ns of times counted in a unit of ``unit_ns`` ns, plus ``t0_ns``.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times: floats or integers in the unit (default seconds: a master
+        channel, a time variable, a CSV time column in s), or datetime64.
+    t0_ns : int
+        Added to every time, ns (an MDF4 file's start time).
+    unit_ns : int
+        ns per unit of ``t`` (1 for ns, 1000 for µs, 10**9 for s).
+    out : numpy.ndarray, optional
+        An int64 array of ``t``'s size to write into (a slice of a column).
+
+    Floats are rounded to the nearest ns, through a small scratch buffer so that
+    every pass stays in cache (one implementation for every reader).
+
+    Raises
+    ------
+    ValueError
+        A float time is NaN or infinite.
+    """
+    t = np.asarray(t)
     if t.dtype.kind == "M":  # datetime64 (TDMS timestamps)
-        return t.astype("datetime64[ns]").astype(np.int64)
-    x = np.multiply(t, 1e9, dtype=np.float64)
-    # one sum, not a boolean array: a NaN or an infinity anywhere makes it non-finite
-    if not np.isfinite(np.add.reduce(x)):
-        raise ValueError("time holds NaN or infinite values")
-    ns = np.empty(x.shape, dtype=np.int64)
-    np.rint(x, out=ns, casting="unsafe")
+        ns = t.astype("datetime64[ns]").astype(np.int64)
+        if out is None:
+            return ns
+        out[...] = ns
+        return out
+    flat = t.reshape(-1)
+    ns = np.empty(t.shape, dtype=np.int64) if out is None else out
+    dst = ns.reshape(-1)
+    if t.dtype.kind in "iu":  # integer counts: exact
+        np.multiply(flat, unit_ns, out=dst, dtype=np.int64, casting="unsafe")
+        if t0_ns:
+            dst += t0_ns
+        return ns
+    buf = np.empty(min(_NS_STEP, flat.size))
+    for a in range(0, flat.size, _NS_STEP):
+        b = min(flat.size, a + _NS_STEP)
+        x = buf[: b - a]
+        np.multiply(flat[a:b], float(unit_ns), out=x)
+        # one sum, not a boolean array: a NaN or an infinity makes it non-finite
+        if not math.isfinite(np.add.reduce(x)):
+            raise ValueError("time holds NaN or infinite values")
+        np.rint(x, out=dst[a:b], casting="unsafe")
     if t0_ns:
-        ns += t0_ns
+        dst += t0_ns
     return ns
 
 

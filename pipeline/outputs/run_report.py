@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 
+import msgspec
 import numpy as np
 
 from model.roles import TRACK_ROLES
@@ -455,7 +456,7 @@ def _quality(b: ReportBuilder, ctx: RunContext) -> None:
 
 
 def _config(b: ReportBuilder, ctx: RunContext) -> None:
-    dumped = ctx.cfg.model_dump(mode="json")
+    dumped = msgspec.to_builtins(ctx.cfg)
     b.add_pre(
         json.dumps(dumped, indent=2), f"Resolved config ({ctx.config_path})", section=S_CONFIG
     )

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import msgspec
 import numpy as np
 
 from model.excitation import HuntingSpec
@@ -132,10 +133,10 @@ def config_for(cfg: Config, case: Case) -> Config:
     """``cfg`` with the case's converter position (the engineer knows where it is mounted)."""
     pos = case.scenario["position_m"]
     eqs = [
-        e.model_copy(update={"position_m": pos}) if e.name == "converter" else e
+        msgspec.structs.replace(e, position_m=pos) if e.name == "converter" else e
         for e in cfg.equipment
     ]
-    return cfg.model_copy(update={"equipment": eqs})
+    return msgspec.structs.replace(cfg, equipment=eqs)
 
 
 def estimates(fit: dict, truth: dict) -> list[tuple[str, float, list, float, str]]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import msgspec
 import pyarrow.parquet as pq
 import pytest
 from railvib_testkit import channel_toml
@@ -33,13 +34,17 @@ NAMES = ("bf1_lat", "bf2_lat", "ab1_lat", "cb_conv_lat", "eq_conv_lat", "speed",
 COPIES = ("run_mdf", "run_tdms", "run_mat5", "run_mat73")
 
 
+def _given(c: object) -> dict:
+    """The keys of a config table that are set and not at their defaults."""
+    keys = ((f, getattr(c, f.name)) for f in msgspec.structs.fields(c))
+    return {f.name: v for f, v in keys if v is not None and v != f.default}
+
+
 def _config(path: Path) -> Path:
     """The sample campaign with its lateral channels; MATLAB structs timed by their ``time``."""
     head = SAMPLE.read_text().split("[[channels]]")[0]
     chans = [c for c in load_config(SAMPLE).channels if c.name in NAMES]
-    text = "".join(
-        channel_toml(**c.model_dump(exclude_none=True, exclude_defaults=True)) for c in chans
-    )
+    text = "".join(channel_toml(**_given(c)) for c in chans)
     path.write_text(head + '[input]\ntime_column = "time"\n\n' + text)
     return path
 

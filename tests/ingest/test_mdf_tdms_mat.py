@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from msgspec.structs import replace
 from railvib_testkit import G0, channel_toml, write_config
 
 from pipeline.config import load_config
@@ -154,9 +155,9 @@ def test_mdf_unknown_channel_lists_closest_and_unit_mismatch_names_both(tmp_path
         IngestError,
         match=r"channel 'speed': the file gives unit 'km/h', the config says unit='m/s'",
     ):
-        cfg = _cfg(tmp_path, MDF_SOURCES).model_copy()
-        chans = cfg.channels[:2] + [cfg.channels[2].model_copy(update={"unit": "m/s"})]
-        open_run(path, cfg.model_copy(update={"channels": chans}))
+        cfg = _cfg(tmp_path, MDF_SOURCES)
+        chans = cfg.channels[:2] + [replace(cfg.channels[2], unit="m/s")]
+        open_run(path, replace(cfg, channels=chans))
 
 
 # --- TDMS ----------------------------------------------------------------------------------
@@ -310,14 +311,31 @@ def test_simulate_writes_each_lab_format_the_reader_reads(tmp_path, suffix):
     assert np.all(np.diff(got["bf1_lat"][0]) == 500_000)  # 2 kHz, ns
 
 
-def test_seconds_to_ns_rounds_to_the_nearest_ns_and_refuses_non_finite_times():
+def test_times_to_ns_rounds_to_the_nearest_ns_and_refuses_non_finite_times():
     t = np.arange(10_001) / 3000.0  # 1/3000 s is no whole number of ns
     want = np.array([round(i * 1e9 / 3000) for i in range(t.size)], dtype=np.int64)
-    np.testing.assert_array_equal(resolve.seconds_to_ns(t), want)
-    np.testing.assert_array_equal(resolve.seconds_to_ns(t, START_NS), want + START_NS)
+    np.testing.assert_array_equal(resolve.times_to_ns(t), want)
+    np.testing.assert_array_equal(resolve.times_to_ns(t, START_NS), want + START_NS)
     for bad in (np.nan, np.inf, -np.inf):
         with pytest.raises(ValueError, match="NaN or infinite"):
-            resolve.seconds_to_ns(np.r_[t[:5], bad, t[6:10]])
+            resolve.times_to_ns(np.r_[t[:5], bad, t[6:10]])
+
+
+def test_times_to_ns_over_many_scratch_steps_in_other_units_and_into_a_slice():
+    n = 100_003  # three and a bit of the converter's scratch steps
+    t_ms = np.arange(n) / 3.0  # ms, no whole number of ns
+    want = np.array([round(i * 1e6 / 3) for i in range(n)], dtype=np.int64)
+    np.testing.assert_array_equal(resolve.times_to_ns(t_ms, unit_ns=1_000_000), want)
+    out = np.full(n + 2, -1, dtype=np.int64)
+    resolve.times_to_ns(t_ms, 7, unit_ns=1_000_000, out=out[1:-1])
+    np.testing.assert_array_equal(out[1:-1], want + 7)
+    assert out[0] == out[-1] == -1  # nothing written outside the slice
+    us = np.arange(n, dtype=np.int64) * 500  # integer counts are exact
+    np.testing.assert_array_equal(resolve.times_to_ns(us, unit_ns=1000), us * 1000)
+    late = t_ms.copy()
+    late[n - 2] = np.nan  # in the last step: the check covers every step
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        resolve.times_to_ns(late, unit_ns=1_000_000)
 
 
 @pytest.mark.parametrize("version", ["v5", "v7.3"])

@@ -36,7 +36,7 @@ import pyarrow.csv as pacsv
 from pipeline.config import Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
-from pipeline.io.resolve import not_found
+from pipeline.io.resolve import not_found, times_to_ns
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
 # bytes of CSV text parsed at a time: measured on a 6-min and a 1-h run (4 to 64 MiB),
@@ -189,16 +189,13 @@ def _to_ns(col: pa.ChunkedArray, scale: int, path: Path, name: str) -> np.ndarra
     i = 0
     for chunk in col.chunks:
         arr = to_numpy(chunk)
-        seg = out[i : i + arr.size]
+        try:
+            times_to_ns(arr, unit_ns=scale, out=out[i : i + arr.size])
+        except ValueError:
+            raise IngestError(
+                f"{path}: time column {name!r} has empty or non-numeric cells"
+            ) from None
         i += arr.size
-        if arr.dtype.kind in "iu":
-            np.multiply(arr, scale, out=seg, dtype=np.int64, casting="unsafe")
-            continue
-        x = arr * float(scale)  # a chunk-sized float64 temporary, worked on in place
-        if not np.isfinite(x).all():
-            raise IngestError(f"{path}: time column {name!r} has empty or non-numeric cells")
-        np.rint(x, out=x)
-        seg[...] = x  # float -> int64 ns (whole after rint)
     return out
 
 

@@ -32,7 +32,7 @@ from pipeline.io.inventory import (
 )
 from pipeline.io.mat.files import MatVector
 from pipeline.io.mat.reader import open_matlab
-from pipeline.io.resolve import DEFAULT_TIME_NAMES, one_line, seconds_to_ns
+from pipeline.io.resolve import DEFAULT_TIME_NAMES, one_line, times_to_ns
 
 NUMERIC_KINDS = "fiub"
 
@@ -56,7 +56,7 @@ def _ends_ns(tvec: MatVector | None, n: int) -> tuple[int, int] | None:
         return None
     t = np.concatenate([tvec.read(0, 1).reshape(-1), tvec.read(n - 1, n).reshape(-1)])
     try:
-        t_ns = seconds_to_ns(t)
+        t_ns = times_to_ns(t)
     except ValueError:  # a NaN time: the reader refuses it when the run is processed
         return None
     return int(t_ns[0]), int(t_ns[-1])

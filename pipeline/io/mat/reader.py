@@ -36,7 +36,7 @@ from pipeline.io.resolve import (
     not_found,
     one_line,
     regular_times,
-    seconds_to_ns,
+    times_to_ns,
 )
 
 
@@ -146,7 +146,7 @@ class MatRunSource(RunSource):
 
             def times(a: int, b: int) -> np.ndarray:
                 try:
-                    return seconds_to_ns(tvec.read(a, b))
+                    return times_to_ns(tvec.read(a, b))
                 except ValueError as exc:
                     raise IngestError(f"{self.path}: time variable {key[1]!r}: {exc}") from None
 

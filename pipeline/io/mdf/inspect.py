@@ -35,7 +35,7 @@ from pipeline.io.mdf.reader import (
     start_ns,
     valid_samples,
 )
-from pipeline.io.resolve import one_line, seconds_to_ns
+from pipeline.io.resolve import one_line, times_to_ns
 
 NUMERIC_KINDS = "fiub"
 
@@ -73,7 +73,7 @@ def _group(mdf, g: int, t0_ns: int) -> tuple[GroupInfo, list[SourceInfo]]:
         if master is not None and sigs and sigs[0].timestamps.size:
             ts = np.asarray(sigs[0].timestamps, dtype=np.float64)
             rate = rate if times else _master_step_rate(ts)
-            times += [int(seconds_to_ns(ts[:1], t0_ns)[0]), int(seconds_to_ns(ts[-1:], t0_ns)[0])]
+            times += [int(times_to_ns(ts[:1], t0_ns)[0]), int(times_to_ns(ts[-1:], t0_ns)[0])]
     span = (times[0], times[-1]) if times else None
     out = [
         sampled_info(

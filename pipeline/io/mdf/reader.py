@@ -60,7 +60,7 @@ from pipeline.io.resolve import (
     not_found,
     one_line,
     regular_times,
-    seconds_to_ns,
+    times_to_ns,
 )
 
 #: records read per ``select`` call (faster than larger slices, and than asammdf's whole read)
@@ -171,7 +171,7 @@ class MdfRunSource(RunSource):
         def read(a: int, b: int) -> tuple[np.ndarray, list[np.ndarray]]:
             sigs = mdf.select(sel, record_offset=a, record_count=b - a, copy_master=False)
             if has_master:
-                t = seconds_to_ns(sigs[0].timestamps, t0_ns)
+                t = times_to_ns(sigs[0].timestamps, t0_ns)
             elif lost:
                 t = indexed_times(0, rate, index_past_holes(a, b, holes))
             else:

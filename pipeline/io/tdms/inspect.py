@@ -30,7 +30,7 @@ from pipeline.io.inventory import (
     sampled_info,
     spread_slices,
 )
-from pipeline.io.resolve import one_line, seconds_to_ns
+from pipeline.io.resolve import one_line, times_to_ns
 from pipeline.io.tdms.reader import (
     DEFAULT_TIME_CHANNELS,
     open_tdms,
@@ -54,7 +54,7 @@ def _ends_ns(tch, n: int) -> tuple[int, int] | None:
     if n == 0:
         return None
     t = np.concatenate([np.asarray(tch.read_data(0, 1)), np.asarray(tch.read_data(n - 1, 1))])
-    t_ns = seconds_to_ns(t)
+    t_ns = times_to_ns(t)
     return int(t_ns[0]), int(t_ns[1])
 
 

@@ -53,7 +53,7 @@ from pipeline.io.resolve import (
     not_found,
     one_line,
     regular_times,
-    seconds_to_ns,
+    times_to_ns,
 )
 from pipeline.io.tdms.salvage import HoleSize, hole_issue, hole_sizes
 from pipeline.io.tdms.segments import BoundedFile, SegmentChain, walk_segments
@@ -195,7 +195,7 @@ class TdmsRunSource(RunSource):
             n = min(len(tch), min(len(d) for d in data))
 
             def times(a: int, b: int) -> np.ndarray:
-                return seconds_to_ns(tch.read_data(a, b - a))
+                return times_to_ns(tch.read_data(a, b - a))
 
         else:
             n = min(len(d) for d in data)
