@@ -58,7 +58,7 @@ def test_the_cli_module_and_help_load_no_heavy_library():
         "    main(['--help'])"
     )
     loaded = [
-        m for m in (*HEAVY, "numpy", "pyarrow", "pydantic", "importlib.metadata") if m in mods
+        m for m in (*HEAVY, "numpy", "pyarrow", "msgspec", "importlib.metadata") if m in mods
     ]
     assert loaded == []
 
