@@ -57,9 +57,7 @@ def test_the_cli_module_and_help_load_no_heavy_library():
         "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
         "    main(['--help'])"
     )
-    loaded = [
-        m for m in (*HEAVY, "numpy", "pyarrow", "msgspec", "importlib.metadata") if m in mods
-    ]
+    loaded = [m for m in (*HEAVY, "numpy", "pyarrow", "msgspec", "importlib.metadata") if m in mods]
     assert loaded == []
 
 
