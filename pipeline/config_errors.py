@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+from datetime import date, time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -137,7 +138,7 @@ def format_validation_error(path: str, err: msgspec.ValidationError, data: dict,
     """
     m = _AT.match(str(err))
     msg, loc = (m["msg"], _parse_loc(m["loc"])) if m else (str(err), ())
-    cause = err.__cause__ or err.__context__
+    cause = err.__cause__  # msgspec chains what a table's ``__post_init__`` raised
     if isinstance(cause, KeyValueError):  # raised by the table at ``loc``, key relative to it
         key = _dotted((*loc, *_parse_loc("." + cause.key)))
         return f"{path}: {key}={cause.value!r}: expected {cause.expected}"
@@ -147,14 +148,21 @@ def format_validation_error(path: str, err: msgspec.ValidationError, data: dict,
         if named[1] == "missing required":
             return f"{path}: missing required key {key!r}"
         return f"{path}: unknown key {key!r}{_suggest(data, root, loc, named[2])}"
-    key = _dotted(loc)
+    key = _dotted(loc) or "config"
     value = _lookup(data, loc)
     if isinstance(cause, ValueError):  # a table's check across its keys
-        return f"{path}: {key or 'config'}: {msg}"
+        return f"{path}: {key}: {msg}"
     if value is None or isinstance(value, dict):
-        return f"{path}: {key or 'config'}: {_expected(msg)}"
-    if isinstance(value, float) and not math.isfinite(value):
-        return f"{path}: {key}={value!r}: expected a finite number"
-    if msg.startswith("Invalid enum value"):
-        return f"{path}: {key}={value!r}: expected {_literal(root, loc)}"
-    return f"{path}: {key}={value!r}: {_expected(msg)}"
+        return f"{path}: {key}: {_expected(msg)}"
+    shown = value.isoformat() if isinstance(value, date | time) else repr(value)
+    if isinstance(_type_at(root, loc), _literal_type()):  # a choice: name the choices
+        return f"{path}: {key}={shown}: expected {_literal(root, loc)}"
+    if isinstance(value, float) and not math.isfinite(value) and msg.startswith("Expected `float`"):
+        return f"{path}: {key}={shown}: expected a finite number"  # a bound NaN fails
+    return f"{path}: {key}={shown}: {_expected(msg)}"
+
+
+def _literal_type() -> type:
+    import msgspec.inspect as mi
+
+    return mi.LiteralType

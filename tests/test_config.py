@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import datetime
 import json
 import math
 import tomllib
@@ -209,6 +210,44 @@ def test_toml_types_are_not_coerced(mutate, expected):
 def test_bounds_finiteness_and_choices(mutate, expected):
     """Each message says, in the config's words, what the key takes (docs/config.md, section 9)."""
     assert expected in _err(mutate)
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (
+            lambda d: d["channels"][0].update(name=math.nan),
+            "channels[0].name=nan: expected a string, got a number",
+        ),
+        (
+            lambda d: d["equipment"][0].update(mount_count=math.nan),
+            "equipment[0].mount_count=nan: expected an integer, got a number",
+        ),
+        (
+            lambda d: d.update(analysis={"hunting": {"count": 3}}),
+            "analysis.hunting.count=3: expected one of 'cycles', 'peaks'",
+        ),
+        (
+            lambda d: d["channels"][0].update(bogie=math.inf),
+            "channels[0].bogie=inf: expected one of",
+        ),
+        (
+            lambda d: d.update(simulate={"start_utc": datetime.date(1979, 5, 27)}),
+            "simulate.start_utc=1979-05-27: expected a date-time, got a date",
+        ),
+    ],
+    ids=["nan-name", "nan-count", "int-choice", "inf-bogie", "date-only"],
+)
+def test_the_message_follows_what_the_key_takes(mutate, expected):
+    assert expected in _err(mutate)
+
+
+def test_an_exception_being_handled_does_not_leak_into_the_message():
+    try:
+        raise ValueError("unrelated")
+    except ValueError:
+        msg = _err(lambda d: d["vehicle"].update(carbody_mass_kg="heavy"))
+    assert msg == "c.toml: vehicle.carbody_mass_kg='heavy': expected a number, got a string"
 
 
 def test_a_typo_of_an_optional_key_gets_no_false_suggestion():

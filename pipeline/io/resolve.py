@@ -133,6 +133,11 @@ def indexed_times(t0_ns: int, rate_hz: float, index: np.ndarray) -> np.ndarray:
 
 #: samples converted at a time by :func:`times_to_ns`: its float64 scratch stays in cache
 _NS_STEP = 1 << 15
+_INT64_MAX = int(np.iinfo(np.int64).max)
+
+
+class NonFiniteTimeError(ValueError):
+    """A float time is NaN or infinite (an empty CSV cell reads as NaN)."""
 
 
 def times_to_ns(
@@ -146,21 +151,29 @@ def times_to_ns(
         Times: floats or integers in the unit (default seconds: a master
         channel, a time variable, a CSV time column in s), or datetime64.
     t0_ns : int
-        Added to every time, ns (an MDF4 file's start time).
+        Added to every time, ns (an MDF4 file's start time). Not for datetime64,
+        which is absolute.
     unit_ns : int
-        ns per unit of ``t`` (1 for ns, 1000 for µs, 10**9 for s).
+        ns per unit of ``t`` (1 for ns, 1000 for µs, 10**9 for s); not for datetime64.
     out : numpy.ndarray, optional
-        An int64 array of ``t``'s size to write into (a slice of a column).
+        A contiguous int64 array of ``t``'s shape to write into (a slice of a column).
 
-    Floats are rounded to the nearest ns, through a small scratch buffer so that
-    every pass stays in cache (one implementation for every reader).
+    Floats of any precision are scaled in float64 and rounded to the nearest ns,
+    through a small scratch buffer so that every pass stays in cache (one
+    implementation for every reader).
 
     Raises
     ------
-    ValueError
+    NonFiniteTimeError
         A float time is NaN or infinite.
+    ValueError
+        A time is beyond the int64 ns range (about +-292 years from t0).
     """
     t = np.asarray(t)
+    if out is not None and (
+        out.dtype != np.int64 or out.shape != t.shape or not out.flags.c_contiguous
+    ):
+        raise TypeError(f"out must be a contiguous int64 array of shape {t.shape}")
     if t.dtype.kind == "M":  # datetime64 (TDMS timestamps)
         ns = t.astype("datetime64[ns]").astype(np.int64)
         if out is None:
@@ -170,7 +183,10 @@ def times_to_ns(
     flat = t.reshape(-1)
     ns = np.empty(t.shape, dtype=np.int64) if out is None else out
     dst = ns.reshape(-1)
+    limit_ns = _INT64_MAX - abs(t0_ns)  # the result, t0 added, must stay an int64
     if t.dtype.kind in "iu":  # integer counts: exact
+        if flat.size and max(abs(int(flat.min())), abs(int(flat.max()))) > limit_ns // unit_ns:
+            raise ValueError(f"time beyond the int64 ns range ({unit_ns} ns per count)")
         np.multiply(flat, unit_ns, out=dst, dtype=np.int64, casting="unsafe")
         if t0_ns:
             dst += t0_ns
@@ -179,10 +195,12 @@ def times_to_ns(
     for a in range(0, flat.size, _NS_STEP):
         b = min(flat.size, a + _NS_STEP)
         x = buf[: b - a]
-        np.multiply(flat[a:b], float(unit_ns), out=x)
-        # one sum, not a boolean array: a NaN or an infinity makes it non-finite
-        if not math.isfinite(np.add.reduce(x)):
-            raise ValueError("time holds NaN or infinite values")
+        np.multiply(flat[a:b], unit_ns, out=x, dtype=np.float64)
+        lo, hi = float(x.min()), float(x.max())  # NaN propagates into both
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise NonFiniteTimeError("time holds NaN or infinite values")
+        if max(-lo, hi) >= limit_ns:
+            raise ValueError(f"time beyond the int64 ns range ({max(-lo, hi):.3g} ns)")
         np.rint(x, out=dst[a:b], casting="unsafe")
     if t0_ns:
         dst += t0_ns

@@ -334,8 +334,29 @@ def test_times_to_ns_over_many_scratch_steps_in_other_units_and_into_a_slice():
     np.testing.assert_array_equal(resolve.times_to_ns(us, unit_ns=1000), us * 1000)
     late = t_ms.copy()
     late[n - 2] = np.nan  # in the last step: the check covers every step
-    with pytest.raises(ValueError, match="NaN or infinite"):
+    with pytest.raises(resolve.NonFiniteTimeError, match="NaN or infinite"):
         resolve.times_to_ns(late, unit_ns=1_000_000)
+
+
+def test_times_to_ns_of_single_precision_times_is_the_nearest_ns_of_the_stored_value():
+    # a MATLAB ``single`` time vector: scaled in float64, not in its own precision
+    t32 = np.float32([0.1, 0.3, 1.7, 49.9995])
+    want = [round(float(x) * 1e9) for x in t32]  # exact: float32 -> float64 is exact
+    assert resolve.times_to_ns(t32).tolist() == want
+    assert want[:3] == [100000001, 300000012, 1700000048]
+    assert resolve.times_to_ns(np.float16([0, 0.5, 1])).tolist() == [0, 500_000_000, 1_000_000_000]
+
+
+def test_times_to_ns_refuses_times_beyond_the_int64_range_and_a_wrong_out():
+    with pytest.raises(ValueError, match="beyond the int64 ns range"):
+        resolve.times_to_ns(np.array([10**10]))  # 1e19 ns: would wrap round
+    with pytest.raises(ValueError, match="beyond the int64 ns range"):
+        resolve.times_to_ns(np.array([0.0, 1e10]))
+    with pytest.raises(ValueError, match="beyond the int64 ns range"):
+        resolve.times_to_ns(np.array([9.0e9]), t0_ns=START_NS)  # t0 added, past 2262
+    for out in (np.empty(3, np.int32), np.empty(4, np.int64), np.empty((3, 2), np.int64)[:, 0]):
+        with pytest.raises(TypeError, match="contiguous int64 array of shape"):
+            resolve.times_to_ns(np.arange(3.0), out=out)
 
 
 @pytest.mark.parametrize("version", ["v5", "v7.3"])

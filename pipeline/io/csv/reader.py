@@ -36,7 +36,7 @@ import pyarrow.csv as pacsv
 from pipeline.config import Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource
-from pipeline.io.resolve import not_found, times_to_ns
+from pipeline.io.resolve import NonFiniteTimeError, not_found, times_to_ns
 
 DEFAULT_TIME_COLUMNS = ("time_s", "time", "t", "timestamp")
 # bytes of CSV text parsed at a time: measured on a 6-min and a 1-h run (4 to 64 MiB),
@@ -191,10 +191,12 @@ def _to_ns(col: pa.ChunkedArray, scale: int, path: Path, name: str) -> np.ndarra
         arr = to_numpy(chunk)
         try:
             times_to_ns(arr, unit_ns=scale, out=out[i : i + arr.size])
-        except ValueError:
+        except NonFiniteTimeError:
             raise IngestError(
                 f"{path}: time column {name!r} has empty or non-numeric cells"
             ) from None
+        except ValueError as exc:
+            raise IngestError(f"{path}: time column {name!r}: {exc}") from None
         i += arr.size
     return out
 
