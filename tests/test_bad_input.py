@@ -201,8 +201,38 @@ def test_damaged_chunk_is_salvaged_not_failed(tmp_path, capsys, damage):
             ],
             "is a directory",
         ),
+        (
+            ["process", "{run}", "--config", "{cfg}", "--out", "{tmp}/o", "--lock-timeout", "-1"],
+            "argument --lock-timeout: expected seconds >= 0, got '-1'",
+        ),
+        (
+            ["process", "{run}", "--config", "{cfg}", "--out", "{tmp}/o", "--lock-timeout", "nan"],
+            "expected seconds >= 0, got 'nan'",
+        ),
+        (
+            ["watch", "{run}", "--config", "{cfg}", "--replay", "0"],
+            "argument --replay: expected a speed factor > 0, finite, got '0'",
+        ),
+        (
+            ["watch", "{run}", "--config", "{cfg}", "--idle-timeout", "inf"],
+            "argument --idle-timeout: expected seconds > 0, finite, got 'inf'",
+        ),
+        (
+            ["watch", "{run}", "--config", "{cfg}", "--idle-timeout", "soon"],
+            "expected seconds > 0, finite, got 'soon'",
+        ),
     ],
-    ids=["negative-seed", "bad-scheduler", "out-is-a-file", "frf-out-is-a-dir"],
+    ids=[
+        "negative-seed",
+        "bad-scheduler",
+        "out-is-a-file",
+        "frf-out-is-a-dir",
+        "negative-lock-timeout",
+        "nan-lock-timeout",
+        "zero-replay",
+        "infinite-idle-timeout",
+        "text-idle-timeout",
+    ],
 )
 def test_usage_errors_exit_2(tmp_path, capsys, argv, expect):
     run = _good_mcap(tmp_path / "run.mcap")

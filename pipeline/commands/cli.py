@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 
 from pipeline.commands import demo, init, inspect, model, process, query, simulate, view, watch
+from pipeline.commands.argtypes import number
 from pipeline.errors import InputError
 from pipeline.versions import railvib_version
 
@@ -62,17 +63,6 @@ def _scheduler_address(text: str) -> str:
     return text
 
 
-def _seconds(text: str) -> float:
-    """A non-negative number of seconds (``--lock-timeout``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = -1.0
-    if not value >= 0:  # NaN too; inf waits for ever
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {text!r}")
-    return value
-
-
 def _add_process(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "process",
@@ -98,7 +88,7 @@ def _add_process(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     p.add_argument(
         "--lock-timeout",
-        type=_seconds,
+        type=number("seconds", finite=False),  # inf waits for ever
         default=None,
         metavar="S",
         help="seconds to wait while another call writes to DIR (default 3600; 0: refuse at once)",

@@ -168,7 +168,8 @@ def process_run(
             print(f"railvib: {out / name}: re-processing: {why}", file=sys.stderr, flush=True)
         timer = StageTimer(t_start)
         timer.lap("setup")
-        stages = _run_stages(path, cfg, cfg_path, out, name, (cfg_text, key, timer), opts)
+        job = _Job(path, cfg, cfg_path, cfg_text, out, name, key, timer, opts)
+        stages = _run_stages(job)
     except InputError as exc:
         return RunOutcome(run_path, name, "failed", naming_run(str(exc), name, run_path))
     except OSError as exc:  # unreadable input, unwritable output, a full disk
@@ -185,42 +186,37 @@ def process_run(
     return RunOutcome(run_path, name, "done", seconds=time.perf_counter() - t_start, stages=stages)
 
 
-def _run_stages(
-    path: Path,
-    cfg: Config,
-    cfg_path: str,
-    out: Path,
-    name: str,
-    keys: tuple[str, str, StageTimer],
-    opts: RunOptions,
-) -> tuple[str, ...]:
-    """Ingest, analyse and write one run into a staging folder, then swap it into place.
+@dataclass(frozen=True)
+class _Job:
+    """One run to process: its input, config, output folder, skip key and stage timer."""
 
-    ``keys`` is (config text, skip key, the run's stage timer).
-    """
+    path: Path
+    cfg: Config
+    cfg_path: str
+    cfg_text: str
+    out: Path  # the campaign folder; the run's folder is ``out / name``
+    name: str
+    key: str  # the skip key (:func:`input_key`)
+    timer: StageTimer
+    opts: RunOptions
+
+
+def _run_stages(job: _Job) -> tuple[str, ...]:
+    """Ingest, analyse and write one run into a staging folder, then swap it into place."""
     with warnings.catch_warnings(record=True) as caught:
         # numpy's, matplotlib's and the readers' warnings are no stderr noise in a log
         # file or a pool's output: each is recorded once as a run issue in run.json
         warnings.simplefilter("always")
-        return _stages_into_place(path, cfg, cfg_path, out, name, keys, opts, caught)
+        return _stages_into_place(job, caught)
 
 
-def _stages_into_place(
-    path: Path,
-    cfg: Config,
-    cfg_path: str,
-    out: Path,
-    name: str,
-    keys: tuple[str, str, StageTimer],
-    opts: RunOptions,
-    caught: list[warnings.WarningMessage],
-) -> tuple[str, ...]:
+def _stages_into_place(job: _Job, caught: list[warnings.WarningMessage]) -> tuple[str, ...]:
     """The body of :func:`_run_stages`; ``caught`` fills with the warnings raised meanwhile."""
     from pipeline.context import RunContext
     from pipeline.wide.lane import read_run
     from pipeline.wide.quality import quality_table
 
-    cfg_text, key, timer = keys
+    path, cfg, out, name, opts, timer = job.path, job.cfg, job.out, job.name, job.opts, job.timer
     progress = Progress(name, quiet=opts.quiet)
     source = open_run(path, cfg)
     source.start_hashing()
@@ -228,14 +224,14 @@ def _stages_into_place(
     with np.errstate(over="ignore", invalid="ignore"):  # absurd values are a quality issue
         wide = read_run(source, cfg, progress=lambda n: progress.tick(f"{n} blocks read"))
     wide = replace(wide, run=replace(wide.run, name=name))
-    digest = input_hash(source.file_digests(), cfg_text)
+    digest = input_hash(source.file_digests(), job.cfg_text)
     timer.lap("ingest")
     staging = out / f".{name}.partial-{os.getpid()}"
     try:
         if staging.exists():
             shutil.rmtree(staging)
         staging.mkdir(parents=True)
-        ctx = RunContext(name=name, cfg=cfg, config_path=cfg_path, wide=wide, out_dir=staging)
+        ctx = RunContext(name=name, cfg=cfg, config_path=job.cfg_path, wide=wide, out_dir=staging)
         ctx = ctx.with_stage("ingest", tables={"quality": quality_table(wide.run)})
         for stage, func in _later_stages(opts):
             progress.stage(stage)
@@ -245,7 +241,7 @@ def _stages_into_place(
             table = ctx.tables.get(tname, tables.empty_table(tname))
             tables.write_table(table, staging / f"{tname}.parquet")
         timer.lap("outputs")
-        man = _manifest(ctx, path, digest, key, timer.rounded()) | {
+        man = _manifest(ctx, path, digest, job.key, timer.rounded()) | {
             "outputs": {"report": opts.report, "rerun": opts.rerun}
         }
         man["issues"] += warning_issues(caught)

@@ -14,21 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
+from pipeline.commands.argtypes import number
 from pipeline.errors import InputError
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
-    return v
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -45,13 +35,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--connect", metavar="ADDR", help="stream to a running Rerun viewer")
     p.add_argument(
         "--idle-timeout",
-        type=_positive,
+        type=number("seconds", strict=True),
         default=30.0,
         metavar="S",
         help="stop after S seconds without growth (default 30)",
     )
     p.add_argument(
-        "--replay", type=_positive, metavar="SPEED", help="play a finished MCAP file at SPEED x"
+        "--replay",
+        type=number("a speed factor", strict=True),
+        metavar="SPEED",
+        help="play a finished MCAP file at SPEED x",
     )
     p.add_argument("--no-report", action="store_true", help="with --out: no report.html")
     p.add_argument("--no-rerun", action="store_true", help="with --out: no recording.rrd")
