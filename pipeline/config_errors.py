@@ -112,12 +112,13 @@ def _suggest(data: dict, root: type, table: tuple[str | int, ...], name: str) ->
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _literal(root: type, loc: tuple[str | int, ...]) -> str:
+def _choices(root: type, loc: tuple[str | int, ...]) -> str | None:
+    """'one of 'a', 'b'' when the key at ``loc`` is a choice (a Literal), else None."""
     import msgspec.inspect as mi
 
     t = _type_at(root, loc)
     if not isinstance(t, mi.LiteralType):
-        return "an allowed value"
+        return None
     return "one of " + ", ".join(repr(v) for v in t.values)
 
 
@@ -155,14 +156,9 @@ def format_validation_error(path: str, err: msgspec.ValidationError, data: dict,
     if value is None or isinstance(value, dict):
         return f"{path}: {key}: {_expected(msg)}"
     shown = value.isoformat() if isinstance(value, date | time) else repr(value)
-    if isinstance(_type_at(root, loc), _literal_type()):  # a choice: name the choices
-        return f"{path}: {key}={shown}: expected {_literal(root, loc)}"
+    choices = _choices(root, loc)
+    if choices is not None:  # whatever the value's type, name the choices
+        return f"{path}: {key}={shown}: expected {choices}"
     if isinstance(value, float) and not math.isfinite(value) and msg.startswith("Expected `float`"):
         return f"{path}: {key}={shown}: expected a finite number"  # a bound NaN fails
     return f"{path}: {key}={shown}: {_expected(msg)}"
-
-
-def _literal_type() -> type:
-    import msgspec.inspect as mi
-
-    return mi.LiteralType
