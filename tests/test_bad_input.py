@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from mcap.writer import CompressionType
 from railvib_testkit import channel_toml, one_error_line, process_argv, write_config
 
-from pipeline.commands.cli import main
+from pipeline.commands.cli import build_parser, main
 from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 
 CH = channel_toml(
@@ -257,3 +259,25 @@ def test_absurd_values_are_a_quality_issue_not_warnings(tmp_path, capsys):
 
     issues = pq.read_table(tmp_path / "o" / "huge" / "quality.parquet").to_pylist()[0]["issues"]
     assert "physically implausible" in issues
+
+
+@pytest.mark.parametrize(
+    "argv, dest, want",
+    [
+        (
+            ["process", "r.mcap", "-c", "c.toml", "-o", "o", "--lock-timeout", "inf"],
+            "lock_timeout",
+            math.inf,
+        ),
+        (
+            ["process", "r.mcap", "-c", "c.toml", "-o", "o", "--lock-timeout", "0"],
+            "lock_timeout",
+            0.0,
+        ),
+        (["watch", "r.mcap", "--config", "c.toml", "--replay", "2.5"], "replay", 2.5),
+        (["watch", "r.mcap", "--config", "c.toml"], "idle_timeout", 30.0),
+    ],
+    ids=["lock-timeout-inf-waits-for-ever", "lock-timeout-0", "replay", "idle-timeout-default"],
+)
+def test_number_arguments_accept_their_range(argv, dest, want):
+    assert getattr(build_parser().parse_args(argv), dest) == want

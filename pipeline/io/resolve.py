@@ -152,7 +152,7 @@ def times_to_ns(
         channel, a time variable, a CSV time column in s), or datetime64.
     t0_ns : int
         Added to every time, ns (an MDF4 file's start time). Not for datetime64,
-        which is absolute.
+        which is absolute (ns since 1970).
     unit_ns : int
         ns per unit of ``t`` (1 for ns, 1000 for µs, 10**9 for s); not for datetime64.
     out : numpy.ndarray, optional
@@ -165,7 +165,7 @@ def times_to_ns(
     Raises
     ------
     NonFiniteTimeError
-        A float time is NaN or infinite.
+        A float time is NaN or infinite, or a datetime64 time is NaT.
     ValueError
         A time is beyond the int64 ns range (about +-292 years from t0).
     """
@@ -175,7 +175,7 @@ def times_to_ns(
     ):
         raise TypeError(f"out must be a contiguous int64 array of shape {t.shape}")
     if t.dtype.kind == "M":  # datetime64 (TDMS timestamps)
-        ns = t.astype("datetime64[ns]").astype(np.int64)
+        ns = _datetime_ns(t)
         if out is None:
             return ns
         out[...] = ns
@@ -201,10 +201,22 @@ def times_to_ns(
             raise NonFiniteTimeError("time holds NaN or infinite values")
         if max(-lo, hi) >= limit_ns:
             raise ValueError(f"time beyond the int64 ns range ({max(-lo, hi):.3g} ns)")
-        np.rint(x, out=dst[a:b], casting="unsafe")
-    if t0_ns:
-        dst += t0_ns
+        d = dst[a:b]
+        np.rint(x, out=d, casting="unsafe")
+        if t0_ns:  # while the step is in cache
+            d += t0_ns
     return ns
+
+
+def _datetime_ns(t: np.ndarray) -> np.ndarray:
+    """int64 ns since 1970 of datetime64 times; NaT and times outside 1678-2262 refused."""
+    if np.isnat(t).any():
+        raise NonFiniteTimeError("time holds NaT (not-a-time) values")
+    ns = t.astype("datetime64[ns]")  # wraps round silently beyond the int64 ns range
+    finer = np.datetime_data(t.dtype)[0] in ("ps", "fs", "as")  # these cannot overflow
+    if not finer and not np.array_equal(ns.astype(t.dtype), t):
+        raise ValueError("time beyond the int64 ns range (the years 1678 to 2262)")
+    return ns.view(np.int64)
 
 
 def declared_rate_note(notes: SourceNotes, ch: ChannelConfig) -> None:

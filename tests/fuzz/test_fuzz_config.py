@@ -16,15 +16,30 @@ import math
 import tomllib
 from pathlib import Path
 
+import msgspec
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.config import parse_config
+from pipeline.config import AnalysisConfig, parse_config
 from pipeline.errors import ConfigError
 
 SAMPLE = Path(__file__).resolve().parents[2] / "data" / "sample" / "campaign.toml"
+
+
+def _no_none(node: object) -> object:
+    """``node`` without its None values (TOML has no null: an optional key is left out)."""
+    if isinstance(node, dict):
+        return {k: _no_none(v) for k, v in node.items() if v is not None}
+    if isinstance(node, list | tuple):
+        return [_no_none(v) for v in node]
+    return node
+
+
+#: the sample's config, plus the tables it leaves to their defaults, written out
 BASE = tomllib.loads(SAMPLE.read_text(encoding="utf-8"))
+BASE |= {"run": {"name": "fuzz"}, "input": {"time_column": "time"}}
+BASE["analysis"] = _no_none(msgspec.to_builtins(AnalysisConfig()))
 
 
 def _leaves(node: object, loc: tuple = ()) -> list[tuple]:
@@ -104,7 +119,29 @@ def _parse(data: dict) -> str | None:
 
 def test_the_sample_config_is_valid():
     assert _parse(copy.deepcopy(BASE)) is None
-    assert len(LEAVES) > 100 and len(TABLES) > 15  # the edits below reach every table
+    assert len(LEAVES) > 130 and len(TABLES) > 20
+    top = {loc[0] for loc in TABLES if loc}
+    assert top == {"run", "vehicle", "equipment", "channels", "input", "analysis", "simulate"}
+    assert ("analysis", "hunting") in TABLES and ("channels", 0, "bogie") in LEAVES
+
+
+#: one value of each TOML type, for the sweep over every key
+ONE_OF_EACH = (1.5, True, "x", [1.0, 2.0], {"a": 1}, datetime.datetime(2024, 1, 1), math.nan)
+
+
+@pytest.mark.parametrize("value", ONE_OF_EACH, ids=repr)
+def test_every_key_names_itself_when_given_a_value_of_another_type(value):
+    """Not sampled: every leaf of the config, each given one value of each other type."""
+    for loc in LEAVES:
+        data = copy.deepcopy(BASE)
+        old = _at(data, loc)
+        _at(data, loc[:-1])[loc[-1]] = value
+        msg = _parse(data)
+        key = _dotted(loc)
+        if _kind(value) != _kind(old):
+            assert msg is not None and (f"{key}=" in msg or f" {key}: " in msg), (loc, msg)
+        elif isinstance(value, float) and math.isnan(value):
+            assert msg is not None and f"{key}=nan" in msg, (loc, msg)
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)

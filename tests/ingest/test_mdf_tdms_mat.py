@@ -354,6 +354,13 @@ def test_times_to_ns_refuses_times_beyond_the_int64_range_and_a_wrong_out():
         resolve.times_to_ns(np.array([0.0, 1e10]))
     with pytest.raises(ValueError, match="beyond the int64 ns range"):
         resolve.times_to_ns(np.array([9.0e9]), t0_ns=START_NS)  # t0 added, past 2262
+    late = np.array(["2024-01-01", "2500-01-01"], "datetime64[us]")  # 2500 wraps round in ns
+    with pytest.raises(ValueError, match="beyond the int64 ns range"):
+        resolve.times_to_ns(late)
+    with pytest.raises(resolve.NonFiniteTimeError, match="NaT"):
+        resolve.times_to_ns(np.array(["2024-01-01", "NaT"], "datetime64[ns]"))
+    stamp = np.array(["2024-01-01T00:00:00.123456789"], "datetime64[ns]")
+    assert resolve.times_to_ns(stamp).tolist() == [1_704_067_200_123_456_789]
     for out in (np.empty(3, np.int32), np.empty(4, np.int64), np.empty((3, 2), np.int64)[:, 0]):
         with pytest.raises(TypeError, match="contiguous int64 array of shape"):
             resolve.times_to_ns(np.arange(3.0), out=out)

@@ -54,7 +54,10 @@ def _ends_ns(tch, n: int) -> tuple[int, int] | None:
     if n == 0:
         return None
     t = np.concatenate([np.asarray(tch.read_data(0, 1)), np.asarray(tch.read_data(n - 1, 1))])
-    t_ns = times_to_ns(t)
+    try:
+        t_ns = times_to_ns(t)
+    except ValueError:  # a NaN or NaT time: the reader refuses it when the run is processed
+        return None
     return int(t_ns[0]), int(t_ns[1])
 
 
