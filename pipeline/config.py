@@ -31,11 +31,9 @@ from pipeline.errors import ConfigError
 # TOML is typed and the conversion is strict: a number key takes an integer or a
 # float (never a string or a boolean), an integer key only an integer. Every
 # number must also be finite, which :meth:`_Strict.__post_init__` checks.
-Real = float
 Positive = Annotated[float, Meta(gt=0)]
 NonNegative = Annotated[float, Meta(ge=0)]
 Ratio = Annotated[float, Meta(ge=0, lt=1)]
-Integer = int
 BogieNumber = Literal[1, 2]
 
 
@@ -348,7 +346,7 @@ class SimulateConfig(_Strict, kw_only=True):
     """Optional ``[simulate]`` table for ``railvib simulate`` (a railvib extension)."""
 
     speed_kmh: Positive = 250.0
-    start_km: Real = 0.0
+    start_km: float = 0.0
     start_utc: datetime = datetime(2024, 1, 1, tzinfo=UTC)  # the logger clock at t = 0 (MCAP)
     hunting: list[HuntingEpisode] = field(default_factory=list)
     noise_ms2: NonNegative = 0.05
