@@ -89,12 +89,13 @@ class MatV5:
                 )
             if heads is not None and not heads <= self._vars.keys():
                 # a name may be a field of a struct: list the file (a second pass) and
-                # load the structs too
+                # load the structs too (not again the variables already loaded)
                 found = scipy.io.whosmat(path)
-                load = heads | {name for name, _, cls in found if cls == "struct"}
-                self._vars = scipy.io.loadmat(
-                    path, variable_names=sorted(load), simplify_cells=True
-                )
+                structs = {name for name, _, cls in found if cls == "struct"} - self._vars.keys()
+                if structs:
+                    self._vars |= scipy.io.loadmat(
+                        path, variable_names=sorted(structs), simplify_cells=True
+                    )
         except errors as exc:
             raise MatFormatError(one_line(exc)) from None
 
