@@ -19,6 +19,7 @@ from pipeline.config.base import (
     MountCount,
     MountStiffness,
     NonNegative,
+    Positive,
     Ratio,
     Stiffness,
     Table,
@@ -162,6 +163,8 @@ class EquipmentConfig(Table, kw_only=True):
     excitation: Literal["none", "electromagnetic", "rotating", "impact"] = "none"
     excitation_frequency_hz: Frequency | None = None
     design_mode: str | None = None
+    max_static_deflection_mm: Positive = 10.0
+    mount_stroke_mm: Positive | None = None
 
     @property
     def vertical_stiffness_n_per_m(self) -> float:

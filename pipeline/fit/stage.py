@@ -1,5 +1,8 @@
 """The identification stage: equipment suspensions, car-body modes, model vs measurement, ``fit.json``.
 
+It also writes ``frame_csd.npz`` (:mod:`pipeline.fit.frame_csd`), the frame
+cross-spectral matrix ``railvib tune`` needs.
+
 :func:`fit_run` identifies one run's parameters in two passes:
 
 1. the equipment suspensions (:mod:`pipeline.fit.equipment`), then the
@@ -33,6 +36,7 @@ from pipeline.analysis.stage import AnalysisResult
 from pipeline.config import Config
 from pipeline.context import RunContext
 from pipeline.fit.equipment import MIN_EVENT_S, equipment_fits
+from pipeline.fit.frame_csd import write_frame_csd
 from pipeline.fit.modes import base_motion_corrections, mode_fits
 from pipeline.fit.polarity import polarity_issues
 from pipeline.fit.validation import model_vs_measurement
@@ -46,6 +50,8 @@ def fit_stage(ctx: RunContext) -> RunContext:
     """Identify the run's parameters, write ``fit.json`` and return the context with ``fit``."""
     fit = fit_run(ctx.run, ctx.cfg, ctx.analysis)
     write_json_atomic(fit, Path(ctx.out_dir) / FIT_JSON)
+    if ctx.cfg.vehicle is not None:  # what `railvib tune` drives the identified model with
+        write_frame_csd(ctx.run, ctx.cfg, *model_params(ctx.cfg), Path(ctx.out_dir))
     tables = ctx.tables
     issues = polarity_issues(fit)
     if issues and "quality" in tables:  # said where a --no-report user looks, per channel
