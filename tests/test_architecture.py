@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pipeline.context",),
     ("pipeline.fit",),
     ("pipeline.results",),
+    ("pipeline.tune",),
     ("pipeline.campaign", "pipeline.hotspots"),
     ("pipeline.outputs",),
     ("pipeline.commands",),

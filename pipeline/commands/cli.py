@@ -16,7 +16,18 @@ import os
 import sys
 from collections.abc import Sequence
 
-from pipeline.commands import demo, init, inspect, model, process, query, simulate, view, watch
+from pipeline.commands import (
+    demo,
+    init,
+    inspect,
+    model,
+    process,
+    query,
+    simulate,
+    tune,
+    view,
+    watch,
+)
 from pipeline.commands.argtypes import number
 from pipeline.errors import InputError, one_line_message
 from pipeline.versions import railvib_version
@@ -182,6 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_parser(sub)
     init.add_parser(sub)
     watch.add_parser(sub)
+    tune.add_parser(sub)
     return parser
 
 

@@ -84,6 +84,7 @@ def _limits(cfg: Config) -> dict:
         e.name: {
             "max_static_deflection_mm": e.max_static_deflection_mm,
             "mount_stroke_mm": e.mount_stroke_mm,
+            "mount_count": e.mount_count,
         }
         for e in cfg.equipment
     }
