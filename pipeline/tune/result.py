@@ -113,9 +113,7 @@ def current_mount(cases: Sequence[Case]) -> tuple[tuple[float, float], tuple[tup
 
     f0 = mean([c.current[0] for c in cases])
     z0 = mean([c.current[1] for c in cases])
-    ci = tuple(
-        tuple(mean([c.current_ci[i][j] for c in cases]) for j in range(2)) for i in range(2)
-    )
+    ci = tuple(tuple(mean([c.current_ci[i][j] for c in cases]) for j in range(2)) for i in range(2))
     return (f0, z0), ci
 
 
@@ -161,9 +159,7 @@ def _rule(design, cases: Sequence[Case], direction: str, current_z: float) -> di
     }
 
 
-def tune_entry(
-    cases: Sequence[Case], eq: EquipmentParams, direction: str, lim_cfg: dict
-) -> dict:
+def tune_entry(cases: Sequence[Case], eq: EquipmentParams, direction: str, lim_cfg: dict) -> dict:
     """The ``tune.json`` entry of equipment ``eq`` in ``direction`` pooled over ``cases``."""
     pred = Predictor(cases, eq.name, direction)
     first = cases[0]
@@ -190,8 +186,12 @@ def tune_entry(
             continue
         entry = mount_entry(pred, f, z, count)
         entry["binding"] = binding(f, z, entry["stroke_rms_mm"] / 1000.0, lim)
-        entry["worst_case_floor_rms_ms2"] = float(pred(np.array([f]), np.array([z])).floor_rms.max())
-        entry["improvement_pct"], entry["improvement_ci_pct"] = improvement(pred, (f0, z0), ci, f, z)
+        entry["worst_case_floor_rms_ms2"] = float(
+            pred(np.array([f]), np.array([z])).floor_rms.max()
+        )
+        entry["improvement_pct"], entry["improvement_ci_pct"] = improvement(
+            pred, (f0, z0), ci, f, z
+        )
         out[key] = entry
     rule = _rule(design, cases, direction, z0)
     if "frequency_hz" in rule:

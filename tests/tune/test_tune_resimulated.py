@@ -45,9 +45,7 @@ def test_recommendation_matches_resimulated_optimum(name: str) -> None:
     base, f_now, hunting, kind = CASES[name]
     eq = base.with_frequency(f_now)
     now = simulate(eq, f_now, eq.damping_ratio, hunting)
-    entry = tune_entry(
-        [truth_case(eq, now, 6.5 if hunting else None)], eq, "lateral", dict(LIMITS)
-    )
+    entry = tune_entry([truth_case(eq, now, 6.5 if hunting else None)], eq, "lateral", dict(LIMITS))
     assert entry["type"] == kind
     opt = entry["optimum"]
     assert opt["binding"] == []  # an interior optimum: the comparison is not decided by a bound

@@ -1,0 +1,64 @@
+"""``railvib tune`` on a processed sample run: tune.json, honest refusals, exit 2 on bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.commands.cli import main
+from pipeline.fit.frame_csd import FRAME_CSD, read_frame_csd
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLE = ROOT / "data" / "sample"
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("tune_out")
+    args = ["process", str(SAMPLE / "hd250_day1.mcap"), "-c", str(SAMPLE / "campaign.toml")]
+    assert main([*args, "-o", str(out), "--no-report", "--no-rerun", "-q", "--workers", "1"]) == 0
+    return out / "hd250_day1"
+
+
+def test_frame_csd_is_stored_and_hermitian(processed: Path) -> None:
+    meta, vehicle, equipment, arrays = read_frame_csd(processed / FRAME_CSD)
+    lat = meta["directions"]["lateral"]
+    assert lat["inputs"] == ["bogie1.y", "bogie2.y"]
+    assert [f["channel"] for f in lat["floor"]][:1] == ["cb_conv_lat"]
+    s = arrays["lateral_csd"]
+    assert np.allclose(s, np.conj(np.swapaxes(s, 1, 2)))  # S_dc = conj(S_cd)
+    assert "skipped" in meta["directions"]["vertical"]  # the sample has no vertical frames
+    assert vehicle.carbody_mass_kg == 28800.0 and equipment[0].name == "converter"
+
+
+def test_tune_writes_tune_json_and_says_what_is_missing(processed: Path, capsys) -> None:
+    assert main(["tune", str(processed), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc == json.loads((processed / "tune.json").read_text())
+    (conv,) = [e for e in doc["results"] if e["equipment"] == "converter"]
+    assert conv["direction"] == "lateral" and conv["type"] == "A"
+    fit = json.loads((processed / "fit.json").read_text())
+    (row,) = [
+        r for r in fit["equipment"] if r["name"] == "converter" and r["direction"] == "lateral"
+    ]
+    assert conv["current"]["frequency_hz"] == row["suspension_frequency_hz"]
+    lo, hi = conv["limits"]["frequency_hz"]
+    for key in ("optimum", "robust"):
+        assert lo <= conv[key]["frequency_hz"] <= hi
+        assert conv[key]["floor_weighted_rms_ms2"] <= conv["current"]["floor_weighted_rms_ms2"]
+    a, b = conv["optimum"]["improvement_ci_pct"]
+    assert a <= conv["optimum"]["improvement_pct"] <= b
+    missing = {(m["equipment"], m["direction"]): m["reasons"] for m in doc["missing"]}
+    assert any("no bogie_frame vertical channel" in r for r in missing[("converter", "vertical")])
+    assert any("not identified" in r for r in missing[("battery", "lateral")])
+
+
+def test_bad_input_exits_2_with_one_line(processed: Path, tmp_path: Path, capsys) -> None:
+    assert main(["tune", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("railvib: error:") and "fit.json" in err[0]
+    assert main(["tune", str(processed), "--equipment", "nosuch"]) == 2
+    assert "nosuch" in capsys.readouterr().err
