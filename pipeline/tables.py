@@ -46,6 +46,8 @@ SQL_TYPES = {
 MANIFEST = "run.json"
 #: a run folder's identified parameters
 FIT_JSON = "fit.json"
+#: ``railvib tune``'s output (in a run folder for one run)
+TUNE_JSON = "tune.json"
 
 COLUMNS: dict[str, ColumnSpec] = {
     "events": (

@@ -165,7 +165,7 @@ def _add_query(sub: argparse._SubParsersAction) -> None:
         description=(
             "DuckDB SQL over the results of process output folders (each a campaign folder or a "
             "run folder), unioned. Views: events, coupling, peaks, quality, comfort, comfort_cc, "
-            "fits, event_fits, modes, runs (columns in docs/outputs.md)."
+            "fits, event_fits, modes, runs, tune (columns in docs/outputs.md)."
         ),
     )
     p.add_argument("dirs", nargs="+", metavar="DIR", help="process output folder or run folder")

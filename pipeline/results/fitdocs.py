@@ -1,9 +1,10 @@
-"""``fit.json`` and ``run.json`` flattened into rows: the ``fits``, ``event_fits``, ``modes`` and ``runs`` views.
+"""``fit.json``, ``run.json`` and ``tune.json`` flattened into rows: the ``fits``, ``event_fits``, ``modes``, ``runs`` and ``tune`` views.
 
 One row per run, equipment and direction (``fits``, the whole-run fit), per
 hunting-event fit (``event_fits``), per car-body mode (``modes``) and per run
 (``runs``: the manifest with the date, duration and position of ``fit.json``'s
-``run_info`` where the manifest lacks them). An interval ``[lo, hi]`` becomes
+``run_info`` where the manifest lacks them), and per equipment, direction and
+mount of a ``railvib tune`` result written into the run folder (``tune``). An interval ``[lo, hi]`` becomes
 two columns; a missing value or a short interval is null, never dropped.
 """
 
@@ -17,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from pipeline.errors import InputError
 from pipeline.results.schema import JSON_VIEWS, json_schema
-from pipeline.tables import FIT_JSON, MANIFEST
+from pipeline.tables import FIT_JSON, MANIFEST, TUNE_JSON
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -176,7 +177,63 @@ def json_view_tables(run_dirs: Sequence[Path]) -> dict[str, pa.Table]:
         for view, part in fit_rows(d.name, fit).items():
             rows[view] += part
         rows["runs"].append(run_row(d, read_manifest(d / MANIFEST), fit))
+        if (d / TUNE_JSON).exists():
+            rows["tune"] += tune_rows(d.name, read_json_object(d / TUNE_JSON))
     return {v: _table(rows[v], json_schema(v)) for v in JSON_VIEWS}
+
+
+def read_json_object(path: Path) -> dict:
+    """A JSON object file; :class:`InputError` naming it otherwise."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not readable JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise InputError(f"{path}: must hold a JSON object")
+    return doc
+
+
+_MOUNT_KEYS = (
+    "frequency_hz",
+    "damping_ratio",
+    "stiffness_n_per_mm",
+    "stiffness_per_mount_n_per_mm",
+    "floor_weighted_rms_ms2",
+    "nmv_term",
+    "equipment_rms_ms2",
+    "stroke_peak_mm",
+    "improvement_pct",
+)
+
+
+def tune_rows(run: str, doc: dict) -> list[dict]:
+    """Rows of the ``tune`` view from a run folder's ``tune.json``."""
+    out = []
+    for e in _entries(doc, "results"):
+        key = {"run": run, "name": e.get("equipment"), "direction": e.get("direction")}
+        pooled = ", ".join(map(str, e.get("runs") or []))
+        for mount in ("current", "optimum", "robust", "rule"):
+            m = e.get(mount) if isinstance(e.get(mount), dict) else {}
+            lo, hi = _pair(m.get("improvement_ci_pct"))
+            out.append(
+                {
+                    **key,
+                    "mount": mount,
+                    "type": e.get("type"),
+                    **{k: m.get(k) for k in _MOUNT_KEYS},
+                    "improvement_ci95_lo_pct": lo,
+                    "improvement_ci95_hi_pct": hi,
+                    "binding": "; ".join(map(str, m.get("binding") or [])) or None,
+                    "rule": m.get("rule") if mount == "rule" else None,
+                    "runs_pooled": pooled,
+                    "missing": m.get("missing"),
+                }
+            )
+    for m in _entries(doc, "missing"):
+        key = {"run": run, "name": m.get("equipment"), "direction": m.get("direction")}
+        why = "; ".join(map(str, m.get("reasons") or []))
+        out.append({**key, "runs_pooled": ", ".join(map(str, m.get("runs") or [])), "missing": why})
+    return out
 
 
 def _table(rows: list[dict], schema: pa.Schema) -> pa.Table:

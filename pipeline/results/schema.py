@@ -5,8 +5,8 @@ The Parquet views (``events``, ``coupling``, ``peaks``, ``quality``,
 ``hotspots``, ``passes``, ``line_events``) have the columns of the files they read (DuckDB's
 ``union_by_name``), plus any contract column no file has yet, as typed nulls:
 a query names the same columns whatever version of railvib wrote the runs.
-The views made from ``fit.json`` and ``run.json`` (``fits``, ``event_fits``,
-``modes``, ``runs``) have the fixed schemas below; an interval ``[lo, hi]`` of
+The views made from ``fit.json``, ``run.json`` and ``tune.json`` (``fits``,
+``event_fits``, ``modes``, ``runs``, ``tune``) have the fixed schemas below; an interval ``[lo, hi]`` of
 ``fit.json`` becomes two columns ``..._ci95_lo[_unit]`` and ``..._ci95_hi[_unit]``.
 
 As pandas DataFrames, integers are nullable ``Int64``, booleans nullable
@@ -105,12 +105,36 @@ RUNS_COLUMNS: ColumnSpec = (
     ("path", "string"),
 )
 
-#: the views made from ``fit.json`` / ``run.json``, with their schemas
+#: ``tune.json`` of a run folder: one row per equipment, direction and mount
+#: (``current``, ``optimum``, ``robust``, ``rule``), or one ``missing`` row per pair not tuned
+TUNE_COLUMNS: ColumnSpec = (
+    *_KEY,
+    ("mount", "string"),
+    ("type", "string"),
+    ("frequency_hz", "float64"),
+    ("damping_ratio", "float64"),
+    ("stiffness_n_per_mm", "float64"),
+    ("stiffness_per_mount_n_per_mm", "float64"),
+    ("floor_weighted_rms_ms2", "float64"),
+    ("nmv_term", "float64"),
+    ("equipment_rms_ms2", "float64"),
+    ("stroke_peak_mm", "float64"),
+    ("improvement_pct", "float64"),
+    ("improvement_ci95_lo_pct", "float64"),
+    ("improvement_ci95_hi_pct", "float64"),
+    ("binding", "string"),
+    ("rule", "string"),
+    ("runs_pooled", "string"),
+    ("missing", "string"),
+)
+
+#: the views made from ``fit.json`` / ``run.json`` / ``tune.json``, with their schemas
 JSON_VIEWS: dict[str, ColumnSpec] = {
     "fits": FITS_COLUMNS,
     "event_fits": EVENT_FITS_COLUMNS,
     "modes": MODES_COLUMNS,
     "runs": RUNS_COLUMNS,
+    "tune": TUNE_COLUMNS,
 }
 VIEWS: tuple[str, ...] = (*PARQUET_VIEWS, *JSON_VIEWS)
 

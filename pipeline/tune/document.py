@@ -15,11 +15,12 @@ from pathlib import Path
 from model.identify import rounded
 from pipeline.errors import InputError
 from pipeline.fit.equipment import DIRECTIONS
+from pipeline.tables import TUNE_JSON
 from pipeline.tune.cases import ProcessedRun, case, load_run
 from pipeline.tune.result import tune_entry
 from pipeline.tune.search import WEIGHTING
 
-TUNE_JSON = "tune.json"
+__all__ = ["TUNE_JSON", "tune_document", "tune_pair"]
 
 
 def _equipment_names(runs: Sequence[ProcessedRun], only: str | None) -> list[str]:

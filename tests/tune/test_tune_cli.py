@@ -62,3 +62,20 @@ def test_bad_input_exits_2_with_one_line(processed: Path, tmp_path: Path, capsys
     assert len(err) == 1 and err[0].startswith("railvib: error:") and "fit.json" in err[0]
     assert main(["tune", str(processed), "--equipment", "nosuch"]) == 2
     assert "nosuch" in capsys.readouterr().err
+
+
+def test_query_tune_view(processed: Path) -> None:
+    from pipeline.results import open_results
+
+    assert main(["tune", str(processed)]) == 0
+    doc = json.loads((processed / "tune.json").read_text())
+    with open_results(processed) as res:
+        rows = res.sql("SELECT * FROM tune ORDER BY name, direction, mount")
+    conv = rows[(rows["name"] == "converter") & (rows["direction"] == "lateral")]
+    assert sorted(conv["mount"]) == ["current", "optimum", "robust", "rule"]
+    (entry,) = [e for e in doc["results"] if e["equipment"] == "converter"]
+    opt = conv[conv["mount"] == "optimum"].iloc[0]
+    assert opt["frequency_hz"] == entry["optimum"]["frequency_hz"]
+    assert opt["improvement_ci95_lo_pct"] == entry["optimum"]["improvement_ci_pct"][0]
+    missing = rows[rows["missing"].notna() & rows["mount"].isna()]
+    assert len(missing) == len(doc["missing"])
