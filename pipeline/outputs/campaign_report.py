@@ -8,7 +8,8 @@ link), the suspension-frequency trend with its design ranges, every run's
 hunting events, the running-stability diagnostics (:mod:`pipeline.outputs.campaign_stability`),
 the hunting hot spots along the line (:mod:`pipeline.outputs.campaign_hotspots`),
 the coupling at the hunting frequency, comfort per run and
-channel, the design verdicts, the channels with a data-quality issue and the
+channel, the design verdicts, the mount tuning with the runs' excitation pooled
+(:mod:`pipeline.outputs.tune_figure`), the channels with a data-quality issue and the
 package versions.
 """
 
@@ -18,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from pipeline.campaign import trend_table
+from pipeline.fit.frame_csd import FRAME_CSD
 from pipeline.outputs.builder import Link, ReportBuilder
 from pipeline.outputs.campaign_figures import trend_figure
 from pipeline.outputs.campaign_hotspots import add_hotspots
@@ -29,6 +31,7 @@ from pipeline.outputs.report_columns import (
     table_columns,
     verdict_class,
 )
+from pipeline.outputs.tune_figure import add_tune_section, tune_doc
 from pipeline.results import Results
 from pipeline.results.folders import current_run_dirs
 from pipeline.tables import write_bytes_atomic
@@ -88,6 +91,7 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
         _coupling(b, res)
         _comfort(b, res)
         _design(b, res)
+        _tuning(b, dirs)
         _all_rows(b, res, "quality", "Data quality", table_columns("quality", ()), only_issues=True)
     b.add_table(
         [{"package": k, "version": v} for k, v in package_versions().items()],
@@ -95,6 +99,13 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
         section="Provenance",
     )
     return b.render()
+
+
+def _tuning(b: ReportBuilder, dirs: Sequence[Path]) -> None:
+    """The mount tuning with every run's excitation pooled (runs without ``frame_csd.npz`` left out)."""
+    usable = [d for d in dirs if (d / FRAME_CSD).is_file()]
+    doc, why = tune_doc(usable) if usable else (None, f"no run folder has {FRAME_CSD}")
+    add_tune_section(b, doc, "Mount tuning (runs pooled)", why)
 
 
 def run_summaries(res: Results) -> list[dict]:

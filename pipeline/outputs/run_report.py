@@ -6,7 +6,8 @@ shaded), the table of *every* hunting event, the detailed per-event figures
 events (largest ``peak_ms2``; the others are in the table and shaded in the
 overview, which keeps a report of a run with hundreds of events at a few MB),
 coupling and transmissibility with the fitted model, model against
-measurement, comfort, identified parameters with their confidence intervals,
+measurement, the mount tuning (:mod:`pipeline.tune`'s colour map, without the
+robust optimum), comfort, identified parameters with their confidence intervals,
 design verdicts, raw-rate spectra, data quality, the resolved config and the
 provenance (each channel's processing steps, package versions, stages run).
 A section whose stage did not run says "not computed".
@@ -40,6 +41,7 @@ from pipeline.outputs.report_columns import (
     table_columns,
     verdict_class,
 )
+from pipeline.outputs.tune_figure import add_tune_section, tune_doc
 from pipeline.tables import write_bytes_atomic
 from pipeline.versions import package_versions
 
@@ -53,6 +55,7 @@ S_EVENTS = "Hunting events"
 S_COUPLING = "Coupling and transmissibility"
 S_FIT = "Identified parameters and design"
 S_MODEL = "Model vs measurement"
+S_TUNE = "Mount tuning"
 S_COMFORT = "Comfort"
 S_WIDE = "Raw-rate spectra"
 S_QUALITY = "Data quality"
@@ -81,6 +84,7 @@ def build_run_report(ctx: RunContext, max_detail_events: int = MAX_DETAIL_EVENTS
     _coupling(b, ctx)
     _identification(b, ctx)
     _model(b, ctx)
+    _tuning(b, ctx)
     _comfort(b, ctx)
     _wide(b, ctx)
     _quality(b, ctx)
@@ -346,6 +350,16 @@ def _model(b: ReportBuilder, ctx: RunContext) -> None:
         ),
         name="model",
     )
+
+
+def _tuning(b: ReportBuilder, ctx: RunContext) -> None:
+    """The mount that would ride best on this run (:mod:`pipeline.tune`, without the robust optimum)."""
+    doc, why = None, "the fit stage did not run"
+    if ctx.fit and ctx.cfg.vehicle is None:
+        why = "no [vehicle] table in the config"
+    elif ctx.fit:
+        doc, why = tune_doc([ctx.out_dir])
+    add_tune_section(b, doc, S_TUNE, why)
 
 
 def _comfort(b: ReportBuilder, ctx: RunContext) -> None:

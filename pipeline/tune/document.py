@@ -32,7 +32,9 @@ def _equipment_names(runs: Sequence[ProcessedRun], only: str | None) -> list[str
     return [only]
 
 
-def tune_pair(runs: Sequence[ProcessedRun], name: str, d: str) -> tuple[dict | None, dict]:
+def tune_pair(
+    runs: Sequence[ProcessedRun], name: str, d: str, robust: bool = True
+) -> tuple[dict | None, dict]:
     """``(entry or None, what each run lacks)`` of equipment ``name`` in direction ``d``."""
     cases, lacking = [], {}
     for r in runs:
@@ -51,13 +53,18 @@ def tune_pair(runs: Sequence[ProcessedRun], name: str, d: str) -> tuple[dict | N
     if not cases:
         return None, lacking
     r0, eq, _ = cases[0]
-    entry = tune_entry([c for _, _, c in cases], eq, d, r0.meta["limits"].get(name, {}))
+    entry = tune_entry([c for _, _, c in cases], eq, d, r0.meta["limits"].get(name, {}), robust)
     entry["runs_left_out"] = lacking
     return entry, lacking
 
 
-def tune_document(folders: Sequence[str | Path], equipment: str | None = None) -> dict:
-    """The ``tune.json`` document of the run folders ``folders`` (module docstring)."""
+def tune_document(
+    folders: Sequence[str | Path], equipment: str | None = None, robust: bool = True
+) -> dict:
+    """The ``tune.json`` document of the run folders ``folders`` (module docstring).
+
+    ``robust=False``: without the robust optimum (the reports' quicker form).
+    """
     runs = [load_run(f) for f in folders]
     names = [r.folder.name for r in runs]
     if len(set(names)) != len(names):
@@ -65,7 +72,7 @@ def tune_document(folders: Sequence[str | Path], equipment: str | None = None) -
     doc: dict = {"runs": names, "weighting": WEIGHTING, "results": [], "missing": []}
     for name in _equipment_names(runs, equipment):
         for d in DIRECTIONS:
-            entry, lacking = tune_pair(runs, name, d)
+            entry, lacking = tune_pair(runs, name, d, robust)
             if entry is not None:
                 doc["results"].append(entry)
             else:

@@ -33,6 +33,7 @@ from pipeline.tune.search import (
     Limits,
     Predictor,
     binding,
+    contour,
     limits,
     optimise,
 )
@@ -159,8 +160,18 @@ def _rule(design, cases: Sequence[Case], direction: str, current_z: float) -> di
     }
 
 
-def tune_entry(cases: Sequence[Case], eq: EquipmentParams, direction: str, lim_cfg: dict) -> dict:
-    """The ``tune.json`` entry of equipment ``eq`` in ``direction`` pooled over ``cases``."""
+def tune_entry(
+    cases: Sequence[Case],
+    eq: EquipmentParams,
+    direction: str,
+    lim_cfg: dict,
+    robust: bool = True,
+) -> dict:
+    """The ``tune.json`` entry of equipment ``eq`` in ``direction`` pooled over ``cases``.
+
+    ``robust=False`` leaves the robust optimum out (``{"missing": ...}``: the
+    reports' quicker form; ``railvib tune`` computes it).
+    """
     pred = Predictor(cases, eq.name, direction)
     first = cases[0]
     sc = first.scenarios[0]
@@ -179,8 +190,12 @@ def tune_entry(cases: Sequence[Case], eq: EquipmentParams, direction: str, lim_c
         "limits": _limits_json(lim),
         "current": mount_entry(pred, f0, z0, count),
     }
-    for key, robust in (("optimum", False), ("robust", True)):
-        f, z, val = optimise(pred, lim, robust)
+    out["contour"] = contour(pred, lim)
+    for key, minimax in (("optimum", False), ("robust", True)):
+        if minimax and not robust:
+            out[key] = {"missing": "not computed here (railvib tune computes it)"}
+            continue
+        f, z, val = optimise(pred, lim, minimax)
         if not math.isfinite(val):
             out[key] = {"missing": "no mount within the limits (stroke exceeded everywhere)"}
             continue

@@ -151,13 +151,25 @@ def _objective(pooled: Pooled, lim: Limits) -> np.ndarray:
     return obj
 
 
+def grid(lim: Limits) -> tuple[np.ndarray, np.ndarray]:
+    """The search grid's frequencies (Hz) and damping ratios (geometric, :data:`GRID`)."""
+    return np.geomspace(lim.f_lo, lim.f_hi, GRID[0]), np.geomspace(lim.z_lo, lim.z_hi, GRID[1])
+
+
+def contour(pred: Predictor, lim: Limits) -> dict:
+    """The identified model's pooled floor rms over the search grid (``[damping][frequency]``)."""
+    fg, zg = grid(lim)
+    ff, zz = (a.ravel() for a in np.meshgrid(fg, zg, indexing="ij"))
+    rms = pred(ff, zz, [0]).floor_rms[0].reshape(fg.size, zg.size).T
+    return {"frequency_hz": fg, "damping_ratio": zg, "floor_weighted_rms_ms2": rms}
+
+
 def optimise(pred: Predictor, lim: Limits, robust: bool) -> tuple[float, float, float]:
     """``(frequency_hz, damping_ratio, objective)`` of the optimum (``robust``: minimax)."""
     from scipy.optimize import minimize
 
     scen = None if robust else [0]
-    fg = np.geomspace(lim.f_lo, lim.f_hi, GRID[0])
-    zg = np.geomspace(lim.z_lo, lim.z_hi, GRID[1])
+    fg, zg = grid(lim)
     ff, zz = (a.ravel() for a in np.meshgrid(fg, zg, indexing="ij"))
     obj = _objective(pred(ff, zz, scen), lim)
     best = int(np.argmin(obj))

@@ -79,3 +79,38 @@ def test_query_tune_view(processed: Path) -> None:
     assert opt["improvement_ci95_lo_pct"] == entry["optimum"]["improvement_ci_pct"][0]
     missing = rows[rows["missing"].notna() & rows["mount"].isna()]
     assert len(missing) == len(doc["missing"])
+
+
+def test_campaign_report_has_the_tuning_map(processed: Path) -> None:
+    from pipeline.outputs.campaign_report import build_campaign_report
+
+    html = build_campaign_report(processed.parent)
+    assert "Mount tuning (runs pooled)" in html
+    assert "Mount tuning: predicted floor rms" in html  # the figure's title
+    assert "Not tuned: battery (lateral)" in html
+
+
+def test_tune_figure_draws_the_grid_and_marks_the_mounts() -> None:
+    from pipeline.outputs.tune_figure import tune_figure
+
+    f = [5.0, 6.0, 7.0]
+    z = [0.05, 0.1]
+    rms = [[3.0, 1.0, 2.0], [4.0, 2.0, 3.0]]
+    entry = {
+        "equipment": "box",
+        "direction": "lateral",
+        "type": "C",
+        "contour": {"frequency_hz": f, "damping_ratio": z, "floor_weighted_rms_ms2": rms},
+        "current": {"frequency_hz": 5.0, "damping_ratio": 0.1},
+        "optimum": {"frequency_hz": 6.0, "damping_ratio": 0.05},
+        "robust": {"missing": "not computed"},
+        "rule": {"frequency_hz": 6.5, "damping_ratio": 0.01},
+    }
+    ax = tune_figure([entry]).axes[0]
+    bars = [s for s in ax.series if s.kind == "hbar"]
+    assert [float(b.y[0]) for b in bars] == pytest.approx([0.05, 0.1], abs=1e-12)
+    # the lowest rms (1.0, 6 Hz at 5 %) takes the scale's first colour, the highest its last
+    assert bars[0].style["colors"][1] == ax.colorbar.color(1.0) == ax.colorbar.stops[0].lower()
+    assert bars[1].style["colors"][0] == ax.colorbar.stops[-1].lower()
+    marks = {s.label: (float(s.x[0]), float(s.y[0])) for s in ax.series if s.kind == "markers"}
+    assert marks == {"current": (5.0, 0.1), "optimum": (6.0, 0.05), "seed's rule": (6.5, 0.01)}
