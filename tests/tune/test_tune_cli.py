@@ -114,3 +114,18 @@ def test_tune_figure_draws_the_grid_and_marks_the_mounts() -> None:
     assert bars[1].style["colors"][0] == ax.colorbar.stops[-1].lower()
     marks = {s.label: (float(s.x[0]), float(s.y[0])) for s in ax.series if s.kind == "markers"}
     assert marks == {"current": (5.0, 0.1), "optimum": (6.0, 0.05), "seed's rule": (6.5, 0.01)}
+
+
+def test_an_unresolved_mode_is_missing_not_defaulted(processed: Path) -> None:
+    from dataclasses import replace
+
+    from pipeline.tune.cases import case, load_run
+
+    pr = load_run(processed)
+    fit = json.loads(json.dumps(pr.fit))
+    for m in fit["carbody_modes"]:
+        m["status"] = "unresolved"
+    got = case(replace(pr, fit=fit), "converter", "lateral")
+    assert isinstance(got, list)
+    assert "car-body mode 'diamond' (lateral) not identified (unresolved)" in got
+    assert not isinstance(case(pr, "converter", "lateral"), list)  # as identified: tuned

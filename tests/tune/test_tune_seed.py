@@ -105,3 +105,23 @@ def test_sperling_of_a_sine_line_and_limits() -> None:
     lim = limits((4.0, 8.0), "vertical", {"max_static_deflection_mm": 10.0})
     assert lim.f_lo == pytest.approx(4.9841, abs=1e-3) and "static deflection" in lim.f_lo_from
     assert limits((4.0, 8.0), "lateral", {"max_static_deflection_mm": 10.0}).f_lo == 4.0
+
+
+def test_type_c_without_identified_hunting_has_no_rule() -> None:
+    """A 1.5 t equipment near an end is type C; without a hunting frequency its rule is missing."""
+    from model.params import EquipmentParams
+
+    v = figure6_vehicle()
+    eq = EquipmentParams("battery", 1500.0, 4.0, 1.6, 1.0, 1.0, damping_ratio=0.05).with_frequency(
+        7.5
+    )
+    case, _ = figure6_case()
+    case = Case(**{**case.__dict__, "scenarios": [Scenario("identified", v, (eq,))]})
+    case = Case(**{**case.__dict__, "current": (7.5, 0.05), "hunting_hz": None})
+    lim = {"max_static_deflection_mm": 10.0, "mount_stroke_mm": None, "mount_count": 4}
+    entry = tune_entry([case], eq, "lateral", lim, robust=False)
+    assert entry["type"] == "C"
+    assert entry["rule"] == {"missing": "no hunting frequency identified (too little hunting)"}
+    with_hunting = Case(**{**case.__dict__, "hunting_hz": 7.0})
+    rule = tune_entry([with_hunting], eq, "lateral", lim, robust=False)["rule"]
+    assert rule["frequency_hz"] == 7.0 and rule["damping_ratio"] == 0.01
