@@ -20,7 +20,7 @@ from pipeline.tune.result import tune_entry
 
 LIMITS = {"max_static_deflection_mm": 10.0, "mount_stroke_mm": None, "mount_count": 8}
 #: sweep around the recommended frequency (relative)
-SWEEP = np.array([0.94, 0.97, 0.985, 1.0, 1.015, 1.03, 1.06])
+SWEEP = np.array([0.97, 0.985, 1.0, 1.015, 1.03])
 
 CASES = {
     # 3 t at the centre, no excitation: type B; current mount 9 Hz, 8 %
@@ -54,7 +54,7 @@ def test_recommendation_matches_resimulated_optimum(name: str) -> None:
     rms = np.array([simulated_rms(simulate(eq, f, z_rec, hunting)) for f in sweep])
     f_sim = parabola_minimum(sweep, rms)
     assert abs(f_rec / f_sim - 1) < 0.03, (f_rec, f_sim, rms)
-    simulated = 1 - rms[3] / simulated_rms(now)  # SWEEP[3] == 1: the recommended mount
+    simulated = 1 - rms[2] / simulated_rms(now)  # SWEEP[2] == 1: the recommended mount
     predicted = opt["improvement_pct"] / 100
     assert simulated > 0.05  # a real improvement to compare
     assert abs(predicted - simulated) <= 0.10 * simulated, (predicted, simulated)

@@ -103,3 +103,103 @@ def parabola_minimum(x: np.ndarray, y: np.ndarray) -> float:
     assert 0 < i < len(y) - 1, f"the simulated minimum is at the sweep's edge: {x[i]:.3f} Hz"
     a, b, _ = np.polyfit(x[i - 1 : i + 2], y[i - 1 : i + 2], 2)
     return float(-b / (2 * a))
+
+
+#: a lateral-only campaign config of :func:`vehicle` with one 3 t equipment ``box`` at the
+#: centre (type B) and the floor sensors at :data:`FLOOR_M` (format: stiffness, damping, band)
+CONFIG = """\
+[vehicle]
+carbody_mass_kg = 28800.0
+carbody_length_m = 25.5
+bogie_centre_distance_m = 19.0
+wheelbase_m = 2.7
+bogie_mass_kg = 2600.0
+bogie_pitch_inertia_kg_m2 = 1800.0
+wheelset_mass_kg = 1900.0
+primary_vertical_stiffness_n_per_m = 2.4e6
+primary_vertical_damping_ns_per_m = 3.0e4
+secondary_vertical_stiffness_n_per_m = 0.7e6
+secondary_vertical_damping_ns_per_m = 4.0e4
+secondary_lateral_stiffness_n_per_m = 0.36e6
+secondary_lateral_damping_ns_per_m = 4.0e4
+
+[[vehicle.modes]]
+name = "diamond"
+direction = "lateral"
+order = 1
+frequency_hz = 8.5
+damping_ratio = 0.03
+
+[[equipment]]
+name = "box"
+mass_kg = 3000.0
+position_m = 12.75
+length_m = 2.5
+mount_count = 8
+mount_stiffness_n_per_mm = {stiffness_n_per_mm:.6g}
+mount_damping_ratio = {damping_ratio}
+
+[simulate]
+noise_ms2 = 0.005
+frame_band_hz = [{band_lo}, {band_hi}]
+
+[[channels]]
+name = "bf1_lat"
+source = "/bf1:y"
+role = "bogie_frame"
+direction = "lateral"
+unit = "m/s^2"
+bogie = 1
+
+[[channels]]
+name = "bf2_lat"
+source = "/bf2:y"
+role = "bogie_frame"
+direction = "lateral"
+unit = "m/s^2"
+bogie = 2
+
+[[channels]]
+name = "cb_box_lat"
+source = "/cb/box:y"
+role = "car_body"
+direction = "lateral"
+unit = "m/s^2"
+position_m = 12.75
+at_equipment = "box"
+
+[[channels]]
+name = "cb_front_lat"
+source = "/cb/front:y"
+role = "car_body"
+direction = "lateral"
+unit = "m/s^2"
+position_m = 4.0
+
+[[channels]]
+name = "cb_rear_lat"
+source = "/cb/rear:y"
+role = "car_body"
+direction = "lateral"
+unit = "m/s^2"
+position_m = 21.5
+
+[[channels]]
+name = "eq_box_lat"
+source = "/eq/box:y"
+role = "equipment"
+direction = "lateral"
+unit = "m/s^2"
+equipment = "box"
+"""
+
+
+def config_text(eq: EquipmentParams, mount_count: int = 8) -> str:
+    """:data:`CONFIG` with ``eq``'s lateral mount (mass 3 t at the centre, as the config says)."""
+    k = eq.lateral_stiffness_n_per_m / mount_count / 1000.0
+    return CONFIG.format(
+        stiffness_n_per_mm=k,
+        damping_ratio=eq.damping_ratio,
+        band_lo=FRAME_BAND_HZ[0],
+        band_hi=FRAME_BAND_HZ[1],
+    )
