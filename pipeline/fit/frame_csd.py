@@ -44,17 +44,18 @@ def tune_band(cfg: Config, fs: float) -> tuple[float, float]:
     return float(cfg.analysis.band_hz[0]), min(TUNE_TOP_HZ, 0.4 * fs)
 
 
-def _floor(vehicle: VehicleParams, ch: Channel, equipment: tuple[EquipmentParams, ...]) -> dict:
+def _floor(ch: Channel, equipment: tuple[EquipmentParams, ...]) -> dict | None:
     """A floor channel's name and model position (at its equipment's centre without one), m."""
     x = ch.position_m
     if x is None:
-        x = next(e.position_m for e in equipment if e.name == ch.at_equipment)
-    return {"channel": ch.name, "position_m": float(x)}
+        x = next((e.position_m for e in equipment if e.name == ch.at_equipment), None)
+    return None if x is None else {"channel": ch.name, "position_m": float(x)}
 
 
 def _direction(run: Run, cfg: Config, vehicle, equipment, d: str) -> tuple[dict, dict]:
     """``(meta entry, arrays)`` of direction ``d``."""
-    floor = positioned_car_body(run, vehicle, d)
+    channels = positioned_car_body(run, vehicle, d)
+    floor = [f for f in (_floor(c, equipment) for c in channels) if f is not None]
     if not floor:
         return {"skipped": f"no car_body {d} channel with a position"}, {}
     setup = frame_inputs(run, d, [])
@@ -71,7 +72,7 @@ def _direction(run: Run, cfg: Config, vehicle, equipment, d: str) -> tuple[dict,
     meta = {
         "inputs": setup.input_names,
         "input_channels": setup.input_channels,
-        "floor": [_floor(vehicle, c, equipment) for c in floor],
+        "floor": floor,
         "bin_width_hz": bw,
         "n_segments": nseg,
         "duration_s": n / fs,

@@ -155,5 +155,5 @@ def tune_doc(folders: Sequence) -> tuple[dict | None, str]:
 
     try:
         return tune_document(folders, robust=False), ""
-    except InputError as exc:
-        return None, str(exc)
+    except (InputError, ValueError, np.linalg.LinAlgError) as exc:  # said in the report
+        return None, f"{type(exc).__name__}: {exc}" if not isinstance(exc, InputError) else str(exc)
