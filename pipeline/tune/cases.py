@@ -156,7 +156,7 @@ def scenarios(
         vals = {m.name: fz for (m, _), fz in zip(rows, combo, strict=True)}
         label = ", ".join(f"{n} {f:.4g} Hz {z:.3g}" for n, (f, z) in vals.items())
         out.append(Scenario(label, _with_modes(pr.vehicle, vals), tuple(eqs)))
-    return out if len(out) > 1 else out[:1]
+    return out
 
 
 def _with_modes(vehicle: VehicleParams, vals: dict) -> VehicleParams:
