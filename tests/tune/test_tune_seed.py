@@ -125,3 +125,18 @@ def test_type_c_without_identified_hunting_has_no_rule() -> None:
     with_hunting = Case(**{**case.__dict__, "hunting_hz": 7.0})
     rule = tune_entry([with_hunting], eq, "lateral", lim, robust=False)["rule"]
     assert rule["frequency_hz"] == 7.0 and rule["damping_ratio"] == 0.01
+
+
+def test_a_stroke_limit_keeps_the_absorber_off_its_resonance() -> None:
+    """The tuned absorber moves most: a stroke below its free optimum's binds and is met."""
+    case, eq = figure6_case(11.0)
+    lim = {"max_static_deflection_mm": 10.0, "mount_stroke_mm": None, "mount_count": 8}
+    free = tune_entry([case], eq, "lateral", lim, robust=False)["optimum"]
+    stroke = 0.5 * free["stroke_peak_mm"]
+    lim["mount_stroke_mm"] = stroke
+    held = tune_entry([case], eq, "lateral", lim, robust=False)
+    opt = held["optimum"]
+    assert held["limits"]["stroke_mm"] == stroke
+    assert opt["stroke_peak_mm"] <= stroke * 1.0001
+    assert any(b.startswith("stroke") for b in opt["binding"])
+    assert opt["floor_weighted_rms_ms2"] > free["floor_weighted_rms_ms2"]  # the limit costs
