@@ -125,3 +125,39 @@ class WelchAccumulator:
             return freqs, np.full(freqs.size, np.nan), 0
         scale = density_scale(self.window, self.rate_hz, self.nperseg) / self.n_segments
         return freqs, self._sxx * scale, self.n_segments
+
+
+def segment_periodograms(
+    x: np.ndarray, *, fs: float, bin_width_hz: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each Welch segment's one-sided periodogram, in time order (their mean is :func:`welch`'s PSD).
+
+    The segments, window and scaling of :func:`welch` (Hann, 50 % overlap, mean
+    removed, segments inside the finite stretches), kept apart for estimators
+    that resample them (a delete-one-block jackknife over time).
+
+    Returns
+    -------
+    freqs_hz : numpy.ndarray
+        ``(n_bins,)`` Hz.
+    periodograms : numpy.ndarray
+        ``(n_segments, n_bins)`` in unit^2/Hz; zero rows when no segment fits.
+
+    Raises
+    ------
+    InputError
+        Impossible ``fs`` or ``bin_width_hz``.
+    """
+    check_rate("fs", fs)
+    nperseg = welch_segment_length(fs, bin_width_hz)
+    win = window(nperseg)
+    step = nperseg - nperseg // 2
+    data = as_1d("x", x)[None, :]
+    freqs = np.fft.rfftfreq(nperseg, 1.0 / fs)
+    scale = density_scale(win, fs, nperseg)
+    parts = [
+        (spec[:, 0].real ** 2 + spec[:, 0].imag ** 2) * scale
+        for spec in spectral.segment_ffts(data, win, step, nperseg)
+    ]
+    rows = np.concatenate(parts) if parts else np.empty((0, freqs.size))
+    return freqs, rows

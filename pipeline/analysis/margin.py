@@ -1,0 +1,147 @@
+"""Stability margin from the kinematic mode's damping against speed: the critical speed.
+
+Near the critical speed the kinematic mode's damping ratio falls about
+linearly with speed, ``zeta(v) = a + b v`` (``docs/hunting.md`` section 8
+gives the method and its assumptions). From the estimates ``zeta_i +- se_i``
+at speeds ``v_i``:
+
+Fit
+    Weighted least squares (weights ``1 / se_i^2``), about the weighted mean
+    speed. The parameter covariance is scaled by ``max(1, chi2 / (n - 2))``:
+    the scatter about the line widens the interval when it exceeds what the
+    per-run errors say, never narrows it. Quantiles: Student t with ``n - 2``
+    degrees of freedom.
+Critical and warning speed
+    Where the line reaches ``zeta = 0`` and ``zeta = warning_damping_ratio``:
+    ``v_c = (c - a) / b``. The 95 % interval is Fieller's for that ratio, the
+    speeds ``v`` with ``(a - c + b v)^2 <= t^2 var(a + b v)``. It is bounded
+    exactly when the slope differs from zero at the same level; otherwise it is
+    unbounded and no speed is given.
+No margin
+    Fewer than :data:`MIN_SPEEDS` distinct speeds (1 km/h apart), speeds
+    spanning under :data:`MIN_SPAN_KMH`, or a slope not significantly below
+    zero (a flat or rising trend: Fieller's interval unbounded); the reason
+    says which.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: distinct speeds (rounded to 1 km/h) a trend needs
+MIN_SPEEDS = 3
+#: the speeds' range a trend needs, km/h
+MIN_SPAN_KMH = 20.0
+
+
+@dataclass(frozen=True)
+class SpeedTrend:
+    """The damping-speed line and the speeds it implies (km/h; damping ratios of critical).
+
+    ``slope_per_kmh`` and ``intercept`` (``zeta`` at 0 km/h) with their
+    (scaled) standard errors; ``critical_speed_kmh`` / ``warning_speed_kmh``
+    and their 95 % intervals ``(lo, hi)``; None with ``reason`` when the data
+    do not support a margin. ``n_points``, ``n_speeds``: estimates and
+    distinct speeds used.
+    """
+
+    n_points: int
+    n_speeds: int
+    reason: str | None = None
+    slope_per_kmh: float | None = None
+    slope_se: float | None = None
+    intercept: float | None = None
+    critical_speed_kmh: float | None = None
+    critical_speed_ci95_kmh: tuple[float, float] | None = None
+    warning_speed_kmh: float | None = None
+    warning_speed_ci95_kmh: tuple[float, float] | None = None
+
+
+def _t975(dof: int) -> float:
+    from scipy import stats
+
+    return float(stats.t.ppf(0.975, dof))
+
+
+def fieller_interval(
+    a: float, b: float, cov: np.ndarray, level: float, t: float
+) -> tuple[float, float] | None:
+    """Fieller's interval for the ``v`` where ``a + b v = level``; None when unbounded.
+
+    ``cov``: the 2x2 covariance of ``(a, b)``; ``t``: the quantile. The set of
+    ``v`` with ``(a - level + b v)^2 <= t^2 (c_aa + 2 v c_ab + v^2 c_bb)`` is a
+    bounded interval only when ``b^2 > t^2 c_bb``.
+    """
+    a0 = a - level
+    qa = b * b - t * t * cov[1, 1]
+    qb = 2 * (a0 * b - t * t * cov[0, 1])
+    qc = a0 * a0 - t * t * cov[0, 0]
+    disc = qb * qb - 4 * qa * qc
+    if qa <= 0 or disc < 0:
+        return None
+    root = math.sqrt(disc)
+    return ((-qb - root) / (2 * qa), (-qb + root) / (2 * qa))
+
+
+def _weighted_line(v: np.ndarray, z: np.ndarray, se: np.ndarray):
+    """``(a, b, cov, dof)`` of the weighted line about the mean speed (scaled covariance)."""
+    w = 1.0 / se**2
+    vbar = float(np.sum(w * v) / np.sum(w))
+    x = np.column_stack([np.ones_like(v), v - vbar])
+    xtw = x.T * w
+    cov = np.linalg.inv(xtw @ x)
+    coef = cov @ (xtw @ z)
+    dof = v.size - 2
+    chi2 = float(np.sum(w * (z - x @ coef) ** 2))
+    cov = cov * max(1.0, chi2 / dof if dof > 0 else 1.0)
+    return float(coef[0]), float(coef[1]), cov, vbar, dof
+
+
+def speed_trend(
+    speed_kmh: np.ndarray, damping: np.ndarray, damping_se: np.ndarray, warning_ratio: float
+) -> SpeedTrend:
+    """The damping-speed line of the estimates and the critical and warning speeds.
+
+    Parameters
+    ----------
+    speed_kmh, damping, damping_se : numpy.ndarray
+        Per estimate: speed (km/h), damping ratio and its standard error;
+        non-finite or non-positive errors are left out.
+    warning_ratio : float
+        ``[analysis.hunting] warning_damping_ratio``.
+    """
+    v, z, se = (np.asarray(a, dtype=float) for a in (speed_kmh, damping, damping_se))
+    ok = np.isfinite(v) & np.isfinite(z) & np.isfinite(se) & (se > 0)
+    v, z, se = v[ok], z[ok], se[ok]
+    n_speeds = int(np.unique(np.round(v)).size)
+    base = {"n_points": int(v.size), "n_speeds": n_speeds}
+    if n_speeds < MIN_SPEEDS:
+        return SpeedTrend(**base, reason=f"too few speeds: {n_speeds} (at least {MIN_SPEEDS})")
+    span = float(v.max() - v.min())
+    if span < MIN_SPAN_KMH:
+        return SpeedTrend(
+            **base, reason=f"speeds span {span:.3g} km/h, under {MIN_SPAN_KMH:g} km/h"
+        )
+    a_c, b, cov, vbar, dof = _weighted_line(v, z, se)
+    t = _t975(max(dof, 1))
+    fit = {"slope_per_kmh": b, "slope_se": math.sqrt(cov[1, 1]), "intercept": a_c - b * vbar}
+    crit = fieller_interval(a_c, b, cov, 0.0, t)
+    if b >= 0 or crit is None:
+        why = (
+            f"no significant fall of damping with speed (slope {100 * b:.3g} +- "
+            f"{100 * t * math.sqrt(cov[1, 1]):.3g} per 100 km/h): the critical speed's "
+            "interval is unbounded"
+        )
+        return SpeedTrend(**base, **fit, reason=why)
+    warn = fieller_interval(a_c, b, cov, warning_ratio, t)
+    return SpeedTrend(
+        **base,
+        **fit,
+        critical_speed_kmh=vbar - a_c / b,
+        critical_speed_ci95_kmh=(crit[0] + vbar, crit[1] + vbar),
+        warning_speed_kmh=vbar + (warning_ratio - a_c) / b,
+        warning_speed_ci95_kmh=(warn[0] + vbar, warn[1] + vbar) if warn else None,
+    )
