@@ -25,6 +25,7 @@ from pipeline.outdir import campaign_generation, publish_generation
 from pipeline.results import Results
 from pipeline.results.fitdocs import read_fit, read_manifest
 from pipeline.results.folders import complete_run_dirs, stale_in, stale_runs
+from pipeline.stability_table import stability_table
 from pipeline.tables import FIT_JSON, MANIFEST
 
 __all__ = [
@@ -58,7 +59,9 @@ def rebuild_campaign_tables(
     campaign tables never mix a stale result with current ones. The generation
     lists them as stale (:func:`pipeline.results.folders.stale_runs`), which
     ``railvib query`` and ``open_results`` follow. Rows come run by run, in
-    name order. The hot spots (:func:`campaign_hotspots`, with ``cfg``'s
+    name order. ``stability`` (:mod:`pipeline.stability_table`) holds every
+    run's kinematic-mode estimates and the campaign's margin per channel; its
+    margins in words are appended to ``notes`` too. The hot spots (:func:`campaign_hotspots`, with ``cfg``'s
     ``[campaign]``; the defaults without ``cfg``) are built from the union,
     with their GeoJSON where GPS places them. The tables are one new
     generation, switched to in one step (:mod:`pipeline.outdir`); a GeoJSON
@@ -72,12 +75,15 @@ def rebuild_campaign_tables(
     run_dirs = complete_run_dirs(out, [*failed, *(e["run"] for e in stale)])
     union = {t: union_table(run_dirs, t) for t in tables.TABLE_NAMES}
     spots = campaign_hotspots(run_dirs, union, cfg)
+    stability, margins = stability_table(run_dirs, cfg)
     if notes is not None:
         notes += [f"hot spots: {n}" for n in spots.notes]
-    names = [f"{t}.parquet" for t in (*tables.TABLE_NAMES, *spots.tables)]
+        notes += [f"stability: {n}" for n in margins]
+    campaign = {**spots.tables, "stability": stability}
+    names = [f"{t}.parquet" for t in (*tables.TABLE_NAMES, *campaign)]
 
     def write(folder: Path) -> None:
-        for tname, table in (*union.items(), *spots.tables.items()):
+        for tname, table in (*union.items(), *campaign.items()):
             tables.write_table(table, folder / f"{tname}.parquet")
         for fname, doc in spots.geojson.items():
             tables.write_bytes_atomic(dumps(doc), folder / fname)

@@ -30,7 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pipeline.context",),
     ("pipeline.fit",),
     ("pipeline.results",),
-    ("pipeline.campaign", "pipeline.hotspots"),
+    ("pipeline.campaign", "pipeline.hotspots", "pipeline.stability_table"),
     ("pipeline.outputs",),
     ("pipeline.commands",),
 )

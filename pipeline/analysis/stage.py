@@ -31,6 +31,7 @@ from model.roles import ACCEL_ROLES
 from pipeline.analysis import coupling, spectra
 from pipeline.analysis.comfort_stage import comfort_tables
 from pipeline.analysis.hunting import HuntingEvent, detect_hunting, run_hunting_frequency
+from pipeline.analysis.hunting_margin import hunting_margin
 from pipeline.analysis.line import Line, run_line, track_rows
 from pipeline.analysis.stability import (
     equivalent_conicity,
@@ -68,6 +69,9 @@ class AnalysisResult:
     stability : Mapping[str, float or None]
         ``lowest_hunting_speed_kmh`` and ``highest_stable_speed_kmh`` over all
         events (:func:`pipeline.analysis.stability.stability_margin`).
+    hunting_margin : Mapping[str, object]
+        The kinematic mode per steady span and the run's margin
+        (:func:`pipeline.analysis.hunting_margin.hunting_margin`; ``fit.json``).
     hunting_frequency_hz : float or None
         Duration-weighted mean event frequency, Hz; None without events.
     windows : tuple of Window
@@ -95,9 +99,10 @@ class AnalysisResult:
     problems: tuple[str, ...] = ()
     axle_box_events: tuple[HuntingEvent, ...] = ()
     stability: Mapping[str, float | None] = field(default_factory=dict)
+    hunting_margin: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("spectra", "peaks", "tables", "stability"):
+        for name in ("spectra", "peaks", "tables", "stability", "hunting_margin"):
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
 
 
@@ -343,4 +348,5 @@ def analyse_run(run: Run, cfg: Config) -> AnalysisResult:
         problems=tuple(dict.fromkeys(problems)),
         axle_box_events=tuple(axle),
         stability=margin,
+        hunting_margin=hunting_margin(run, cfg, all_events, _wheel_geometry(cfg)),
     )

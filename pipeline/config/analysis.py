@@ -16,6 +16,7 @@ from pipeline.config.base import (
     NonNegative,
     PeakCount,
     Positive,
+    Ratio,
     SperlingWindow,
     Table,
     WideBinWidth,
@@ -37,6 +38,8 @@ class HuntingConfig(Table, kw_only=True):
         None  # instability frequency; default: the PSD peak in band_hz
     )
     en14363_limit_ms2: Positive | None = None  # default (12 - m_bogie/5)/2, m in t
+    # the kinematic mode's damping ratio below which a run / watch warns (hunting margin)
+    warning_damping_ratio: Ratio = 0.05
 
     def _check(self) -> None:
         if self.band_hz[0] >= self.band_hz[1]:

@@ -78,6 +78,8 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
         "run_info": {**_run_info(run, events), **(getattr(analysis, "stability", None) or {})},
         "method": _method(cfg),
     }
+    if analysis is not None and getattr(analysis, "hunting_margin", None):
+        out["hunting_margin"] = dict(analysis.hunting_margin)
     if cfg.vehicle is None:
         out["skipped"] = [{"reason": "no [vehicle] table in the config: nothing identified"}]
         return rounded(out)

@@ -138,6 +138,19 @@ def _date(text: object) -> datetime | None:
     return d if d.tzinfo is not None else d.replace(tzinfo=UTC)
 
 
+def margin_fields(margin: object) -> dict:
+    """The ``runs`` view's ``hunting_margin_*`` fields of ``fit.json``'s ``hunting_margin`` (nulls without)."""
+    m = margin if isinstance(margin, dict) else {}
+    lo, hi = _pair(m.get("damping_ratio_ci95"))
+    keys = ("status", "damping_ratio", "frequency_hz", "speed_kmh", "below_warning")
+    return {
+        **{f"hunting_margin_{k}": m.get(k) for k in keys},
+        "hunting_margin_damping_ci95_lo": lo,
+        "hunting_margin_damping_ci95_hi": hi,
+        "hunting_margin_critical_speed_kmh": m.get("critical_speed_kmh"),
+    }
+
+
 def run_row(run_dir: Path, manifest: dict, fit: dict) -> dict:
     """One row of ``runs`` from a run folder's manifest and ``fit.json``'s ``run_info``."""
     info = fit.get("run_info") if isinstance(fit.get("run_info"), dict) else {}
@@ -147,6 +160,7 @@ def run_row(run_dir: Path, manifest: dict, fit: dict) -> dict:
     row |= {k: info.get(k) for k in ("position_km_start", "position_km_end")}
     row["mileage_km"] = manifest.get("mileage_km")  # [run] mileage_km when it was processed
     row |= {k: info.get(k) for k in ("lowest_hunting_speed_kmh", "highest_stable_speed_kmh")}
+    row |= margin_fields(fit.get("hunting_margin"))
     return {
         **row,
         "run": run_dir.name,

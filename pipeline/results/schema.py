@@ -102,6 +102,14 @@ RUNS_COLUMNS: ColumnSpec = (
     ("mean_speed_kmh", "float64"),
     ("lowest_hunting_speed_kmh", "float64"),
     ("highest_stable_speed_kmh", "float64"),
+    ("hunting_margin_status", "string"),
+    ("hunting_margin_damping_ratio", "float64"),
+    ("hunting_margin_damping_ci95_lo", "float64"),
+    ("hunting_margin_damping_ci95_hi", "float64"),
+    ("hunting_margin_frequency_hz", "float64"),
+    ("hunting_margin_speed_kmh", "float64"),
+    ("hunting_margin_below_warning", "bool"),
+    ("hunting_margin_critical_speed_kmh", "float64"),
     ("path", "string"),
 )
 

@@ -1,0 +1,104 @@
+"""The campaign's ``stability.parquet``: every run's kinematic-mode estimates and the campaign margin.
+
+One row per run, steady span and lateral channel, from each run's
+``fit.json`` ``hunting_margin`` ``sections`` (run order, then as the run
+lists them), with the run's date and mileage (the ``runs`` view's, from
+``run.json`` / ``fit.json``). Per channel, the campaign's damping-speed
+trend over every resolved estimate with a speed
+(:func:`pipeline.analysis.margin.speed_trend`, ``[analysis.hunting]
+warning_damping_ratio``) is repeated on that channel's rows: the critical and
+warning speeds with their 95 % intervals, or ``margin_reason`` saying why
+there is none.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from pipeline import tables
+from pipeline.analysis.hunting_margin import MIN_SPAN_S, trend_fields
+from pipeline.analysis.margin import speed_trend
+from pipeline.config import Config, parse_config
+from pipeline.results.fitdocs import read_fit, read_manifest, run_row
+from pipeline.tables import FIT_JSON, MANIFEST
+
+
+def _pair(v: object) -> tuple[object, object]:
+    return (v[0], v[1]) if isinstance(v, list) and len(v) == 2 else (None, None)
+
+
+def _row(run: dict, s: dict) -> dict:
+    """One ``sections`` entry of ``run`` as a row (intervals split into lo and hi)."""
+    keys = ("channel", "role", "bogie", "t_start_s", "t_end_s", "speed_kmh", "status", "reason")
+    keys += ("frequency_hz", "damping_ratio", "damping_se", "equivalent_conicity")
+    f_lo, f_hi = _pair(s.get("frequency_ci95_hz"))
+    z_lo, z_hi = _pair(s.get("damping_ratio_ci95"))
+    c_lo, c_hi = _pair(s.get("equivalent_conicity_ci95"))
+    return {
+        "run": run["run"],
+        "date": run["date"],
+        "mileage_km": run["mileage_km"],
+        **{k: s.get(k) for k in keys},
+        "frequency_ci95_lo_hz": f_lo,
+        "frequency_ci95_hi_hz": f_hi,
+        "damping_ratio_ci95_lo": z_lo,
+        "damping_ratio_ci95_hi": z_hi,
+        "equivalent_conicity_ci95_lo": c_lo,
+        "equivalent_conicity_ci95_hi": c_hi,
+    }
+
+
+def channel_trends(rows: list[dict], warning: float) -> dict[str, dict]:
+    """Per channel, the :func:`~pipeline.analysis.hunting_margin.trend_fields` of its resolved rows."""
+    out = {}
+    for ch in dict.fromkeys(r["channel"] for r in rows):
+        ok = [r for r in rows if r["channel"] == ch and r["status"] == "ok"]
+        v = np.array([np.nan if r["speed_kmh"] is None else r["speed_kmh"] for r in ok])
+        z = np.array([r["damping_ratio"] for r in ok], dtype=float)
+        se = np.array([r["damping_se"] for r in ok], dtype=float)
+        out[ch] = trend_fields(speed_trend(v, z, se, warning))
+    return out
+
+
+def _flat(trend: dict) -> dict:
+    c_lo, c_hi = _pair(trend["critical_speed_ci95_kmh"])
+    w_lo, w_hi = _pair(trend["warning_speed_ci95_kmh"])
+    keys = ("critical_speed_kmh", "warning_speed_kmh", "damping_slope_per_100kmh", "margin_reason")
+    return {
+        **{k: trend[k] for k in keys},
+        "critical_speed_ci95_lo_kmh": c_lo,
+        "critical_speed_ci95_hi_kmh": c_hi,
+        "warning_speed_ci95_lo_kmh": w_lo,
+        "warning_speed_ci95_hi_kmh": w_hi,
+    }
+
+
+def stability_table(
+    run_dirs: Sequence[Path], cfg: Config | None = None
+) -> tuple[pa.Table, list[str]]:
+    """``stability.parquet`` of ``run_dirs`` (module docstring) and the margin per channel in words."""
+    warning = (cfg or parse_config({})).analysis.hunting.warning_damping_ratio
+    rows = []
+    for d in map(Path, run_dirs):
+        fit = read_fit(d / FIT_JSON) if (d / FIT_JSON).exists() else {}
+        margin = fit.get("hunting_margin") if isinstance(fit.get("hunting_margin"), dict) else {}
+        run = run_row(d, read_manifest(d / MANIFEST), fit)
+        rows += [_row(run, s) for s in margin.get("sections") or [] if isinstance(s, dict)]
+    trends = channel_trends(rows, warning)
+    rows = [{**r, **_flat(trends[r["channel"]])} for r in rows]
+    words = [_words(ch, t) for ch, t in trends.items()] or [
+        f"no steady span of {MIN_SPAN_S:g} s or more in any run: no kinematic-mode estimate, no margin"
+    ]
+    return tables.make_table("stability", rows), words
+
+
+def _words(channel: str, t: dict) -> str:
+    if t["critical_speed_kmh"] is None:
+        return f"channel {channel!r}: no critical speed: {t['margin_reason']}"
+    lo, hi = t["critical_speed_ci95_kmh"]
+    text = f"channel {channel!r}: critical speed {t['critical_speed_kmh']:.0f} km/h (95 % {lo:.0f}-{hi:.0f})"
+    return text + f", damping below the warning level from {t['warning_speed_kmh']:.0f} km/h"
