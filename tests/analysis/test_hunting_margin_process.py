@@ -11,20 +11,17 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from railvib_testkit import channel_toml, process_argv, write_config
+from test_kinematic_margin import mode_hz, true_damping
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_kinematic_margin import mode_hz, true_damping  # noqa: E402
-
-from pipeline.commands.cli import main  # noqa: E402
-from pipeline.io.mcap.writer import ArraySeries, write_mcap_run  # noqa: E402
-from pipeline.results import open_results  # noqa: E402
-from railvib_testkit import channel_toml, process_argv, write_config  # noqa: E402
+from pipeline.commands.cli import main
+from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
+from pipeline.results import open_results
 
 RATE = 200.0
 SPEEDS = (180.0, 220.0, 260.0, 300.0)
