@@ -23,10 +23,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pipeline.config import CONTACT_HALF_DISTANCE_M, WHEEL_RADIUS_M, Config
 from pipeline.types import Channel
 
 #: below this speed (m/s) no conicity is computed (the formula divides by v^2)
 MIN_SPEED_MS = 1.0
+
+
+def wheel_geometry(cfg: Config) -> tuple[float, float]:
+    """``(r0, b0)`` in m for the equivalent conicity: ``[vehicle]`` or the defaults."""
+    if cfg.vehicle is None:
+        return WHEEL_RADIUS_M, CONTACT_HALF_DISTANCE_M
+    return cfg.vehicle.wheel_radius_m, cfg.vehicle.contact_half_distance_m
 
 
 def equivalent_conicity(

@@ -37,8 +37,9 @@ from pipeline.analysis.stability import (
     equivalent_conicity,
     kinematic_wavelength_m,
     stability_margin,
+    wheel_geometry,
 )
-from pipeline.config import CONTACT_HALF_DISTANCE_M, WHEEL_RADIUS_M, Config
+from pipeline.config import Config
 from pipeline.tables import make_table
 from pipeline.types import Channel, Run
 from pipeline.wide.quality import unreliable_channels
@@ -200,13 +201,6 @@ def _nan_to_none(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else v
 
 
-def _wheel_geometry(cfg: Config) -> tuple[float, float]:
-    """``(r0, b0)`` in m for the equivalent conicity: ``[vehicle]`` or the defaults."""
-    if cfg.vehicle is None:
-        return WHEEL_RADIUS_M, CONTACT_HALF_DISTANCE_M
-    return cfg.vehicle.wheel_radius_m, cfg.vehicle.contact_half_distance_m
-
-
 def _conicity_columns(e: HuntingEvent, r0: float, b0: float) -> dict[str, float | None]:
     v = e.speed_kmh / 3.6 if e.speed_kmh is not None else None
     return {
@@ -218,7 +212,7 @@ def _conicity_columns(e: HuntingEvent, r0: float, b0: float) -> dict[str, float 
 def _event_rows(
     run: Run, events: list[HuntingEvent], cfg: Config, line: Line
 ) -> list[dict[str, object]]:
-    r0, b0 = _wheel_geometry(cfg)
+    r0, b0 = wheel_geometry(cfg)
     clipped = unreliable_channels(run)
     return [
         {
@@ -348,5 +342,5 @@ def analyse_run(run: Run, cfg: Config) -> AnalysisResult:
         problems=tuple(dict.fromkeys(problems)),
         axle_box_events=tuple(axle),
         stability=margin,
-        hunting_margin=hunting_margin(run, cfg, all_events, _wheel_geometry(cfg)),
+        hunting_margin=hunting_margin(run, cfg, all_events, wheel_geometry(cfg)),
     )

@@ -107,8 +107,19 @@ class LiveView:
         self._last_send = time.monotonic()
 
     def decision(self, line: dict) -> None:
-        """An alarm or clear line: a log entry and the edge of a highlighted range."""
+        """An alarm or clear line: a log entry and the edge of a highlighted range (a warning: the entry)."""
         rr = self.rr
+        if line["state"] == "warning":  # the running damping estimate: a log entry only
+            text = (
+                f"WARNING {line['channel']}: kinematic-mode damping {line['damping_ratio']} "
+                f"< {line['warning_damping_ratio']} at {line['frequency_hz']} Hz"
+            )
+            self.rec.send_columns(
+                "/events/log",
+                indexes=[rr.TimeColumn(TIMELINE, duration=[line["t_s"]])],
+                columns=rr.TextLog.columns(text=[text], level=["WARN"]),
+            )
+            return
         alarm = line["state"] == "alarm"
         text = (
             f"{line['state'].upper()} {line['channel']} {line['criterion']}: "

@@ -32,9 +32,11 @@ import numpy as np
 
 from pipeline.analysis.en14363 import en14363_limit_ms2
 from pipeline.analysis.hunting import HUNTING_ROLES, PEAK_COUNT_CRITERIA
+from pipeline.analysis.stability import wheel_geometry
 from pipeline.config import Config
 from pipeline.io.base import Block
 from pipeline.live.alarms import Decision, PeakCountWatch
+from pipeline.live.damping_watch import DampingWatch
 from pipeline.live.lane import CausalBandpass, LiveChannel, TrackTail
 from pipeline.live.rms_watch import RmsWatch
 
@@ -158,6 +160,7 @@ class Watch:
         if en14363_limit(cfg) is None:  # process cannot judge it either (no bogie mass)
             self.criteria = tuple(c for c in self.criteria if c != "en14363")
         self.detectors: dict[str, list[_Detector]] = {}
+        self.damping: dict[str, DampingWatch] = {}
         self.tracks: dict[str, TrackTail] = {}
         for role in ("speed", "position"):
             first = next((c for c in cfg.channels if c.role == role), None)
@@ -239,7 +242,7 @@ class Watch:
         for name, dets in self.detectors.items():
             for det in dets:
                 for d in det.close():
-                    self._say(self.lanes[name], det, d)
+                    self._say(self.lanes[name], det.criterion, d)
 
     def _consume(self, lane: LiveChannel, n_before: int, y: np.ndarray) -> None:
         if y.size == 0 or self.run_t0_ns is None:
@@ -258,9 +261,14 @@ class Watch:
                 _Detector(lane, self.cfg, c, self.run_t0_ns, n_before, self._speed_tail())
                 for c in self.criteria
             ]
+            t0 = float(lane.time_s(n_before, self.run_t0_ns)) - lane.delay_s
+            geom = wheel_geometry(self.cfg)
+            self.damping[name] = DampingWatch(self.cfg, lane.rate_hz, t0, self._speed_tail(), geom)
+        for d in self.damping[name].feed(y):  # a warning from the running damping estimate
+            self._say(lane, "damping", d)
         for det in self.detectors[name]:
             for d in det.feed(y):
-                self._say(lane, det, d)
+                self._say(lane, det.criterion, d)
             if det.rms is not None and det.rms.problem and not det.said_problem:
                 det.said_problem = True  # as process notes it: this band is not judged
                 print(
@@ -271,7 +279,7 @@ class Watch:
         c = next((c for c in self.cfg.channels if c.role == "speed"), None)
         return self.tracks.get(c.name) if c is not None else None
 
-    def _say(self, lane: LiveChannel, det: _Detector, d: Decision) -> None:
+    def _say(self, lane: LiveChannel, criterion: str, d: Decision) -> None:
         c = lane.cfg
         line = {
             "state": d.state,
@@ -279,7 +287,7 @@ class Watch:
             "bogie": c.bogie,
             "channel": c.name,
             "role": c.role,
-            "criterion": det.criterion,
+            "criterion": criterion,
             "t_s": _r(d.t_s, 3),
             "t_start_s": _r(d.t_start_s, 3),
             "t_end_s": _r(d.t_end_s, 3),
