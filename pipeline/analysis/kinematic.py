@@ -2,7 +2,7 @@
 
 Output-only, from one lateral bogie-frame (or axle-box) acceleration span in
 which the speed is steady and no hunting event occurs (``docs/hunting.md``
-section 7 gives the method, its assumptions and its sources).
+§9.1 gives the method, its assumptions and its sources).
 
 Model
     Near the kinematic frequency the span's PSD is a second-order resonance on

@@ -1,7 +1,7 @@
 """Stability margin from the kinematic mode's damping against speed: the critical speed.
 
 Near the critical speed the kinematic mode's damping ratio falls about
-linearly with speed, ``zeta(v) = a + b v`` (``docs/hunting.md`` section 8
+linearly with speed, ``zeta(v) = a + b v`` (``docs/hunting.md`` §9.2
 gives the method and its assumptions). From the estimates ``zeta_i +- se_i``
 at speeds ``v_i``:
 
