@@ -12,10 +12,10 @@ import json
 import math
 
 import numpy as np
+from railvib_testkit import channel_toml, write_config
 
 from pipeline.commands.cli import main
 from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
-from railvib_testkit import channel_toml, write_config
 
 RATE = 1000.0
 V_KMH = 280.0
