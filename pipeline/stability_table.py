@@ -21,7 +21,7 @@ import pyarrow as pa
 
 from pipeline import tables
 from pipeline.analysis.hunting_margin import MIN_SPAN_S, trend_fields
-from pipeline.analysis.margin import speed_trend
+from pipeline.analysis.margin import SpeedTrend, speed_trend
 from pipeline.config import Config, parse_config
 from pipeline.results.fitdocs import read_fit, read_manifest, run_row
 from pipeline.tables import FIT_JSON, MANIFEST
@@ -52,15 +52,15 @@ def _row(run: dict, s: dict) -> dict:
     }
 
 
-def channel_trends(rows: list[dict], warning: float) -> dict[str, dict]:
-    """Per channel, the :func:`~pipeline.analysis.hunting_margin.trend_fields` of its resolved rows."""
+def speed_trends(rows: list[dict], warning: float) -> dict[str, SpeedTrend]:
+    """Per channel, the damping-speed trend of its resolved rows with a speed."""
     out = {}
     for ch in dict.fromkeys(r["channel"] for r in rows):
         ok = [r for r in rows if r["channel"] == ch and r["status"] == "ok"]
         v = np.array([np.nan if r["speed_kmh"] is None else r["speed_kmh"] for r in ok])
         z = np.array([r["damping_ratio"] for r in ok], dtype=float)
         se = np.array([r["damping_se"] for r in ok], dtype=float)
-        out[ch] = trend_fields(speed_trend(v, z, se, warning))
+        out[ch] = speed_trend(v, z, se, warning)
     return out
 
 
@@ -88,8 +88,8 @@ def stability_table(
         margin = fit.get("hunting_margin") if isinstance(fit.get("hunting_margin"), dict) else {}
         run = run_row(d, read_manifest(d / MANIFEST), fit)
         rows += [_row(run, s) for s in margin.get("sections") or [] if isinstance(s, dict)]
-    trends = channel_trends(rows, warning)
-    rows = [{**r, **_flat(trends[r["channel"]])} for r in rows]
+    trends = {ch: trend_fields(t) for ch, t in speed_trends(rows, warning).items()}
+    rows = [{**r, **_flat(trends[r["channel"]]), "warning_damping_ratio": warning} for r in rows]
     words = [_words(ch, t) for ch, t in trends.items()] or [
         f"no steady span of {MIN_SPAN_S:g} s or more in any run: no kinematic-mode estimate, no margin"
     ]

@@ -261,6 +261,7 @@ CAMPAIGN_COLUMNS: dict[str, ColumnSpec] = {
         ("warning_speed_ci95_hi_kmh", "float64"),
         ("damping_slope_per_100kmh", "float64"),
         ("margin_reason", "string"),
+        ("warning_damping_ratio", "float64"),
     ),
     # every bogie-frame event placed on a pass: the events table's columns and the placing
     "line_events": (

@@ -58,6 +58,22 @@ class SpeedTrend:
     critical_speed_ci95_kmh: tuple[float, float] | None = None
     warning_speed_kmh: float | None = None
     warning_speed_ci95_kmh: tuple[float, float] | None = None
+    #: the line about ``mean_speed_kmh``: ``(var a, cov(a, b), var b)`` (scaled) and ``t``
+    mean_speed_kmh: float | None = None
+    covariance: tuple[float, float, float] | None = None
+    t_quantile: float | None = None
+
+    def line(self, speed_kmh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The fitted damping at ``speed_kmh`` and its pointwise 95 % band ``(zeta, lo, hi)``."""
+        if self.covariance is None or self.slope_per_kmh is None or self.intercept is None:
+            nan = np.full(np.shape(speed_kmh), np.nan)
+            return nan, nan, nan
+        v = np.asarray(speed_kmh, dtype=float)
+        u = v - float(self.mean_speed_kmh or 0.0)
+        zeta = self.intercept + self.slope_per_kmh * v
+        vaa, vab, vbb = self.covariance
+        half = float(self.t_quantile or 0.0) * np.sqrt(vaa + 2 * u * vab + u * u * vbb)
+        return zeta, zeta - half, zeta + half
 
 
 def _t975(dof: int) -> float:
@@ -127,7 +143,14 @@ def speed_trend(
         )
     a_c, b, cov, vbar, dof = _weighted_line(v, z, se)
     t = _t975(max(dof, 1))
-    fit = {"slope_per_kmh": b, "slope_se": math.sqrt(cov[1, 1]), "intercept": a_c - b * vbar}
+    fit = {
+        "slope_per_kmh": b,
+        "slope_se": math.sqrt(cov[1, 1]),
+        "intercept": a_c - b * vbar,
+        "mean_speed_kmh": vbar,
+        "covariance": (float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])),
+        "t_quantile": t,
+    }
     crit = fieller_interval(a_c, b, cov, 0.0, t)
     if b >= 0 or crit is None:
         why = (

@@ -1,5 +1,6 @@
 """The campaign report's figures: identified suspension frequencies run after run, hunting
-frequency against speed with iso-conicity lines, equivalent conicity over the campaign.
+frequency against speed with iso-conicity lines, equivalent conicity over the campaign, the
+kinematic mode's damping against speed with the extrapolated critical speed.
 
 :class:`~pipeline.outputs.svgfigure.Figure` s (inline SVG, fixed layout, written
 once), as the run report's.
@@ -7,10 +8,11 @@ once), as the run report's.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from pipeline.analysis.margin import SpeedTrend
 from pipeline.analysis.stability import klingel_frequency_hz
 from pipeline.outputs.style import GUIDE, GUIDE_TEXT, cycle_color
 from pipeline.outputs.svgfigure import Figure
@@ -133,4 +135,55 @@ def conicity_dates_figure(points: Sequence[dict]) -> Figure:
     ax.set(title="equivalent conicity of the hunting events over the campaign", title_loc="center")
     if pts:
         ax.legend()
+    return fig
+
+
+def damping_speed_figure(
+    rows: Sequence[dict], trends: Mapping[str, SpeedTrend], warning: float
+) -> Figure:
+    """The kinematic mode's damping ratio against speed, per channel, with its campaign trend.
+
+    ``rows``: ``stability.parquet`` rows (``channel``, ``status``, ``speed_kmh``,
+    ``damping_ratio`` and its 95 % bounds); ``trends``: each channel's
+    :class:`~pipeline.analysis.margin.SpeedTrend`, drawn as its line and 95 %
+    band, its critical speed marked with its interval shaded; dashed: the
+    ``warning`` damping ratio.
+    """
+    ok = [r for r in rows if r["status"] == "ok" and r.get("speed_kmh") is not None]
+    speeds = [r["speed_kmh"] for r in ok] or [100.0]
+    crit = [t.critical_speed_kmh for t in trends.values() if t.critical_speed_kmh is not None]
+    top = min(max(speeds + crit) * 1.08, 2.0 * max(speeds))
+    left = min(speeds) * 0.9
+    fig = Figure(560.0, 360.0)
+    ax = fig.subplots(1, 1)[0, 0]
+    for i, ch in enumerate(dict.fromkeys(r["channel"] for r in ok)):
+        color = cycle_color(i)
+        mine = [r for r in ok if r["channel"] == ch]
+        x = np.array([r["speed_kmh"] for r in mine], float)
+        y = np.array([r["damping_ratio"] for r in mine], float)
+        lo = np.array([r.get("damping_ratio_ci95_lo") or np.nan for r in mine], float)
+        hi = np.array([r.get("damping_ratio_ci95_hi") or np.nan for r in mine], float)
+        ax.errorbar(x, y, lo, hi, color)
+        ax.markers(x, y, color, size=5.0, label=ch)
+        tr = trends.get(ch)
+        if tr is None or tr.slope_per_kmh is None:
+            continue
+        v = np.linspace(left, top, 120)
+        z, z_lo, z_hi = tr.line(v)
+        ax.plot(v, z, color, lw=1.2)
+        ax.fill_between(v, z_lo, z_hi, color, alpha=0.15)
+        if tr.critical_speed_kmh is not None and tr.critical_speed_ci95_kmh is not None:
+            c_lo, c_hi = tr.critical_speed_ci95_kmh
+            ax.axvspan(c_lo, min(c_hi, top), color, alpha=0.12)
+            ax.annotate(
+                f"{tr.critical_speed_kmh:.0f} km/h", tr.critical_speed_kmh, 0.0, dy=4.0,
+                size=9.0, color=color, anchor="middle",
+            )  # fmt: skip
+    ax.axhline(0.0, GUIDE, lw=0.9)
+    ax.axhline(warning, GUIDE, lw=0.9, dash=DASH, label=f"warning level {warning:g}")
+    high = max([r.get("damping_ratio_ci95_hi") or r["damping_ratio"] for r in ok] + [warning])
+    ax.set(xlim=(left, top), ylim=(-0.1 * high, 1.1 * high), xlabel="speed (km/h)")
+    ax.set(ylabel="damping ratio ζ", title_loc="center")
+    ax.title = "kinematic-mode damping against speed (95 % CI); line, band: campaign trend"
+    ax.legend(loc="upper right")
     return fig

@@ -21,7 +21,7 @@ from pipeline.campaign import trend_table
 from pipeline.outputs.builder import Link, ReportBuilder
 from pipeline.outputs.campaign_figures import trend_figure
 from pipeline.outputs.campaign_hotspots import add_hotspots
-from pipeline.outputs.campaign_stability import add_stability
+from pipeline.outputs.campaign_stability import add_damping, add_stability
 from pipeline.outputs.report_columns import (
     DESIGN_COLUMNS,
     EVENT_COLUMNS,
@@ -84,6 +84,7 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
         _trend(b, res)
         _all_rows(b, res, "events", "Hunting events", EVENT_COLUMNS)
         add_stability(b, res)
+        add_damping(b, out_dir)
         add_hotspots(b, out_dir)
         _coupling(b, res)
         _comfort(b, res)

@@ -3,7 +3,8 @@
 Hunting frequency against speed for every event of every run with Klingel's
 iso-conicity lines, the equivalent conicity over the campaign's dates, and the
 stability margin per run and over the campaign (``fit.json`` ``run_info``,
-through the ``runs`` view).
+through the ``runs`` view); the kinematic mode's damping against speed with the
+campaign's trend and critical speed (the campaign table ``stability``).
 """
 
 from __future__ import annotations
@@ -11,12 +12,19 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 from pipeline.analysis.stability import MIN_SPEED_MS
+from pipeline.campaign import campaign_table
 from pipeline.config import CONTACT_HALF_DISTANCE_M, WHEEL_RADIUS_M
 from pipeline.outputs.builder import ReportBuilder
-from pipeline.outputs.campaign_figures import conicity_dates_figure, speed_frequency_figure
+from pipeline.outputs.campaign_figures import (
+    conicity_dates_figure,
+    damping_speed_figure,
+    speed_frequency_figure,
+)
 from pipeline.results import Results
+from pipeline.stability_table import speed_trends
 
 #: every event with its run's date (the ``runs`` view: run.json, else fit.json run_info)
 EVENT_POINTS_SQL = """
@@ -111,4 +119,33 @@ def add_stability(b: ReportBuilder, res: Results) -> None:
         caption="Lowest speed within a hunting event; highest speed outside every event "
         "(null without a speed channel).",
         name="stability",
+    )
+
+
+def add_damping(b: ReportBuilder, out_dir: Path) -> None:
+    """Add the kinematic mode's damping against speed to the "Running stability" section."""
+    sec, what = "Running stability", "Kinematic-mode damping against speed"
+    rows = campaign_table(out_dir, "stability").to_pylist()
+    ok = [r for r in rows if r["status"] == "ok" and r["speed_kmh"] is not None]
+    if not ok:
+        why = "no steady span with a resolved kinematic mode and a speed"
+        b.add_missing(what, section=sec, why=why)
+        return
+    warning = float(ok[0]["warning_damping_ratio"] or 0.05)
+    trends = speed_trends(rows, warning)
+    said = "; ".join(
+        f"{ch}: critical speed {t.critical_speed_kmh:.0f} km/h (95 % "
+        f"{t.critical_speed_ci95_kmh[0]:.0f}-{t.critical_speed_ci95_kmh[1]:.0f})"
+        if t.critical_speed_kmh is not None and t.critical_speed_ci95_kmh is not None
+        else f"{ch}: no critical speed ({t.reason})"
+        for ch, t in trends.items()
+    )
+    b.add_figure(
+        damping_speed_figure(rows, trends, warning),
+        what,
+        caption="Damping ratio of the kinematic mode per steady span (95 % CI), output-only "
+        "from the frame's ambient response; line and band: the campaign's weighted linear "
+        "trend and its 95 % band; shaded: Fieller's 95 % interval of the critical speed "
+        f"(zero damping); dashed: warning_damping_ratio. {said}.",
+        section=sec,
     )

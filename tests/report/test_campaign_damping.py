@@ -1,0 +1,52 @@
+"""The campaign report's damping-speed figure: the trend's line and band, the critical speed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.outputs.builder import ReportBuilder
+from pipeline.outputs.campaign_figures import damping_speed_figure
+from pipeline.outputs.campaign_stability import add_damping
+from pipeline.stability_table import speed_trends
+
+SPEEDS = np.linspace(180.0, 300.0, 6)
+SE = 0.005
+
+
+def _rows() -> list[dict]:
+    zeta = 0.15 * (330.0 - SPEEDS) / 150.0  # exactly linear: zero at 330 km/h
+    return [
+        {
+            "channel": "bf1_lat",
+            "status": "ok",
+            "speed_kmh": float(v),
+            "damping_ratio": float(z),
+            "damping_se": SE,
+            "damping_ratio_ci95_lo": float(z) - 2 * SE,
+            "damping_ratio_ci95_hi": float(z) + 2 * SE,
+        }
+        for v, z in zip(SPEEDS, zeta, strict=True)
+    ]
+
+
+def test_trend_line_band_and_figure():
+    tr = speed_trends(_rows(), 0.05)["bf1_lat"]
+    assert tr.critical_speed_kmh == pytest.approx(330.0, abs=1e-6)
+    z, lo, hi = tr.line(np.array([330.0, SPEEDS.mean()]))
+    assert z[0] == pytest.approx(0.0, abs=1e-9)
+    # at the mean speed the band is t * se / sqrt(n) (equal weights, no excess scatter)
+    assert (hi[1] - lo[1]) / 2 == pytest.approx(tr.t_quantile * SE / math.sqrt(6), rel=1e-6)
+    assert tr.t_quantile == pytest.approx(2.776, abs=1e-3)  # Student t, 4 degrees of freedom
+    svg = damping_speed_figure(_rows(), {"bf1_lat": tr}, 0.05).to_svg()
+    assert "330 km/h" in svg and "warning level 0.05" in svg and "bf1_lat" in svg
+
+
+def test_no_stability_table_is_said(tmp_path):
+    b = ReportBuilder("t", "s")
+    add_damping(b, tmp_path)
+    html = b.render()
+    assert "Kinematic-mode damping against speed" in html
+    assert "no steady span with a resolved kinematic mode and a speed" in html
