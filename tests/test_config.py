@@ -187,6 +187,14 @@ def test_toml_types_are_not_coerced(mutate, expected):
             lambda d: d["vehicle"]["modes"][0].update(order=0),
             "vehicle.modes[0].order=0: expected an integer >= 1",
         ),
+        (
+            lambda d: d.update(analysis={"hunting": {"warning_damping_ratio": 1.5}}),
+            "analysis.hunting.warning_damping_ratio=1.5: expected a number < 1",
+        ),
+        (
+            lambda d: d.update(analysis={"hunting": {"warning_damping_ratio": -0.01}}),
+            "analysis.hunting.warning_damping_ratio=-0.01: expected a number >= 0",
+        ),
         (lambda d: d["channels"][0].update(bogie=3), "channels[0].bogie=3: expected one of 1, 2"),
         (
             lambda d: d["channels"][0].update(direction="up"),
