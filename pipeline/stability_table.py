@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 from pipeline import tables
-from pipeline.analysis.hunting_margin import MIN_SPAN_S, trend_fields
+from pipeline.analysis.hunting_margin import trend_fields
 from pipeline.analysis.margin import SpeedTrend, speed_trend
 from pipeline.config import Config, parse_config
 from pipeline.results.fitdocs import read_fit, read_manifest, run_row
@@ -80,7 +80,11 @@ def _flat(trend: dict) -> dict:
 def stability_table(
     run_dirs: Sequence[Path], cfg: Config | None = None
 ) -> tuple[pa.Table, list[str]]:
-    """``stability.parquet`` of ``run_dirs`` (module docstring) and the margin per channel in words."""
+    """``stability.parquet`` of ``run_dirs`` (module docstring) and the margin per channel in words.
+
+    No words when no run has a steady span to estimate (each run's
+    ``hunting_margin`` says why); a channel's words say why it has no margin.
+    """
     warning = (cfg or parse_config({})).analysis.hunting.warning_damping_ratio
     rows = []
     for d in map(Path, run_dirs):
@@ -90,10 +94,8 @@ def stability_table(
         rows += [_row(run, s) for s in margin.get("sections") or [] if isinstance(s, dict)]
     trends = {ch: trend_fields(t) for ch, t in speed_trends(rows, warning).items()}
     rows = [{**r, **_flat(trends[r["channel"]]), "warning_damping_ratio": warning} for r in rows]
-    words = [_words(ch, t) for ch, t in trends.items()] or [
-        f"no steady span of {MIN_SPAN_S:g} s or more in any run: no kinematic-mode estimate, no margin"
-    ]
-    return tables.make_table("stability", rows), words
+    # no rows at all (no steady span of MIN_SPAN_S anywhere): each run's fit.json says why
+    return tables.make_table("stability", rows), [_words(ch, t) for ch, t in trends.items()]
 
 
 def _words(channel: str, t: dict) -> str:
