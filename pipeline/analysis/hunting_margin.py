@@ -48,6 +48,10 @@ MIN_SPAN_S = 60.0
 MIN_SPEED_KMH = 30.0
 #: the conicities whose Klingel frequencies bound the mode's search
 CONICITY_RANGE = (0.01, 1.0)
+NO_SPAN = (
+    f"no steady span of {MIN_SPAN_S:g} s or more (speed within {100 * STEADY_SPEED_CHANGE:g} %, "
+    f"at least {MIN_SPEED_KMH:g} km/h, outside hunting events +- {EVENT_MARGIN_S:g} s)"
+)
 
 
 def steady_sections(run: Run, speed: Channel | None) -> list[tuple[float, float]]:
@@ -154,7 +158,7 @@ def _summary(rows: list[dict], warning: float) -> dict[str, object]:
     """The run's lowest resolved damping and its own damping-speed trend."""
     ok = [r for r in rows if r["status"] == "ok"]
     if not ok:
-        why = "no span with a resolved kinematic mode" if rows else "no steady span estimated"
+        why = "no span with a resolved kinematic mode" if rows else NO_SPAN
         return {"status": "no_estimate", "reason": why, "below_warning": None}
     low = min(ok, key=lambda r: r["damping_ratio"])
     same = [r for r in ok if r["channel"] == low["channel"]]
@@ -190,8 +194,8 @@ def hunting_margin(
     left = sum(b - a for a, b in spans) - sum(b - a for a, b, _ in used)
     if left > 0:
         notes.append(
-            f"{left:.0f} s of steady running not used (spans under {MIN_SPAN_S:g} s or "
-            f"under {MIN_SPEED_KMH:g} km/h)"
+            f"{left:.0f} s of steady running outside hunting events not estimated (spans "
+            f"under {MIN_SPAN_S:g} s or under {MIN_SPEED_KMH:g} km/h)"
         )
     if speed is None:
         notes.append("no speed channel: one span, no conicity and no speed trend")
