@@ -64,13 +64,16 @@ def _campaign(seed: int, zeta_of=true_damping, duration_s: float = 300.0):
 
 
 def test_campaigns_runs_and_critical_speed():
-    """20 seeded campaigns: each run's damping within 20 % (at damping >= 0.05), the critical
-    speed within 7 %, its 95 % interval covering 330 km/h in at least 90 % of campaigns."""
-    covered, n = 0, 20
+    """20 seeded campaigns: each run's damping within 20 % (at damping >= 0.05) and its 95 %
+    interval covering the truth in 85 % of runs, the critical speed within 7 %, its 95 %
+    interval covering 330 km/h in at least 90 % of campaigns."""
+    covered, n, runs_covered = 0, 20, 0
     for seed in range(n):
         ests, tr = _campaign(seed)
         for v, est in zip(np.linspace(180.0, 300.0, 6), ests, strict=True):
             assert est.status == "ok", est.reason
+            lo, hi = est.damping_ratio_ci95
+            runs_covered += lo <= true_damping(v) <= hi
             assert est.frequency_hz == pytest.approx(mode_hz(v), abs=0.1)  # Hz
             if true_damping(v) >= 0.05:
                 assert est.damping_ratio == pytest.approx(true_damping(v), rel=0.20), (seed, v)
@@ -81,6 +84,8 @@ def test_campaigns_runs_and_critical_speed():
         # the warning speed: where the line crosses 0.05 (truth 280 km/h)
         assert tr.warning_speed_kmh == pytest.approx(280.0, rel=0.07)
     assert covered >= 0.9 * n
+    # the runs' own jackknife intervals: 112 of 120 cover the truth (85 % asked)
+    assert runs_covered >= 0.85 * 6 * n
 
 
 def test_constant_damping_gives_no_critical_speed():
@@ -116,3 +121,20 @@ def test_fieller_interval_against_its_definition():
     assert hi == pytest.approx(v[inside].max(), abs=0.01)
     # a slope within its own t standard errors of zero: unbounded
     assert fieller_interval(a, -1e-4, cov, 0.0, t) is None
+
+
+def test_steady_spans_cut_at_speed_changes_and_around_events():
+    from pipeline.analysis.hunting import HuntingEvent
+    from pipeline.analysis.hunting_margin import EVENT_MARGIN_S, _cut_events, steady_sections
+    from pipeline.types import Channel, Run
+
+    # 200 km/h for 100 s, then a step to 250 km/h (25 %) for 100 s
+    v = np.where(np.arange(2000) / 10 < 100, 200.0, 250.0) / 3.6
+    speed = Channel("speed", "speed", v, 10.0)
+    frame = Channel("bf", "bogie_frame", np.zeros(int(200 * FS)), FS, direction="lateral")
+    spans = steady_sections(Run("r", "mem", {"bf": frame, "speed": speed}), speed)
+    assert [round(a) for a, _ in spans] == [0, 100]
+    assert spans[-1][1] == pytest.approx(199.0, abs=1.0)
+    ev = HuntingEvent("bf", 1, "uic515", 140.0, 150.0, 7.0, 9.0, 5.0, 5, 8.0)
+    cut = _cut_events(spans, [ev])
+    assert cut[1] == (100.0, 140.0 - EVENT_MARGIN_S) and cut[2][0] == 150.0 + EVENT_MARGIN_S
