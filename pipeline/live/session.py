@@ -79,6 +79,7 @@ def warm_up(band_hz: tuple[float, float] = (0.5, 10.0)) -> None:
     take every path an alarm takes.
     """
     import mcap.stream_reader  # noqa: F401  (the follower's chunk reader: ~50 ms, and lz4)
+    import scipy.optimize  # noqa: F401  (the damping estimate's least squares, at its first check)
 
     from pipeline.config import HuntingConfig
     from pipeline.dsp.decimate import StreamDecimator
