@@ -265,8 +265,7 @@ def estimate_mode(
     if why is not None or reps is None:
         return ModeEstimate("unresolved", why, n, **point)
     _, f_lo, f_hi = _interval(fn, reps[:, 0])
-    _, z_lo, z_hi = _interval(theta[2], reps[:, 1])
-    se_log = (z_hi - theta[2]) / T975.get(reps.shape[0] - 1, 1.96)
+    se_log, z_lo, z_hi = _interval(theta[2], reps[:, 1])
     return ModeEstimate(
         "ok",
         None,

@@ -138,3 +138,20 @@ def test_steady_spans_cut_at_speed_changes_and_around_events():
     ev = HuntingEvent("bf", 1, "uic515", 140.0, 150.0, 7.0, 9.0, 5.0, 5, 8.0)
     cut = _cut_events(spans, [ev])
     assert cut[1] == (100.0, 140.0 - EVENT_MARGIN_S) and cut[2][0] == 150.0 + EVENT_MARGIN_S
+
+
+def test_run_margin_without_a_speed_channel():
+    from pipeline.analysis.hunting_margin import hunting_margin
+    from pipeline.config import parse_config
+    from pipeline.types import Channel, Run
+
+    x = ambient(np.random.default_rng(11), 180.0, 6.0, 0.08)
+    frame = Channel("bf", "bogie_frame", x, FS, direction="lateral", bogie=1)
+    box = Channel("ab", "axle_box", x, FS, direction="lateral", bogie=1)
+    m = hunting_margin(Run("r", "mem", {"bf": frame, "ab": box}), parse_config({}), [], (R0, B0))
+    assert [s["channel"] for s in m["sections"]] == ["bf", "ab"]  # frames, then axle boxes
+    assert m["status"] == "ok" and m["damping_ratio"] == pytest.approx(0.08, rel=0.2)
+    assert m["speed_kmh"] is None and m["equivalent_conicity"] is None
+    assert m["critical_speed_kmh"] is None and m["margin_reason"].startswith("too few speeds: 0")
+    assert any("no speed channel" in n for n in m["notes"])
+    assert m["below_warning"] is False
