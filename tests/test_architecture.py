@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pipeline.fit",),
     ("pipeline.results",),
     ("pipeline.tune",),
-    ("pipeline.campaign", "pipeline.hotspots"),
+    ("pipeline.campaign", "pipeline.hotspots", "pipeline.stability_table"),
     ("pipeline.outputs",),
     ("pipeline.commands",),
 )

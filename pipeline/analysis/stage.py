@@ -31,13 +31,15 @@ from model.roles import ACCEL_ROLES
 from pipeline.analysis import coupling, spectra
 from pipeline.analysis.comfort_stage import comfort_tables
 from pipeline.analysis.hunting import HuntingEvent, detect_hunting, run_hunting_frequency
+from pipeline.analysis.hunting_margin import hunting_margin
 from pipeline.analysis.line import Line, run_line, track_rows
 from pipeline.analysis.stability import (
     equivalent_conicity,
     kinematic_wavelength_m,
     stability_margin,
+    wheel_geometry,
 )
-from pipeline.config import CONTACT_HALF_DISTANCE_M, WHEEL_RADIUS_M, Config
+from pipeline.config import Config
 from pipeline.tables import make_table
 from pipeline.types import Channel, Run
 from pipeline.wide.quality import unreliable_channels
@@ -68,6 +70,9 @@ class AnalysisResult:
     stability : Mapping[str, float or None]
         ``lowest_hunting_speed_kmh`` and ``highest_stable_speed_kmh`` over all
         events (:func:`pipeline.analysis.stability.stability_margin`).
+    hunting_margin : Mapping[str, object]
+        The kinematic mode per steady span and the run's margin
+        (:func:`pipeline.analysis.hunting_margin.hunting_margin`; ``fit.json``).
     hunting_frequency_hz : float or None
         Duration-weighted mean event frequency, Hz; None without events.
     windows : tuple of Window
@@ -95,9 +100,10 @@ class AnalysisResult:
     problems: tuple[str, ...] = ()
     axle_box_events: tuple[HuntingEvent, ...] = ()
     stability: Mapping[str, float | None] = field(default_factory=dict)
+    hunting_margin: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("spectra", "peaks", "tables", "stability"):
+        for name in ("spectra", "peaks", "tables", "stability", "hunting_margin"):
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
 
 
@@ -195,13 +201,6 @@ def _nan_to_none(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else v
 
 
-def _wheel_geometry(cfg: Config) -> tuple[float, float]:
-    """``(r0, b0)`` in m for the equivalent conicity: ``[vehicle]`` or the defaults."""
-    if cfg.vehicle is None:
-        return WHEEL_RADIUS_M, CONTACT_HALF_DISTANCE_M
-    return cfg.vehicle.wheel_radius_m, cfg.vehicle.contact_half_distance_m
-
-
 def _conicity_columns(e: HuntingEvent, r0: float, b0: float) -> dict[str, float | None]:
     v = e.speed_kmh / 3.6 if e.speed_kmh is not None else None
     return {
@@ -213,7 +212,7 @@ def _conicity_columns(e: HuntingEvent, r0: float, b0: float) -> dict[str, float 
 def _event_rows(
     run: Run, events: list[HuntingEvent], cfg: Config, line: Line
 ) -> list[dict[str, object]]:
-    r0, b0 = _wheel_geometry(cfg)
+    r0, b0 = wheel_geometry(cfg)
     clipped = unreliable_channels(run)
     return [
         {
@@ -343,4 +342,5 @@ def analyse_run(run: Run, cfg: Config) -> AnalysisResult:
         problems=tuple(dict.fromkeys(problems)),
         axle_box_events=tuple(axle),
         stability=margin,
+        hunting_margin=hunting_margin(run, cfg, all_events, wheel_geometry(cfg)),
     )
