@@ -17,6 +17,16 @@ Critical and warning speed
     speeds ``v`` with ``(a - c + b v)^2 <= t^2 var(a + b v)``. It is bounded
     exactly when the slope differs from zero at the same level; otherwise it is
     unbounded and no speed is given.
+Wear (mileage)
+    Where the estimates come from runs at two or more mileages (1 km apart),
+    :func:`mileage_trend` fits ``zeta = a + b v + c m`` (``m`` the run's
+    mileage, km) by the same weighted least squares: ``c`` is the change of
+    damping with wear at constant speed, and the critical speed at the
+    campaign's latest mileage ``m_L`` is Fieller's interval for the ``v``
+    where ``a + c m_L + b v = 0``: the margin *now*, not averaged over the
+    campaign's wear. A speed trend fitted without ``m`` to a wearing
+    campaign reads the critical speed of a weighted mean of its mileages:
+    optimistic for the latest.
 No margin
     Fewer than :data:`MIN_SPEEDS` distinct speeds (1 km/h apart), speeds
     spanning under :data:`MIN_SPAN_KMH`, or a slope not significantly below
@@ -35,6 +45,8 @@ import numpy as np
 MIN_SPEEDS = 3
 #: the speeds' range a trend needs, km/h
 MIN_SPAN_KMH = 20.0
+#: distinct mileages (rounded to 1 km) a wear trend needs
+MIN_MILEAGES = 2
 
 
 @dataclass(frozen=True)
@@ -167,4 +179,92 @@ def speed_trend(
         critical_speed_ci95_kmh=(crit[0] + vbar, crit[1] + vbar),
         warning_speed_kmh=vbar + (warning_ratio - a_c) / b,
         warning_speed_ci95_kmh=(warn[0] + vbar, warn[1] + vbar) if warn else None,
+    )
+
+
+@dataclass(frozen=True)
+class WearTrend:
+    """The damping's change with mileage at constant speed, and the critical speed at the latest.
+
+    ``damping_per_1000km`` with its 95 % interval (``(lo, hi)``);
+    ``significant``: the interval excludes zero. ``at_mileage_km``: the
+    campaign's latest mileage, where ``critical_speed_kmh`` (and its Fieller
+    95 % interval) is evaluated. ``reason`` says why there is no wear trend
+    (everything None) or, with a trend, why no critical speed.
+    """
+
+    n_points: int
+    n_mileages: int
+    reason: str | None = None
+    damping_per_1000km: float | None = None
+    damping_per_1000km_ci95: tuple[float, float] | None = None
+    significant: bool | None = None
+    at_mileage_km: float | None = None
+    critical_speed_kmh: float | None = None
+    critical_speed_ci95_kmh: tuple[float, float] | None = None
+
+
+def _weighted_plane(v: np.ndarray, m: np.ndarray, z: np.ndarray, se: np.ndarray):
+    """``(coef, cov, vbar, mbar, dof)`` of ``zeta = a + b (v - vbar) + c (m - mbar)`` (scaled)."""
+    w = 1.0 / se**2
+    vbar, mbar = float(np.sum(w * v) / np.sum(w)), float(np.sum(w * m) / np.sum(w))
+    x = np.column_stack([np.ones_like(v), v - vbar, m - mbar])
+    xtw = x.T * w
+    cov = np.linalg.pinv(xtw @ x)
+    coef = cov @ (xtw @ z)
+    dof = v.size - 3
+    chi2 = float(np.sum(w * (z - x @ coef) ** 2))
+    return coef, cov * max(1.0, chi2 / dof if dof > 0 else 1.0), vbar, mbar, dof
+
+
+def mileage_trend(
+    speed_kmh: np.ndarray,
+    mileage_km: np.ndarray,
+    damping: np.ndarray,
+    damping_se: np.ndarray,
+) -> WearTrend:
+    """Damping against speed and mileage: the wear slope and the critical speed at the latest mileage.
+
+    Parameters
+    ----------
+    speed_kmh, mileage_km, damping, damping_se : numpy.ndarray
+        Per estimate: speed (km/h), the run's mileage (km), damping ratio and
+        its standard error; an estimate missing any of them is left out.
+    """
+    arrays = (speed_kmh, mileage_km, damping, damping_se)
+    v, m, z, se = (np.asarray(a, dtype=float) for a in arrays)
+    ok = np.isfinite(v) & np.isfinite(m) & np.isfinite(z) & np.isfinite(se) & (se > 0)
+    v, m, z, se = v[ok], m[ok], z[ok], se[ok]
+    n_m = int(np.unique(np.round(m)).size)
+    base = {"n_points": int(v.size), "n_mileages": n_m}
+    if n_m < MIN_MILEAGES:
+        return WearTrend(**base, reason=f"runs at {n_m} mileage(s) (at least {MIN_MILEAGES})")
+    n_speeds = int(np.unique(np.round(v)).size)
+    if n_speeds < MIN_SPEEDS or v.size < 4:
+        why = f"{v.size} estimates at {n_speeds} speeds: too few to separate speed and wear"
+        return WearTrend(**base, reason=why)
+    coef, cov, vbar, mbar, dof = _weighted_plane(v, m, z, se)
+    t = _t975(max(dof, 1))
+    c, c_se = float(coef[2]), math.sqrt(max(float(cov[2, 2]), 0.0))
+    wear = {
+        "damping_per_1000km": 1000 * c,
+        "damping_per_1000km_ci95": (1000 * (c - t * c_se), 1000 * (c + t * c_se)),
+        "significant": abs(c) > t * c_se,
+        "at_mileage_km": float(m.max()),
+    }
+    # the damping at the latest mileage and mean speed, a_L, and its covariance with b
+    d = wear["at_mileage_km"] - mbar
+    a_l = float(coef[0] + c * d)
+    var_a = float(cov[0, 0] + 2 * d * cov[0, 2] + d * d * cov[2, 2])
+    cov_ab = float(cov[0, 1] + d * cov[1, 2])
+    b = float(coef[1])
+    crit = fieller_interval(a_l, b, np.array([[var_a, cov_ab], [cov_ab, cov[1, 1]]]), 0.0, t)
+    if b >= 0 or crit is None:
+        why = "no significant fall of damping with speed at the latest mileage: unbounded"
+        return WearTrend(**base, **wear, reason=why)
+    return WearTrend(
+        **base,
+        **wear,
+        critical_speed_kmh=vbar - a_l / b,
+        critical_speed_ci95_kmh=(crit[0] + vbar, crit[1] + vbar),
     )
