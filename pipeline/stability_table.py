@@ -8,7 +8,10 @@ trend over every resolved estimate with a speed
 (:func:`pipeline.analysis.margin.speed_trend`, ``[analysis.hunting]
 warning_damping_ratio``) is repeated on that channel's rows: the critical and
 warning speeds with their 95 % intervals, or ``margin_reason`` saying why
-there is none.
+there is none. Where the runs carry two or more mileages, the channel's
+wear trend (:func:`pipeline.analysis.margin.mileage_trend`: damping against
+speed and mileage) adds the damping's change per 1000 km and the critical
+speed at the campaign's latest mileage, or ``wear_reason``.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import pyarrow as pa
 
 from pipeline import tables
 from pipeline.analysis.hunting_margin import trend_fields
-from pipeline.analysis.margin import SpeedTrend, speed_trend
+from pipeline.analysis.margin import SpeedTrend, WearTrend, mileage_trend, speed_trend
 from pipeline.config import Config, parse_config
 from pipeline.results.fitdocs import read_fit, read_manifest, run_row
 from pipeline.tables import FIT_JSON, MANIFEST
@@ -64,6 +67,35 @@ def speed_trends(rows: list[dict], warning: float) -> dict[str, SpeedTrend]:
     return out
 
 
+def _column(rows: list[dict], key: str) -> np.ndarray:
+    return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+
+
+def wear_trends(rows: list[dict]) -> dict[str, WearTrend]:
+    """Per channel, the damping's trend with speed and mileage over its resolved rows."""
+    out = {}
+    for ch in dict.fromkeys(r["channel"] for r in rows):
+        ok = [r for r in rows if r["channel"] == ch and r["status"] == "ok"]
+        cols = (_column(ok, k) for k in ("speed_kmh", "mileage_km", "damping_ratio", "damping_se"))
+        out[ch] = mileage_trend(*cols)
+    return out
+
+
+def _wear_flat(w: WearTrend) -> dict:
+    d_lo, d_hi = w.damping_per_1000km_ci95 or (None, None)
+    c_lo, c_hi = w.critical_speed_ci95_kmh or (None, None)
+    return {
+        "damping_per_1000km": w.damping_per_1000km,
+        "damping_per_1000km_ci95_lo": d_lo,
+        "damping_per_1000km_ci95_hi": d_hi,
+        "wear_at_mileage_km": w.at_mileage_km,
+        "wear_critical_speed_kmh": w.critical_speed_kmh,
+        "wear_critical_speed_ci95_lo_kmh": c_lo,
+        "wear_critical_speed_ci95_hi_kmh": c_hi,
+        "wear_reason": w.reason,
+    }
+
+
 def _flat(trend: dict) -> dict:
     c_lo, c_hi = _pair(trend["critical_speed_ci95_kmh"])
     w_lo, w_hi = _pair(trend["warning_speed_ci95_kmh"])
@@ -93,9 +125,19 @@ def stability_table(
         run = run_row(d, read_manifest(d / MANIFEST), fit)
         rows += [_row(run, s) for s in margin.get("sections") or [] if isinstance(s, dict)]
     trends = {ch: trend_fields(t) for ch, t in speed_trends(rows, warning).items()}
-    rows = [{**r, **_flat(trends[r["channel"]]), "warning_damping_ratio": warning} for r in rows]
+    wear = wear_trends(rows)
+    rows = [
+        {
+            **r,
+            **_flat(trends[r["channel"]]),
+            **_wear_flat(wear[r["channel"]]),
+            "warning_damping_ratio": warning,
+        }
+        for r in rows
+    ]
     # no rows at all (no steady span of MIN_SPAN_S anywhere): each run's fit.json says why
-    return tables.make_table("stability", rows), [_words(ch, t) for ch, t in trends.items()]
+    words = [_words(ch, t) + _wear_words(wear[ch]) for ch, t in trends.items()]
+    return tables.make_table("stability", rows), words
 
 
 def _words(channel: str, t: dict) -> str:
@@ -104,3 +146,19 @@ def _words(channel: str, t: dict) -> str:
     lo, hi = t["critical_speed_ci95_kmh"]
     text = f"channel {channel!r}: critical speed {t['critical_speed_kmh']:.0f} km/h (95 % {lo:.0f}-{hi:.0f})"
     return text + f", damping below the warning level from {t['warning_speed_kmh']:.0f} km/h"
+
+
+def _wear_words(w: WearTrend) -> str:
+    if w.damping_per_1000km is None:
+        return ""
+    lo, hi = w.damping_per_1000km_ci95
+    text = f"; damping {w.damping_per_1000km:+.2g} per 1000 km (95 % {lo:+.2g} to {hi:+.2g})"
+    if not w.significant:
+        return text + ": no significant change with mileage"
+    if w.critical_speed_kmh is None:
+        return text + f"; {w.reason}"
+    c_lo, c_hi = w.critical_speed_ci95_kmh
+    return (
+        text + f", critical speed at {w.at_mileage_km:.0f} km: {w.critical_speed_kmh:.0f} km/h "
+        f"(95 % {c_lo:.0f}-{c_hi:.0f})"
+    )

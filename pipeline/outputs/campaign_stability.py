@@ -122,6 +122,20 @@ def add_stability(b: ReportBuilder, res: Results) -> None:
     )
 
 
+def _wear_said(rows: list[dict]) -> str:
+    """The channels' wear trends (``stability.parquet``'s ``wear_*`` columns) in words."""
+    first = {r["channel"]: r for r in reversed(rows)}
+    parts = [
+        f"{ch} at {r['wear_at_mileage_km']:.0f} km: critical speed "
+        f"{r['wear_critical_speed_kmh']:.0f} km/h (95 % {r['wear_critical_speed_ci95_lo_kmh']:.0f}"
+        f"-{r['wear_critical_speed_ci95_hi_kmh']:.0f}), damping "
+        f"{r['damping_per_1000km']:+.2g} per 1000 km"
+        for ch, r in first.items()
+        if r.get("wear_critical_speed_kmh") is not None
+    ]
+    return ". Against speed and mileage: " + "; ".join(parts) if parts else ""
+
+
 def add_damping(b: ReportBuilder, out_dir: Path) -> None:
     """Add the kinematic mode's damping against speed to the "Running stability" section."""
     sec, what = "Running stability", "Kinematic-mode damping against speed"
@@ -140,6 +154,7 @@ def add_damping(b: ReportBuilder, out_dir: Path) -> None:
         else f"{ch}: no critical speed ({t.reason})"
         for ch, t in trends.items()
     )
+    said += _wear_said(rows)
     b.add_figure(
         damping_speed_figure(rows, trends, warning),
         what,

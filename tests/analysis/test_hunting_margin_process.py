@@ -80,3 +80,6 @@ def test_process_gives_each_runs_margin_and_the_campaigns_critical_speed(tmp_pat
     cone = [r["equivalent_conicity"] for r in stab]
     assert cone == pytest.approx([0.15] * 4, rel=0.03)
     assert math.isfinite(stab[0]["damping_slope_per_100kmh"])
+    # no [run] mileage_km: no wear trend, and the table says why
+    assert stab[0]["damping_per_1000km"] is None
+    assert stab[0]["wear_reason"].startswith("runs at 0 mileage(s)")

@@ -69,3 +69,25 @@ def test_one_mileage_gives_no_wear_trend():
     w = mileage_trend(v[one], m[one], z[one], se[one])
     assert w.damping_per_1000km is None and w.critical_speed_kmh is None
     assert "1 mileage" in w.reason
+
+
+def test_stability_rows_carry_the_channels_wear_trend():
+    from pipeline.outputs.campaign_stability import _wear_said
+    from pipeline.stability_table import _wear_flat, wear_trends
+
+    v, m, z, se = campaign(3, 0.00125)
+    keys = ("speed_kmh", "mileage_km", "damping_ratio", "damping_se")
+    rows = [
+        {"channel": ch, "status": "ok", **dict(zip(keys, vals, strict=True))}
+        for ch in ("bf1_lat", "bf2_lat")
+        for vals in zip(v, m, z, se if ch == "bf1_lat" else 2 * se, strict=True)
+    ]
+    rows.append({"channel": "bf1_lat", "status": "unresolved", **dict.fromkeys(keys)})
+    trends = wear_trends(rows)
+    assert trends["bf1_lat"] == mileage_trend(v, m, z, se)  # the unresolved row left out
+    assert trends["bf2_lat"].critical_speed_ci95_kmh != trends["bf1_lat"].critical_speed_ci95_kmh
+    flat = [{**r, **_wear_flat(trends[r["channel"]])} for r in rows]
+    words = _wear_said(flat)
+    crit = trends["bf1_lat"].critical_speed_kmh
+    assert f"bf1_lat at 40000 km: critical speed {crit:.0f} km/h" in words
+    assert "bf2_lat at 40000 km" in words
