@@ -119,7 +119,8 @@ def campaign_table(out: str | Path, name: str) -> pa.Table:
     path = Path(gen["path"]) / f"{name}.parquet" if gen is not None else None
     if path is None or not path.is_file():
         return tables.empty_table(name)
-    return conform(pq.read_table(path), name)
+    # ParquetFile: read_table would import pyarrow.dataset (0.1-0.3 s), which nothing else needs
+    return conform(pq.ParquetFile(path).read(), name)
 
 
 def union_table(run_dirs: Sequence[Path], name: str) -> pa.Table:

@@ -103,3 +103,54 @@ def test_a_pool_preloads_rerun_and_the_report_only_when_they_are_written(monkeyp
     assert {"rerun", "pipeline.outputs.recording", "pipeline.outputs.run_report"} <= default
     assert "pipeline.wide.lane" in bare and not bare & {"rerun", "pipeline.outputs.run_report"}
     assert "pipeline.outputs.run_report" in report_only and "rerun" not in report_only
+
+
+#: packages whose modules a pool worker must find already imported (the parent's preload)
+PRELOADED_PACKAGES = ("pipeline", "model", "numpy", "scipy", "pyarrow", "rerun", "mcap", "orjson")
+
+
+def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_path):
+    """What a worker imports after the fork it pays once a worker: nothing of the run's own.
+
+    The run (default outputs: report and recording) is processed in a child interpreter that
+    first did what the parent does before a pool forks (:data:`PRELOAD` and the rest, the
+    package versions); the modules the run imports after that belong to none of the packages
+    its stages use (a lazy ``import`` in a stage, e.g. ``pyarrow.compute`` under rerun's bar
+    charts, would be paid by every worker).
+    """
+    t = np.arange(6000) / 2000
+    series = ArraySeries("/bogie1/frame/accel", {"y": 0.3 * np.sin(2 * np.pi * 7.6 * t)}, 2000.0, 0)
+    run = tmp_path / "a.mcap"
+    write_mcap_run(run, [series])
+    ch = channel_toml(
+        "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
+    )
+    cfg = write_config(tmp_path / "c.toml", ch)
+    code = (
+        "import sys, json, importlib\nfrom pipeline import scipy_docs\nscipy_docs.install()\n"
+        "from pipeline.commands import process_run as pr\n"
+        "from pipeline.versions import package_versions\n"
+        "for m in pr.PRELOAD + pr.PRELOAD_REPORT + pr.PRELOAD_RERUN:\n"
+        "    importlib.import_module(m)\n"
+        "package_versions()\nbefore = set(sys.modules)\n"
+        f"o = pr.process_run({str(run)!r}, {str(cfg)!r}, {str(tmp_path / 'o')!r}, 'a')\n"
+        "assert o.status == 'done', o.message\n"
+        "print(json.dumps(sorted(set(sys.modules) - before)))"
+    )
+    late = [m for m in _child(code) if m.split(".")[0] in PRELOADED_PACKAGES]
+    assert late == []
+
+
+def _imported(module: str) -> bool:
+    return module in sys.modules
+
+
+def test_a_pool_imports_the_parents_later_modules_after_its_workers_fork():
+    """``overlap`` modules: imported in the parent while the workers run, not before the fork."""
+    from pipeline.commands.orchestrate import run_jobs
+
+    module = "tabnanny"  # nothing of railvib's or of pytest's imports it
+    sys.modules.pop(module, None)
+    got = run_jobs(_imported, [(module,), (module,)], workers=2, overlap=(module,))
+    assert got == [False, False]  # the workers were forked before the parent imported it
+    assert module in sys.modules

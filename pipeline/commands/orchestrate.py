@@ -80,6 +80,7 @@ def run_jobs(
     on_done: Callable | None = None,
     crashed: Callable[[tuple, str], object] = _raise_crash,
     preload: Sequence[str] = (),
+    overlap: Sequence[str] = (),
 ) -> list:
     """Run ``func(*job)`` for each job; outcomes in job order.
 
@@ -101,6 +102,10 @@ def run_jobs(
     preload : sequence of str
         Modules imported here before a local pool starts, so forked workers
         share them instead of each paying the import (about a second).
+    overlap : sequence of str
+        Modules the caller needs after the jobs (its own later work), imported
+        here while a local pool's workers run instead of after them, so the
+        import is not added to the pool's time.
     """
     note = on_done or (lambda o: None)
     if scheduler:
@@ -113,11 +118,16 @@ def run_jobs(
         return out
     for module in preload:
         importlib.import_module(module)
-    return _run_pool(func, jobs, workers, note, crashed)
+    return _run_pool(func, jobs, workers, note, crashed, overlap)
 
 
 def _run_pool(
-    func: Callable, jobs: Sequence[tuple], workers: int, note: Callable, crashed: Callable
+    func: Callable,
+    jobs: Sequence[tuple],
+    workers: int,
+    note: Callable,
+    crashed: Callable,
+    overlap: Sequence[str] = (),
 ) -> list:
     # a dying worker breaks the whole pool: every job still pending is lost with it
     # and re-submitted to a fresh pool, up to POOL_ATTEMPTS pools
@@ -135,6 +145,8 @@ def _run_pool(
             initargs=(os.getpid(),),
         ) as pool:
             futs = {pool.submit(func, *jobs[i]): i for i in pending}
+            for module in overlap:  # the workers are forked: they do not wait for this
+                importlib.import_module(module)
             for fut in as_completed(futs):
                 i = futs[fut]
                 try:

@@ -33,6 +33,10 @@ if TYPE_CHECKING:
     from pipeline.commands.process_run import RunOptions, RunOutcome
     from pipeline.config import Config
 
+#: what this process needs only after the runs (the campaign report's DuckDB queries):
+#: imported while a local pool's workers run, not after them
+OVERLAP_REPORT = ("duckdb", "pipeline.outputs.campaign_report")
+
 
 def cmd_process(args: argparse.Namespace) -> int:
     """Handler of ``railvib process``."""
@@ -192,9 +196,16 @@ def _execute(
     """Every job through :func:`~pipeline.commands.process_run.process_run`; outcomes in order."""
     from pipeline.commands import process_run as pr
     from pipeline.commands.orchestrate import run_jobs
+    from pipeline.versions import package_versions, railvib_version
 
     opts = jobs[0][-1] if jobs else pr.RunOptions()
     preload = pr.PRELOAD + pr.PRELOAD_REPORT * opts.report + pr.PRELOAD_RERUN * opts.rerun
+    # the package versions (importlib.metadata, cached) every run's manifest and report and
+    # the campaign report ask for: looked up once here, before a pool forks, not once a worker
+    if opts.report:
+        package_versions()
+    else:
+        railvib_version()
     return run_jobs(
         pr.process_run,
         jobs,
@@ -203,6 +214,7 @@ def _execute(
         on_done=report,
         crashed=pr.crashed_outcome,
         preload=preload,
+        overlap=OVERLAP_REPORT * opts.report,
     )
 
 

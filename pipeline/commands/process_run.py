@@ -58,11 +58,14 @@ PRELOAD = (
     "mcap_ros2.decoder",
     "pyarrow.parquet",
     "pyarrow.csv",
+    "pipeline.dsp.decimate",  # the wide lane's first block
+    "orjson",  # a JSON message the typed decoder does not cover
 )
 #: imported before the pool too when the run's report (or recording) is asked for: rerun's
-#: import alone is 1.4 s a worker on a quiet machine
+#: import alone is 1.4 s a worker on a quiet machine; its bar charts go through
+#: pyarrow.compute (0.13-0.16 s a worker at load 3)
 PRELOAD_REPORT = ("pipeline.outputs.run_report",)
-PRELOAD_RERUN = ("pipeline.outputs.recording", "rerun")
+PRELOAD_RERUN = ("pipeline.outputs.recording", "rerun", "pyarrow.compute")
 HASH_VERSION = "1"
 
 
