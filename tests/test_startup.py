@@ -154,3 +154,21 @@ def test_a_pool_imports_the_parents_later_modules_after_its_workers_fork():
     got = run_jobs(_imported, [(module,), (module,)], workers=2, overlap=(module,))
     assert got == [False, False]  # the workers were forked before the parent imported it
     assert module in sys.modules
+
+
+def _frozen() -> int:
+    import gc
+
+    return gc.get_freeze_count()
+
+
+def test_pool_workers_start_with_the_parents_objects_frozen_and_the_parent_does_not():
+    """Forked workers hold the parent's objects in gc's permanent generation; the parent not."""
+    import gc
+
+    from pipeline.commands.orchestrate import run_jobs
+
+    assert gc.get_freeze_count() == 0
+    got = run_jobs(_frozen, [(), ()], workers=2)
+    assert min(got) > 10_000  # pytest's, numpy's, railvib's objects: ~10^5
+    assert gc.get_freeze_count() == 0

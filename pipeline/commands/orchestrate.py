@@ -14,6 +14,7 @@ distributed cluster, and a run whose worker is lost is retried by Dask.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import signal
@@ -144,7 +145,13 @@ def _run_pool(
             initializer=die_with_parent,
             initargs=(os.getpid(),),
         ) as pool:
-            futs = {pool.submit(func, *jobs[i]): i for i in pending}
+            # the workers fork at the first submit: with the parent's objects in gc's permanent
+            # generation, a worker's collections neither walk them nor write to (copy) their pages
+            gc.freeze()
+            try:
+                futs = {pool.submit(func, *jobs[i]): i for i in pending}
+            finally:
+                gc.unfreeze()  # this process (a notebook's, maybe) collects as before
             for module in overlap:  # the workers are forked: they do not wait for this
                 importlib.import_module(module)
             for fut in as_completed(futs):
