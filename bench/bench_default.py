@@ -12,13 +12,18 @@ Figures, each a ratio of whole processes timed in the same run, alternating:
    ``--repeat`` (3) each after one untimed warm-up of each; the report and
    recording stages come from each default run's ``run.json`` ``timings_s``
    (target: report <= 2 s on the sample run).
+   The same for the 6-minute run as a CSV directory (``--only csv``), whose floor is
+   ``bench_scale``'s: ``pyarrow.csv.read_csv`` of every file, ``to_numpy`` and one
+   band-pass per channel. Target: ``--no-report --no-rerun`` <= 1.2x that floor.
 2. **campaign**: 4 runs (``--campaign-minutes`` each) processed with the
    defaults on 2 workers against the same on 1 worker, alternating, median
    of ``--repeat`` after a warm-up of each; target >= 1.8x faster. Beside it
    the speed-up the CPU times give with a free core per process (the 1-worker
    run's CPU over the 2-worker run's parent CPU plus its busiest worker's,
    :func:`cpu_tree`): on a machine whose CPU is shared per session, a second
-   worker gets little more of it and the wall ratio says little.
+   worker gets little more of it and the wall ratio says little. Also the
+   serial share (the parent's own CPU over the 1-worker run's) and the bound
+   Amdahl's law puts on 2 workers from it.
 3. **memory** with the defaults: the peak resident set of the process tree
    (``bench_memory``'s runs and sampler: protobuf-batch MCAP, the largest
    process's RSS every 20 ms) of a 1-h run over a 6-min run (alternating,
@@ -30,7 +35,7 @@ beside every figure: the machine may be shared, and only ratios measured in
 the same run mean anything there.
 
 Run: ``python bench/bench_default.py [--repeat 3] [--minutes 6] [--campaign-minutes 6]
-[--only sample|six|campaign|memory] [--no-day]``; the figures also go to
+[--only sample|six|csv|campaign|memory] [--no-day]``; the figures also go to
 ``bench/out/default.json``.
 """
 
@@ -50,6 +55,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 import bench_ingest as bi  # noqa: E402
 from bench_memory import _rss_tree_mb, write_day  # noqa: E402
+from bench_scale import FLOOR as SCALE_FLOOR  # noqa: E402
 from bench_scale import _config_file, _env, _load, _wall, campaign_runs  # noqa: E402
 
 SAMPLE_RUN = ROOT / "data" / "sample" / "hd250_day1.mcap"
@@ -99,12 +105,24 @@ def _median(runs: list[dict], key: str) -> float:
     return statistics.median(r[key] for r in runs)
 
 
-def default_path(label: str, run: Path, cfg: Path, root: Path, repeat: int) -> dict:
-    """Floor, ``--no-report --no-rerun`` and the default ``process`` on ``run``, alternating."""
-    name = run.stem
+def default_path(
+    label: str,
+    run: Path,
+    cfg: Path,
+    root: Path,
+    repeat: int,
+    floor: list[str] | None = None,
+    floor_target: float = TARGETS["no_report_over_floor"],
+) -> dict:
+    """Floor, ``--no-report --no-rerun`` and the default ``process`` on ``run``, alternating.
+
+    ``floor``: the floor's command (default :data:`FLOOR` on ``run``, a JSON-batch MCAP) and
+    ``floor_target`` the target of ``--no-report --no-rerun`` over it.
+    """
+    name = run.stem if run.is_file() else run.name
     out_n, out_d = root / f"{label}-noreport", root / f"{label}-default"
     cmds = {
-        "floor": [sys.executable, "-c", FLOOR, str(run)],
+        "floor": floor or [sys.executable, "-c", FLOOR, str(run)],
         "no_report": _railvib([run], cfg, out_n, "--no-report", "--no-rerun"),
         "default": _railvib([run], cfg, out_d),
     }
@@ -127,7 +145,7 @@ def default_path(label: str, run: Path, cfg: Path, root: Path, repeat: int) -> d
     print(
         f"default path   {label:8s} default {d:6.2f} s, --no-report --no-rerun {n:6.2f} s, "
         f"floor {f:6.2f} s: default/no-report {d / n:4.2f}x (target <= 1.5x), "
-        f"no-report/floor {n / f:4.2f}x (target <= 1.0x); CPU {dc / nc:4.2f}x, {nc / fc:4.2f}x; "
+        f"no-report/floor {n / f:4.2f}x (target <= {floor_target}x); CPU {dc / nc:4.2f}x, {nc / fc:4.2f}x; "
         f"report {res['report_s']:.2f} s, recording {res['recording_s']:.2f} s "
         f"(median of {repeat}) [load {_load()}]",
         flush=True,
@@ -150,17 +168,24 @@ def campaign(root: Path, minutes: float, repeat: int) -> dict:
     # on a machine whose CPU is shared by session (autogroup), more workers get no more CPU;
     # the CPU times say what the speed-up is with a free core per process: the 1-worker run's
     # CPU over the 2-worker run's critical path (the parent's own CPU plus its busiest worker)
-    model = statistics.median(r["cpu_s"] for r in got[1]) / _median(got[2], "critical_cpu_s")
+    cpu1 = statistics.median(r["cpu_s"] for r in got[1])
+    model = cpu1 / _median(got[2], "critical_cpu_s")
+    # Amdahl: the parent's own CPU (start-up, imports its workers share, campaign tables and
+    # report; it waits while they run) is the serial share of the 1-worker run's work
+    serial = _median(got[2], "parent_cpu_s") / cpu1
+    amdahl = 1 / (serial + (1 - serial) / 2)
     print(
         f"campaign       4 runs of {minutes:g} min, defaults: 1 worker {one:.1f} s, 2 workers "
         f"{two:.1f} s = {one / two:.2f}x faster (target >= {CAMPAIGN_TARGET}x; median of "
         f"{repeat}, alternating, after a warm-up); from CPU times with a core per process "
         f"{model:.2f}x (1 worker {_median(got[1], 'cpu_s'):.1f} s CPU; 2 workers: parent "
         f"{_median(got[2], 'parent_cpu_s'):.1f} s + busiest worker "
-        f"{_median(got[2], 'worker_cpu_s'):.1f} s) [load {_load()}]",
+        f"{_median(got[2], 'worker_cpu_s'):.1f} s); serial share {serial:.0%}: Amdahl's bound "
+        f"on 2 free cores {amdahl:.2f}x [load {_load()}]",
         flush=True,
     )
-    return {"runs": {str(k): v for k, v in got.items()}, "speedup": one / two, "cpu_model": model}
+    res = {"runs": {str(k): v for k, v in got.items()}, "speedup": one / two, "cpu_model": model}
+    return res | {"serial_share": serial, "amdahl_bound": amdahl}
 
 
 def cpu_tree(cmd: list[str]) -> dict:
@@ -253,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--minutes", type=float, default=6.0)
     ap.add_argument("--campaign-minutes", type=float, default=6.0)
-    ap.add_argument("--only", choices=("sample", "six", "campaign", "memory"), default=None)
+    only = ("sample", "six", "csv", "campaign", "memory")
+    ap.add_argument("--only", choices=only, default=None)
     ap.add_argument("--no-day", action="store_true", help="skip the 10-h memory run")
     args = ap.parse_args(argv)
     results: dict[str, object] = {"load_before": _load(), "repeat": args.repeat}
@@ -266,6 +292,12 @@ def main(argv: list[str] | None = None) -> int:
             cfg = _config_file(root, "json-mcap")
             label = f"{args.minutes:g}-min"
             results["six_min"] = default_path(label, run, cfg, root, args.repeat)
+        if args.only in (None, "csv"):
+            run = bi.write_runs(root / "csv", args.minutes * 60, kinds=("csv",))["csv"]
+            floor = [sys.executable, "-c", SCALE_FLOOR, "csv", str(run)]
+            cfg = _config_file(root, "csv")
+            label = f"{args.minutes:g}-min CSV"
+            results["csv"] = default_path(label, run, cfg, root, args.repeat, floor, 1.2)
         if args.only in (None, "campaign"):
             results["campaign"] = campaign(root, args.campaign_minutes, args.repeat)
         if args.only in (None, "memory"):
