@@ -23,7 +23,8 @@ Figures, each a ratio of whole processes timed in the same run, alternating:
    :func:`cpu_tree`): on a machine whose CPU is shared per session, a second
    worker gets little more of it and the wall ratio says little. Also the
    serial share (the parent's own CPU over the 1-worker run's) and the bound
-   Amdahl's law puts on 2 workers from it.
+   Amdahl's law puts on 2 workers from it; and, in process (:data:`PHASES`),
+   the 2-worker parent's seconds before its pool and after it.
 3. **memory** with the defaults: the peak resident set of the process tree
    (``bench_memory``'s runs and sampler: protobuf-batch MCAP, the largest
    process's RSS every 20 ms) of a 1-h run over a 6-min run (alternating,
@@ -153,6 +154,62 @@ def default_path(
     return res
 
 
+#: ``process`` in a child interpreter with the pool's start and end marked (wall and the
+#: parent's CPU, s): start-up, config and the imports the workers share before it; the
+#: campaign tables and report after it
+PHASES = r"""
+import os, sys, time, json
+t0 = time.perf_counter()
+def mark():
+    t = os.times()
+    return [time.perf_counter() - t0, t.user + t.system]
+from pipeline.commands import orchestrate
+from pipeline.commands.cli import main
+marks, pool = {}, orchestrate._run_pool
+def timed(*a, **k):
+    marks["pool_start"] = mark()
+    try:
+        return pool(*a, **k)
+    finally:
+        marks["pool_end"] = mark()
+orchestrate._run_pool = timed
+rc = main(sys.argv[1:])
+marks["end"] = mark()
+print(json.dumps(marks), file=sys.stderr)
+raise SystemExit(rc)
+"""
+
+
+def serial_phases(runs: list[Path], cfg: Path, out: Path, repeat: int) -> dict:
+    """The 2-worker parent's serial seconds in process: before the pool and after it."""
+    rows = []
+    for _ in range(repeat):
+        cmd = [sys.executable, "-c", PHASES, *_railvib(runs, cfg, out)[3:], "--workers", "2"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), check=True)
+        m = json.loads(proc.stderr.strip().splitlines()[-1])
+        (w0, c0), (w1, c1), (w2, c2) = m["pool_start"], m["pool_end"], m["end"]
+        rows.append(
+            {
+                "before_pool_s": w0,
+                "before_pool_cpu_s": c0,
+                "pool_s": w1 - w0,
+                "after_pool_s": w2 - w1,
+                "after_pool_cpu_s": c2 - c1,
+                "parent_cpu_s": c2,
+            }
+        )
+    res = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    print(
+        f"campaign       in process, 2 workers: before the pool {res['before_pool_s']:.2f} s "
+        f"({res['before_pool_cpu_s']:.2f} s CPU: start-up, config, the imports the workers "
+        f"share), pool {res['pool_s']:.2f} s, after it {res['after_pool_s']:.2f} s "
+        f"({res['after_pool_cpu_s']:.2f} s CPU: campaign tables, report); parent CPU "
+        f"{res['parent_cpu_s']:.2f} s (median of {repeat}) [load {_load()}]",
+        flush=True,
+    )
+    return res
+
+
 def campaign(root: Path, minutes: float, repeat: int) -> dict:
     """4 runs with the defaults on 2 workers against 1, alternating, after a warm-up of each."""
     runs, cfg = campaign_runs(root, minutes, "json-mcap")
@@ -185,6 +242,7 @@ def campaign(root: Path, minutes: float, repeat: int) -> dict:
         flush=True,
     )
     res = {"runs": {str(k): v for k, v in got.items()}, "speedup": one / two, "cpu_model": model}
+    res |= {"phases": serial_phases(runs, cfg, root / "c2", repeat)}
     return res | {"serial_share": serial, "amdahl_bound": amdahl}
 
 
