@@ -172,3 +172,24 @@ def test_pool_workers_start_with_the_parents_objects_frozen_and_the_parent_does_
     got = run_jobs(_frozen, [(), ()], workers=2)
     assert min(got) > 10_000  # pytest's, numpy's, railvib's objects: ~10^5
     assert gc.get_freeze_count() == 0
+
+
+def test_a_pool_forks_with_the_report_template_compiled_only_when_reports_are_written(
+    monkeypatch,
+):
+    """The page template every run's report and the campaign report render is compiled once,
+    before the workers fork, when reports are asked for."""
+    from pipeline.commands import orchestrate, process
+    from pipeline.commands.process_run import RunOptions
+    from pipeline.outputs import builder
+
+    def cached() -> bool:
+        env = builder._environment()
+        return any(name == "report.html.j2" for _, name in (env.cache or {}).keys())
+
+    seen: list[bool] = []
+    monkeypatch.setattr(orchestrate, "run_jobs", lambda *a, **k: seen.append(cached()) or [])
+    for opts in (RunOptions(report=False, rerun=False), RunOptions()):
+        builder._environment.cache_clear()
+        process._execute([("a.mcap", "c.toml", "o", "a", opts)], 2, None, lambda o: None)
+    assert seen == [False, True]

@@ -200,10 +200,14 @@ def _execute(
 
     opts = jobs[0][-1] if jobs else pr.RunOptions()
     preload = pr.PRELOAD + pr.PRELOAD_REPORT * opts.report + pr.PRELOAD_RERUN * opts.rerun
-    # the package versions (importlib.metadata, cached) every run's manifest and report and
-    # the campaign report ask for: looked up once here, before a pool forks, not once a worker
+    # what every run's manifest and report and the campaign report ask for (the package
+    # versions from importlib.metadata, the compiled page template), cached once a process:
+    # done here, before a pool forks, not once a worker
     if opts.report:
+        from pipeline.outputs.builder import report_template
+
         package_versions()
+        report_template()
     else:
         railvib_version()
     return run_jobs(

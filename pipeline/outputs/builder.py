@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pyarrow as pa
-from jinja2 import Environment, FileSystemLoader, select_autoescape
+from jinja2 import Environment, FileSystemLoader, Template, select_autoescape
 
 from pipeline.outputs.svgfigure import Figure as SvgFigure
 from pipeline.versions import railvib_version
@@ -200,17 +200,22 @@ class ReportBuilder:
 
     def render(self) -> str:
         """The whole page as HTML."""
-        return (
-            _environment()
-            .get_template("report.html.j2")
-            .render(
-                title=self.title,
-                subtitle=self.subtitle,
-                sections=list(self._sections.values()),
-                version=railvib_version(),
-                created=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-            )
+        return report_template().render(
+            title=self.title,
+            subtitle=self.subtitle,
+            sections=list(self._sections.values()),
+            version=railvib_version(),
+            created=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         )
+
+
+def report_template() -> Template:
+    """The reports' page template, compiled once a process.
+
+    A pool's parent compiles it before its workers fork, so they and its campaign report
+    share the compiled template (0.1-0.3 s to compile).
+    """
+    return _environment().get_template("report.html.j2")
 
 
 @functools.cache
