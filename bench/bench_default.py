@@ -31,12 +31,15 @@ Figures, each a ratio of whole processes timed in the same run, alternating:
    median of ``--repeat``; target <= 1.5x) and, unless ``--no-day``, a 10-h
    run (once; target < 1.5 GB).
 
+4. **demo**: ``railvib demo`` on a fresh clone (:func:`demo`), median of ``--repeat``
+   clones; target: at most 20 s.
+
 The load average (``os.getloadavg``, what ``uptime`` prints) is written
 beside every figure: the machine may be shared, and only ratios measured in
 the same run mean anything there.
 
 Run: ``python bench/bench_default.py [--repeat 3] [--minutes 6] [--campaign-minutes 6]
-[--only sample|six|csv|campaign|memory] [--no-day]``; the figures also go to
+[--only sample|six|csv|campaign|memory|demo] [--no-day]``; the figures also go to
 ``bench/out/default.json``.
 """
 
@@ -331,12 +334,49 @@ def memory(root: Path, repeat: int, day: bool) -> dict:
     return res
 
 
+def demo(root: Path, repeat: int) -> dict:
+    """``railvib demo`` on a fresh clone of this repository's last commit, ``repeat`` clones.
+
+    Each clone (``git clone``, so no ``__pycache__`` of railvib's own; the installed packages
+    as they are) runs ``demo`` from its own folder, as a user would after cloning: wall and
+    CPU (user + system of the process tree) seconds; target: at most 20 s.
+    """
+    import resource
+
+    rows = []
+    for i in range(repeat):
+        clone = root / f"clone{i}"
+        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        env = _env() | {"PYTHONPATH": str(clone)}
+        code = "from pipeline.commands.cli import main; raise SystemExit(main())"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-c", code, "demo"],
+            cwd=clone,
+            env=env,
+            check=True,
+            capture_output=True,
+        )
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = sum(getattr(after, k) - getattr(before, k) for k in ("ru_utime", "ru_stime"))
+        rows.append({"wall_s": wall, "cpu_s": cpu, "load": _load()})
+    res = {"runs": rows, "wall_s": _median(rows, "wall_s"), "cpu_s": _median(rows, "cpu_s")}
+    print(
+        f"demo           fresh clone: wall {res['wall_s']:.1f} s, CPU {res['cpu_s']:.1f} s "
+        f"(target <= 20 s; median of {repeat} clones) [load {_load()}]",
+        flush=True,
+    )
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--minutes", type=float, default=6.0)
     ap.add_argument("--campaign-minutes", type=float, default=6.0)
-    only = ("sample", "six", "csv", "campaign", "memory")
+    only = ("sample", "six", "csv", "campaign", "memory", "demo")
     ap.add_argument("--only", choices=only, default=None)
     ap.add_argument("--no-day", action="store_true", help="skip the 10-h memory run")
     args = ap.parse_args(argv)
@@ -358,6 +398,8 @@ def main(argv: list[str] | None = None) -> int:
             results["csv"] = default_path(label, run, cfg, root, args.repeat, floor, 1.2)
         if args.only in (None, "campaign"):
             results["campaign"] = campaign(root, args.campaign_minutes, args.repeat)
+        if args.only in (None, "demo"):
+            results["demo"] = demo(root, args.repeat)
         if args.only in (None, "memory"):
             results["memory"] = memory(root, args.repeat, not args.no_day)
     results["load_after"] = _load()
