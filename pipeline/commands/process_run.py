@@ -64,7 +64,7 @@ PRELOAD = (
 #: imported before the pool too when the run's report (or recording) is asked for: rerun's
 #: import alone is 1.4 s a worker on a quiet machine; its bar charts go through
 #: pyarrow.compute (0.13-0.16 s a worker at load 3)
-PRELOAD_REPORT = ("pipeline.outputs.run_report",)
+PRELOAD_REPORT = ("pipeline.outputs.run_report", "pipeline.tune.document")  # + its tuning section
 PRELOAD_RERUN = ("pipeline.outputs.recording", "rerun", "pyarrow.compute")
 HASH_VERSION = "1"
 
