@@ -4,11 +4,13 @@ The identified car body with its equipment on the secondary suspension
 (:func:`model.lateral.carbody_on_frames`, the bogie frames as prescribed
 inputs) is linear in the tuned equipment's total mount stiffness ``k`` (N/m)
 and damping ``c`` (N s/m): ``K = K0 + k P``, ``C = C0 + c P`` with ``P`` the
-pattern of its two mount lines (half of ``k`` and ``c`` on each line). For
-every candidate ``(k, c)`` the responses to each bogie frame are solved per
-frequency (batched), and driven by the measured frame cross-spectral matrix
-``S_in`` (``S_cd = mean(conj(X_c) X_d)``, acceleration, (m/s^2)^2/Hz) they
-give each output's PSD ``S_a = sum_cd conj(h_ac) h_ad S_cd``
+pattern of its two mount lines (half of ``k`` and ``c`` on each line), of
+low rank ``r`` (2 for a rigid equipment's two lines). For every candidate
+``(k, c)`` the responses to each bogie frame follow per frequency from one
+``n x n`` solve shared by all candidates and an ``r x r`` one each (the
+Woodbury identity, :func:`_responses`), and driven by the measured frame
+cross-spectral matrix ``S_in`` (``S_cd = mean(conj(X_c) X_d)``,
+acceleration, (m/s^2)^2/Hz) they give each output's PSD ``S_a = sum_cd conj(h_ac) h_ad S_cd``
 (:func:`model.identify.predicted_csd`'s convention). Responses of a
 displacement input are m/m, the same as (m/s^2)/(m/s^2), so the outputs are
 accelerations; the mounts' relative displacement is the relative
@@ -167,13 +169,51 @@ def mount_values(
     return k, 2.0 * np.asarray(damping_ratio, dtype=float) * np.sqrt(k * mass_kg)
 
 
-def _responses(split: MountSplit, w: np.ndarray, k: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """``(nk, nf, n_out, q)`` responses of candidates ``k``, ``c`` at angular frequencies ``w``."""
+def _low_rank(p: np.ndarray, rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """``(U, lam)`` with ``P = U diag(lam) U^T`` (symmetric ``P``; eigenvalues below ``rtol`` dropped)."""
+    lam, vec = np.linalg.eigh(0.5 * (p + p.T))
+    keep = np.abs(lam) > rtol * max(float(np.abs(lam).max()), 1e-300)
+    return vec[:, keep], lam[keep]
+
+
+def mount_base(split: MountSplit, freqs_hz: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The candidate-independent part of :func:`predict_mounts` at ``freqs_hz`` (Hz).
+
+    Pass it to :func:`predict_mounts` as ``base`` to skip its ``n x n`` solves
+    when the same split and frequencies are evaluated repeatedly (a search).
+
+    ``(o_r, o_u, lr, lu)``: outputs of ``A_R`` and ``A_U`` (``(nf, n_out, q)``,
+    ``(nf, n_out, r)``), ``L U^T A_R`` and ``L U^T A_U`` (``(nf, r, q)``, ``(nf, r, r)``).
+    """
+    w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
+    u, lam = _low_rank(split.P)
     base = split.K0[None] - (w**2)[:, None, None] * split.M[None] + 1j * w[:, None, None] * split.C0
-    dyn = base[None] + (k[:, None] + 1j * w[None, :] * c[:, None])[..., None, None] * split.P
     rhs = split.B0[None] + 1j * w[:, None, None] * split.B1[None]
-    q = np.linalg.solve(dyn, np.broadcast_to(rhs, (k.size, *rhs.shape)))
-    return np.einsum("on,kfnq->kfoq", split.rq, q) + split.ru[None, None]
+    q = rhs.shape[2]
+    a = np.linalg.solve(base, np.concatenate([rhs, np.broadcast_to(u, (w.size, *u.shape))], 2))
+    lt = lam[None, :, None] * np.einsum("nr,fnx->frx", u, a)  # L U^T [A_R, A_U]
+    out = np.einsum("on,fnx->fox", split.rq, a)
+    return out[:, :, :q] + split.ru[None], out[:, :, q:], lt[:, :, :q], lt[:, :, q:]
+
+
+def _responses(base: tuple[np.ndarray, ...], w: np.ndarray, k: np.ndarray, c: np.ndarray):
+    """``(nk, nf, n_out, q)`` responses of candidates ``k``, ``c`` (``base``: :func:`mount_base` at ``w``).
+
+    The mount is a low-rank change of the dynamic stiffness: with ``D0 =
+    K0 - w^2 M + i w C0``, ``P = U L U^T`` and ``s = k + i w c``, the
+    Woodbury identity gives ``(D0 + s P)^-1 R = A_R - s A_U (I + s L U^T
+    A_U)^-1 L U^T A_R`` with ``A_X = D0^-1 X``: one ``n x n`` solve per
+    frequency for all candidates, then an ``r x r`` one each (``r = rank P``).
+    """
+    o_r, o_u, lr, lu = base
+    s = k[:, None] + 1j * w[None, :] * c[:, None]  # (nk, nf)
+    small = np.eye(lu.shape[1])[None, None] + s[..., None, None] * lu[None]
+    y = np.linalg.solve(small, np.broadcast_to(lr, (k.size, *lr.shape)))  # (nk, nf, r, q)
+    h = np.empty((k.size, *o_r.shape), dtype=complex)
+    for j in range(o_r.shape[2]):  # r, q are 1-4: elementwise sums beat batched tiny products
+        corr = sum(o_u[None, :, :, i] * y[:, :, i, j, None] for i in range(y.shape[2]))
+        h[..., j] = o_r[None, :, :, j] - s[..., None] * corr
+    return h
 
 
 def predict_mounts(
@@ -184,6 +224,7 @@ def predict_mounts(
     frequency_hz: np.ndarray,
     damping_ratio: np.ndarray,
     keep_psd: bool = False,
+    base: tuple[np.ndarray, ...] | None = None,
 ) -> MountPrediction:
     """Predicted responses of candidate mounts driven by the frame cross-spectral matrix.
 
@@ -201,15 +242,25 @@ def predict_mounts(
         ``(nk,)`` candidate mount frequencies (Hz) and damping ratios.
     keep_psd : bool
         Also return the unweighted floor PSDs.
+    base : tuple, optional
+        :func:`mount_base` of ``split`` at ``freqs_hz`` (computed here when None).
     """
     f = np.asarray(freqs_hz, dtype=float)
     w, df = 2 * np.pi * f, float(f[1] - f[0]) if f.size > 1 else 1.0
     k, c = mount_values(split.mass_kg, np.atleast_1d(frequency_hz), np.atleast_1d(damping_ratio))
     nfl = split.n_floor
     parts = []
+    base = mount_base(split, f) if base is None else base
     for i in range(0, k.size, CHUNK):
-        h = _responses(split, w, k[i : i + CHUNK], c[i : i + CHUNK])
-        parts.append(np.einsum("kfac,kfad,fcd->kfa", np.conj(h), h, s_in).real)
+        h = _responses(base, w, k[i : i + CHUNK], c[i : i + CHUNK])
+        q = range(h.shape[3])
+        parts.append(
+            sum(
+                (np.conj(h[..., c]) * h[..., d] * s_in[None, :, c, d, None]).real
+                for c in q
+                for d in q
+            )
+        )
     psd = np.concatenate(parts, axis=0)  # (nk, nf, n_out), (m/s^2)^2/Hz
     floor_ms = np.einsum("kfa,af->ka", psd[:, :, :nfl], floor_weight2) * df
     stroke = psd[:, :, nfl + 1 :] / (w[None, :, None] ** 4)

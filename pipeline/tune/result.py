@@ -35,6 +35,7 @@ from pipeline.tune.search import (
     binding,
     contour,
     limits,
+    on_grid,
     optimise,
 )
 
@@ -190,12 +191,13 @@ def tune_entry(
         "limits": _limits_json(lim),
         "current": mount_entry(pred, f0, z0, count),
     }
-    out["contour"] = contour(pred, lim)
+    at_grid = on_grid(pred, lim, robust)  # one batched solve for the contour and both searches
+    out["contour"] = contour(at_grid, lim)
     for key, minimax in (("optimum", False), ("robust", True)):
         if minimax and not robust:
             out[key] = {"missing": "not computed here (railvib tune computes it)"}
             continue
-        f, z, val = optimise(pred, lim, minimax)
+        f, z, val = optimise(pred, lim, minimax, at_grid)
         if not math.isfinite(val):
             out[key] = {"missing": "no mount within the limits (stroke exceeded everywhere)"}
             continue

@@ -28,7 +28,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from model.carbody import carbody_point
-from model.tune import MountSplit, mount_split, predict_mounts, static_deflection_min_hz
+from model.tune import (
+    MountSplit,
+    mount_base,
+    mount_split,
+    predict_mounts,
+    static_deflection_min_hz,
+)
 from pipeline.analysis.weighting import weighting_response
 from pipeline.tune.cases import Case
 
@@ -100,6 +106,10 @@ class Predictor:
             [self._split(c, min(s, len(c.scenarios) - 1)) for c in self.cases]
             for s in range(self.n_scen)
         ]
+        self.bases = [
+            [mount_base(sp, c.freqs_hz) for sp, c in zip(row, self.cases, strict=True)]
+            for row in self.splits
+        ]
         w = WEIGHTING[direction]
         self.weights2 = [np.abs(weighting_response(w, c.freqs_hz)) ** 2 for c in self.cases]
         self.mass_kg = self.splits[0][0].mass_kg
@@ -118,10 +128,10 @@ class Predictor:
         for s in scen:
             fl, eq, st = 0.0, 0.0, 0.0
             per: dict[str, list] = {}
-            for c, split, w2 in zip(self.cases, self.splits[s], self.weights2, strict=True):
-                p = predict_mounts(
-                    split, c.freqs_hz, c.csd, np.tile(w2, (len(c.floor), 1)), freq_hz, zeta
-                )
+            parts = zip(self.cases, self.splits[s], self.bases[s], self.weights2, strict=True)
+            for c, split, base, w2 in parts:
+                w2 = np.tile(w2, (len(c.floor), 1))
+                p = predict_mounts(split, c.freqs_hz, c.csd, w2, freq_hz, zeta, base=base)
                 share = c.duration_s / total
                 fl = fl + share * p.floor_ms.mean(axis=1)
                 eq = eq + share * p.equipment_ms
@@ -156,22 +166,37 @@ def grid(lim: Limits) -> tuple[np.ndarray, np.ndarray]:
     return np.geomspace(lim.f_lo, lim.f_hi, GRID[0]), np.geomspace(lim.z_lo, lim.z_hi, GRID[1])
 
 
-def contour(pred: Predictor, lim: Limits) -> dict:
-    """The identified model's pooled floor rms over the search grid (``[damping][frequency]``)."""
+def on_grid(pred: Predictor, lim: Limits, robust: bool) -> Pooled:
+    """:class:`Pooled` over the search grid (frequency-major), all scenarios or the identified one."""
     fg, zg = grid(lim)
     ff, zz = (a.ravel() for a in np.meshgrid(fg, zg, indexing="ij"))
-    rms = pred(ff, zz, [0]).floor_rms[0].reshape(fg.size, zg.size).T
+    return pred(ff, zz, None if robust else [0])
+
+
+def contour(pooled: Pooled, lim: Limits) -> dict:
+    """The identified model's floor rms over the search grid (``[damping][frequency]``).
+
+    ``pooled``: :func:`on_grid`'s (its first scenario is the identified model).
+    """
+    fg, zg = grid(lim)
+    rms = pooled.floor_rms[0].reshape(fg.size, zg.size).T
     return {"frequency_hz": fg, "damping_ratio": zg, "floor_weighted_rms_ms2": rms}
 
 
-def optimise(pred: Predictor, lim: Limits, robust: bool) -> tuple[float, float, float]:
-    """``(frequency_hz, damping_ratio, objective)`` of the optimum (``robust``: minimax)."""
+def optimise(
+    pred: Predictor, lim: Limits, robust: bool, at_grid: Pooled
+) -> tuple[float, float, float]:
+    """``(frequency_hz, damping_ratio, objective)`` of the optimum (``robust``: minimax).
+
+    ``at_grid``: :func:`on_grid`'s prediction, with every scenario when ``robust``
+    (else only its first, the identified model, is used).
+    """
     from scipy.optimize import minimize
 
     scen = None if robust else [0]
     fg, zg = grid(lim)
     ff, zz = (a.ravel() for a in np.meshgrid(fg, zg, indexing="ij"))
-    obj = _objective(pred(ff, zz, scen), lim)
+    obj = _objective(at_grid if robust else _first(at_grid), lim)
     best = int(np.argmin(obj))
     if not math.isfinite(obj[best]):
         return math.nan, math.nan, math.inf
@@ -188,6 +213,16 @@ def optimise(pred: Predictor, lim: Limits, robust: bool) -> tuple[float, float, 
     x = res.x if res.fun <= obj[best] else x0
     f, z = np.exp(np.clip(x, [b[0] for b in bounds], [b[1] for b in bounds]))
     return float(f), float(z), float(min(res.fun, obj[best]))
+
+
+def _first(pooled: Pooled) -> Pooled:
+    """The identified model's row of a :class:`Pooled`."""
+    return Pooled(
+        pooled.floor_rms[:1],
+        pooled.equipment_rms[:1],
+        pooled.stroke_rms[:1],
+        {k: v[:1] for k, v in pooled.channel_ms.items()},
+    )
 
 
 def binding(f: float, z: float, stroke_rms_m: float, lim: Limits) -> list[str]:
