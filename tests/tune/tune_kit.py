@@ -105,8 +105,8 @@ def parabola_minimum(x: np.ndarray, y: np.ndarray) -> float:
     return float(-b / (2 * a))
 
 
-#: a lateral-only campaign config of :func:`vehicle` with one 3 t equipment ``box`` at the
-#: centre (type B) and the floor sensors at :data:`FLOOR_M` (format: stiffness, damping, band)
+#: a lateral-only campaign config of :func:`vehicle` with one equipment ``box`` and the
+#: floor sensors at :data:`FLOOR_M` (format: equipment, simulate and channel tables)
 CONFIG = """\
 [vehicle]
 carbody_mass_kg = 28800.0
@@ -132,17 +132,17 @@ damping_ratio = 0.03
 
 [[equipment]]
 name = "box"
-mass_kg = 3000.0
-position_m = 12.75
-length_m = 2.5
-mount_count = 8
+mass_kg = {mass_kg}
+position_m = {position_m}
+length_m = {length_m}
+mount_count = {mount_count}
 mount_stiffness_n_per_mm = {stiffness_n_per_mm:.6g}
 mount_damping_ratio = {damping_ratio}
 
 [simulate]
 noise_ms2 = 0.005
 frame_band_hz = [{band_lo}, {band_hi}]
-
+{hunting}
 [[channels]]
 name = "bf1_lat"
 source = "/bf1:y"
@@ -158,32 +158,7 @@ role = "bogie_frame"
 direction = "lateral"
 unit = "m/s^2"
 bogie = 2
-
-[[channels]]
-name = "cb_box_lat"
-source = "/cb/box:y"
-role = "car_body"
-direction = "lateral"
-unit = "m/s^2"
-position_m = 12.75
-at_equipment = "box"
-
-[[channels]]
-name = "cb_front_lat"
-source = "/cb/front:y"
-role = "car_body"
-direction = "lateral"
-unit = "m/s^2"
-position_m = 4.0
-
-[[channels]]
-name = "cb_rear_lat"
-source = "/cb/rear:y"
-role = "car_body"
-direction = "lateral"
-unit = "m/s^2"
-position_m = 21.5
-
+{floor}
 [[channels]]
 name = "eq_box_lat"
 source = "/eq/box:y"
@@ -193,13 +168,64 @@ unit = "m/s^2"
 equipment = "box"
 """
 
+#: a floor channel of :data:`CONFIG` (the one at the equipment names it)
+FLOOR_CHANNEL = """
+[[channels]]
+name = "cb{i}_lat"
+source = "/cb/{i}:y"
+role = "car_body"
+direction = "lateral"
+unit = "m/s^2"
+position_m = {x}
+{at}"""
 
-def config_text(eq: EquipmentParams, mount_count: int = 8) -> str:
-    """:data:`CONFIG` with ``eq``'s lateral mount (mass 3 t at the centre, as the config says)."""
-    k = eq.lateral_stiffness_n_per_m / mount_count / 1000.0
+#: the hunting episode of :data:`CONFIG` (whole run, both bogies) and a peak count that sees it
+HUNTING = """
+[[simulate.hunting]]
+t_start_s = {t0}
+t_end_s = {t1}
+frequency_hz = {f}
+amplitude_ms2 = {a}
+ramp_s = {ramp}
+
+[analysis.hunting]
+peak_threshold_ms2 = {threshold}
+"""
+
+
+def config_text(
+    eq: EquipmentParams, hunting: tuple[HuntingSpec, ...] = (), mount_count: int = 8
+) -> str:
+    """:data:`CONFIG` with ``eq`` (mass, position, length, lateral mount) and ``hunting``.
+
+    The floor channel at ``eq``'s position (one of :data:`FLOOR_M`) is its
+    ``at_equipment`` channel; with hunting, the peak count's threshold is half
+    the episode's amplitude so the analysis finds it.
+    """
+    floor = "".join(
+        FLOOR_CHANNEL.format(i=i, x=x, at='at_equipment = "box"\n' if x == eq.position_m else "")
+        for i, x in enumerate(FLOOR_M)
+    )
+    hunt = "".join(
+        HUNTING.format(
+            t0=h.t_start_s,
+            t1=h.t_end_s,
+            f=h.frequency_hz,
+            a=h.amplitude_ms2,
+            ramp=h.ramp_s,
+            threshold=h.amplitude_ms2 / 2,
+        )
+        for h in hunting
+    )
     return CONFIG.format(
-        stiffness_n_per_mm=k,
+        mass_kg=eq.mass_kg,
+        position_m=eq.position_m,
+        length_m=eq.length_m,
+        mount_count=mount_count,
+        stiffness_n_per_mm=eq.lateral_stiffness_n_per_m / mount_count / 1000.0,
         damping_ratio=eq.damping_ratio,
         band_lo=FRAME_BAND_HZ[0],
         band_hi=FRAME_BAND_HZ[1],
+        hunting=hunt,
+        floor=floor,
     )
