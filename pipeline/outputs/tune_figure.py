@@ -5,7 +5,8 @@ One panel per tuned equipment and direction (a ``tune.json`` entry with its
 the runs, as a colour map over the search grid (cells centred on the grid
 points, the colour bar in m/s^2), with the current mount (open circle), the
 optimum (filled triangle), the robust optimum (open triangle) and the seed's
-rule (filled circle) marked where known.
+rule (filled circle) marked where known, and iso-lines of the map at
+:data:`ISO_LEVELS` above its lowest value (:func:`iso_lines`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,60 @@ MARKS = (
     ("robust", "robust optimum", "#000000", "v", False),
     ("rule", "seed's rule", MEASURED, "o", True),
 )
+
+
+#: iso-lines drawn at these fractions above the map's lowest floor rms (2 % ... 50 % worse)
+ISO_LEVELS = (0.02, 0.05, 0.1, 0.2, 0.5)
+#: the iso-lines' colour (white: readable on every colour of the scale)
+ISO_COLOR = "#ffffff"
+
+
+def iso_lines(
+    x: np.ndarray, y: np.ndarray, v: np.ndarray, level: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Segments of the iso-line ``v = level`` of a grid (marching squares), NaN between segments.
+
+    ``v`` is ``[y][x]``. Each grid cell crossed by the level contributes one
+    segment (two at a saddle, paired by the cell's mean) between the points
+    where the level crosses its edges, found by linear interpolation of ``v``
+    along the edge; the crossing's coordinate is interpolated geometrically
+    when the axis' values are all positive (the search grid is geometric),
+    else linearly. Cells with a non-finite corner are skipped.
+    """
+    v = np.asarray(v, dtype=float)
+    xs: list[float] = []
+    ys: list[float] = []
+    for i in range(v.shape[0] - 1):
+        for j in range(v.shape[1] - 1):
+            for p, q in _cell_segments(x, y, v, i, j, level):
+                xs += [p[0], q[0], math.nan]
+                ys += [p[1], q[1], math.nan]
+    return np.array(xs), np.array(ys)
+
+
+def _cell_segments(x, y, v: np.ndarray, i: int, j: int, level: float) -> list[tuple]:
+    """The iso-line's segments ``((x, y), (x, y))`` in the cell ``v[i:i+2, j:j+2]``."""
+    corners = [(i, j), (i, j + 1), (i + 1, j + 1), (i + 1, j)]  # around the cell
+    vals = [float(v[c]) for c in corners]
+    if not all(math.isfinite(c) for c in vals):
+        return []
+    cross = []
+    for k in range(4):
+        (ia, ja), (ib, jb) = corners[k], corners[(k + 1) % 4]
+        va, vb = vals[k], vals[(k + 1) % 4]
+        if (va < level) != (vb < level):
+            t = (level - va) / (vb - va)
+            cross.append((_between(x, ja, jb, t), _between(y, ia, ib, t)))
+    # at a saddle the first pairing cuts off corners 1 and 3: right when the centre is on 0's side
+    if len(cross) == 4 and (sum(vals) / 4 < level) != (vals[0] < level):
+        cross = cross[1:] + cross[:1]
+    return list(zip(cross[::2], cross[1::2], strict=True))
+
+
+def _between(axis: np.ndarray, a: int, b: int, t: float) -> float:
+    """The point a fraction ``t`` from ``axis[a]`` to ``axis[b]`` (geometric when both > 0)."""
+    lo, hi = float(axis[a]), float(axis[b])
+    return lo * (hi / lo) ** t if lo > 0 and hi > 0 else lo + t * (hi - lo)
 
 
 def _edges(x: np.ndarray) -> np.ndarray:
@@ -60,6 +115,10 @@ def _map(ax: Panel, contour: Mapping) -> None:
             height=float(ze[i + 1] - ze[i]),
         )
     ax.set(xlim=(float(fe[0]), float(fe[-1])), ylim=(float(ze[0]), float(ze[-1])), colorbar=scale)
+    for frac in ISO_LEVELS:
+        ix, iy = iso_lines(f, z, v, lo * (1 + frac))
+        if ix.size:
+            ax.plot(ix, iy, ISO_COLOR, lw=0.8, gid="isoline")
     if fe[-1] > 3.0 * fe[0]:  # a wide range (type A, D): the grid is geometric, so is the axis
         ax.xscale = "log"
 
@@ -127,7 +186,8 @@ CAPTION = (
     "measured bogie frames) over the mount's frequency and damping within its limits. "
     "Open circle: the current (identified) mount; filled triangle: the optimum; open triangle: "
     "the robust optimum over the identification's intervals (railvib tune); filled circle: the "
-    "seed's rule for the equipment's type."
+    "seed's rule for the equipment's type. White lines: 2, 5, 10, 20 and 50 % above the map's "
+    "lowest value."
 )
 
 
