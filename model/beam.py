@@ -14,6 +14,7 @@ orders (no cancellation of large ``cosh`` and ``sinh``).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -39,11 +40,18 @@ def free_free_roots(n: int) -> np.ndarray:
     """
     if n < 0:
         raise ValueError(f"{n=} must be >= 0")
+    return _roots(n).copy()
+
+
+@lru_cache(maxsize=64)
+def _roots(n: int) -> np.ndarray:
+    """:func:`free_free_roots`, computed once per ``n`` (every model assembly evaluates shapes)."""
     roots = np.empty(n)
     for i in range(1, n + 1):
         guess = (2 * i + 1) * math.pi / 2
         # the root lies within +-pi/4 of the guess (it converges to it exponentially)
         roots[i - 1] = brentq(_freq_eq, guess - math.pi / 4, guess + math.pi / 4, xtol=1e-15)
+    roots.flags.writeable = False  # shared by every caller
     return roots
 
 
@@ -74,7 +82,7 @@ def mode_shape(order: int, x: np.ndarray | float, length: float) -> np.ndarray:
     """
     if order < 1:
         raise ValueError(f"{order=} must be >= 1")
-    lam = float(free_free_roots(order)[-1])
+    lam = float(_roots(order)[-1])
     s, oms = _sigma_terms(lam)
     u = lam * np.asarray(x, dtype=float) / length
     # cosh(u) - s sinh(u) = (1 - s) e^u / 2 + (1 + s) e^-u / 2  (stable for large u)

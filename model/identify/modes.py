@@ -31,6 +31,7 @@ from .fitting import (
 from .intervals import STEP, Nuisance, half_widths, resolved
 from .leakage import window_smoothers
 from .mounts import stiffness_ratio
+from .residual import RESIDUAL_BOUNDS, residual_names, split_mode_term, with_residual_modes
 
 
 def frame_input_model(
@@ -88,13 +89,11 @@ def frame_responses_with_laws(
     at every frequency instead of a spring and a dashpot: the model is
     assembled with those mounts undamped, their stiffness matrix found as the
     difference with the mounts twice as stiff, and the system solved per
-    frequency with ``K(f) = K + sum (k*/k_n - 1) K_mounts``.
+    frequency with ``K(f) = K + sum (k*/k_n - 1) K_mounts``. One batched
+    direct solve per frequency for all inputs (one assembly with viscous
+    mounts; the same responses as :func:`frame_responses`).
     """
     hyst = [e for e in equipment if laws.get(e.name, "viscous") == "hysteretic" and not e.rigid]
-    if not hyst:
-        return frame_responses(
-            frame_input_model(vehicle, equipment, direction), freqs_hz, inputs, outputs
-        )
     bare = [replace(e, damping_ratio=0.0) if e in hyst else e for e in equipment]
     base = frame_input_model(vehicle, bare, direction)
     w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
@@ -109,13 +108,12 @@ def frame_responses_with_laws(
         kappa = stiffness_ratio(np.asarray(freqs_hz) / f_n, e.damping_ratio, "hysteretic")
         dyn += (kappa - 1.0)[:, None, None] * d_k[None]
     rq, ru = base.rows(outputs)
-    cols = []
-    for name in inputs:
-        u, f = base.input_vector({name: 1.0})
-        rhs = (base.Ku @ u + base.F @ f)[None, :] + 1j * w[:, None] * (base.Cu @ u)[None, :]
-        q = np.linalg.solve(dyn, rhs[..., None])[..., 0]
-        cols.append(q @ rq.T + (ru @ u)[None, :])
-    return np.stack(cols, axis=2)
+    vecs = [base.input_vector({name: 1.0}) for name in inputs]  # every input in one solve
+    b0 = np.stack([base.Ku @ u + base.F @ f for u, f in vecs], axis=1)  # (n, q)
+    b1 = np.stack([base.Cu @ u for u, _ in vecs], axis=1)
+    q = np.linalg.solve(dyn, b0[None] + 1j * w[:, None, None] * b1[None])  # (nf, n, q)
+    direct = np.stack([ru @ u for u, _ in vecs], axis=1)  # (n_out, q)
+    return np.einsum("on,fnq->foq", rq, q) + direct[None]
 
 
 def fit_mode(
@@ -186,9 +184,12 @@ def fit_mode(
     subs, outs, fulls = [k[0] for k in keep], [k[1] for k in keep], [k[2] for k in keep]
     laws = dict(laws or {})
     args = (fulls, subs, outs, vehicle, equipment, prior, inputs, laws)
-    solved = {scaled: _solve_mode(args, start, scaled) for scaled in (False, True)}
-    scaled = _select_form(solved)
-    prob, theta, cov, s2, dof, lower, upper = solved[scaled]
+    solved = {level: _solve_mode(args, start, level) for level in (0, 1)}
+    if intervals and _select_form(solved) == 1:  # the residual modes, from the scaled solution
+        theta1 = solved[1][1]
+        solved[2] = _solve_mode(args, np.insert(theta1, 2 + len(outs), 0.0), 2)
+    level = _select_form(solved)
+    prob, theta, cov, s2, dof, lower, upper = solved[level]
     coherence = np.concatenate([s.coherence for s in subs])
     status = "ok"
     if theta[0] <= lower[0] + 1e-3 or theta[0] >= upper[0] - 1e-3:
@@ -197,25 +198,30 @@ def fit_mode(
         status = "low_coherence"
     elif theta[1] <= lower[1] + 1e-3 or theta[1] >= upper[1] - 1e-3:
         status = "damping_at_bound"
-    form = "carbody_modal_scaled" if scaled else "carbody_modal"
+    form = FORMS[level]
     if not intervals:
         return make_result(prob, theta, cov, s2, dof, status, model_form=form)
-    nuisance = _equipment_nuisance(*args, equipment_cov or {}, scaled)
+    nuisance = _equipment_nuisance(*args, equipment_cov or {}, level)
     half, basis, parts = half_widths(prob, theta, cov, dof, nuisance)
     status, half = resolved(status, theta, half, (lo, hi), data_half(parts))
     return make_result(prob, theta, cov, s2, dof, status, half, basis, parts, form)
 
 
-def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
+#: The mode's model forms by level (:func:`_mode_predictor`): ``(ln f, ln zeta)`` alone; with
+#: the shape scales per output and each equipment's rotation and coupling scales; and with the
+#: residual modes' amplitude besides.
+FORMS = {0: "carbody_modal", 1: "carbody_modal_scaled", 2: "carbody_modal_residual"}
+
+
+def _solve_mode(args: tuple, start: np.ndarray | None, level: int) -> tuple:
     """One form's least-squares solution: ``(prob, theta, cov, s2, dof, lower, upper)``.
 
-    ``scaled``: with the shape scales per output and each equipment's rotation
-    and coupling scales (:func:`_mode_predictor`); else ``(ln f, ln zeta)`` alone.
+    ``level``: a key of :data:`FORMS`.
     """
     fulls, subs, outs, vehicle, equipment, prior, inputs, laws = args
-    prob = make_problem(subs, _mode_predictor(*args, shapes=scaled))
-    n_eq = _n_rotations(equipment) if scaled and EQUIPMENT_SCALES else 0
-    lower, upper = _bounds(prior, len(outs) if scaled else 0, n_eq)
+    prob = make_problem(subs, _mode_predictor(*args, level=level))
+    n_eq = _n_rotations(equipment) if level and EQUIPMENT_SCALES else 0
+    lower, upper = _bounds(prior, len(outs) if level else 0, n_eq, level == 2)
     z0 = max(prior.damping_ratio, 0.01)
     nuis = np.zeros(lower.size - 2)
     starts = [
@@ -226,7 +232,7 @@ def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
     return (prob, *solve(prob, starts, lower, upper), lower, upper)
 
 
-def _select_form(solved: Mapping[bool, tuple]) -> bool:
+def _select_form(solved: Mapping[int, tuple]) -> int:
     """The form with the lower AIC, ``chi2 / s2 + 2 k`` (``s2`` the richer form's residual variance).
 
     The scales cost their parameters' worth of resolution (the damping is then
@@ -236,9 +242,9 @@ def _select_form(solved: Mapping[bool, tuple]) -> bool:
     """
     s2 = max(float(solved[max(solved)][3]), 1e-12)  # the richer form's residual variance
     aic = {}
-    for scaled, (prob, theta, *_rest) in solved.items():
+    for level, (prob, theta, *_rest) in solved.items():
         chi2 = float(np.sum(prob.residuals(theta) ** 2))
-        aic[scaled] = chi2 / s2 + 2 * theta.size
+        aic[level] = chi2 / s2 + 2 * theta.size
     return min(aic, key=aic.get)
 
 
@@ -252,7 +258,7 @@ def _equipment_nuisance(
     inputs: Sequence[str],
     laws: Mapping[str, str],
     equipment_cov: Mapping[str, np.ndarray],
-    shapes: bool = True,
+    level: int = 1,
 ) -> Nuisance:
     """The mode model's derivative in each equipment's ``(ln f, ln zeta)``, with their covariance."""
     d = prior.direction
@@ -270,7 +276,7 @@ def _equipment_nuisance(
             )
             for e in equipment
         ]
-        predict = _mode_predictor(fulls, subs, outputs, vehicle, eqs, prior, inputs, laws, shapes)
+        predict = _mode_predictor(fulls, subs, outputs, vehicle, eqs, prior, inputs, laws, level)
         return predict(theta)
 
     def nuisance(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -296,46 +302,59 @@ def _mode_predictor(
     prior: ModeParams,
     inputs: Sequence[str],
     laws: Mapping[str, str],
-    shapes: bool = True,
+    level: int = 1,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """``theta -> E[H1]`` stacked over the estimates (:mod:`~model.identify.leakage`).
 
-    ``theta = (ln f, ln zeta, ln s_1, ..., ln s_J, ln rho_1, ..., ln rho_E)``:
-    ``s_j`` scales the mode's term at output ``j`` (the shape value there times
-    the bogies'), so the damping is read from the resonance's width and not
-    from its height, which a mode shape that is not the uniform beam's gets
-    wrong; ``rho_e`` scales equipment ``e``'s rotation frequency on its two
-    mount lines (near a node the mode's slope drives that rotation and the two
-    tune against each other). A ``theta`` of two entries holds both at 1.
+    ``theta = (ln f, ln zeta, ln s_1, ..., ln s_J, [r,] ln rho_1, ..., ln rho_E,
+    ln c_1, ..., ln c_E)`` by ``level`` (:data:`FORMS`): ``s_j`` scales the
+    mode's term at output ``j`` (the shape value there times the bogies'), so
+    the damping is read from the resonance's width and not from its height,
+    which a mode shape that is not the uniform beam's gets wrong; ``r``
+    (level 2 only, linear) is the amplitude of the residual modes' terms
+    (:mod:`~model.identify.residual`; 0: none, 1: the uniform beam's);
+    ``rho_e`` scales equipment ``e``'s rotation frequency on its two mount
+    lines (near a node the mode's slope drives that rotation and the two tune
+    against each other), ``c_e`` its coupling. Level 0: ``(ln f, ln zeta)``
+    alone, the rest held at 1 (``r`` at 0, no residual modes).
     """
     fine_hz, smooth = window_smoothers(fulls, subs)
     n_out = len(smooth)
-    n_shape = n_out if shapes else 0
-    cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+    n_shape = n_out if level else 0
+    n_res = 1 if level == 2 else 0
+    cache: dict[tuple, tuple[np.ndarray, ...]] = {}
+    base = with_residual_modes(vehicle, prior.name) if n_res else vehicle
+    # the output points depend on positions and shapes only, not on the fitted values
+    model = frame_input_model(base, equipment, prior.direction)
+    names = residual_names(with_residual_modes(vehicle, prior.name), prior.name)
+    terms = split_mode_term(model, outputs, prior.name, names)
+    points = [p for t in terms[: 3 if n_res else 2] for p in t]
 
-    def parts(key: tuple) -> tuple[np.ndarray, np.ndarray]:
+    def parts(key: tuple) -> tuple[np.ndarray, ...]:
         if key not in cache:
             veh = with_mode(vehicle, prior.name, key[0], key[1])
+            veh = with_residual_modes(veh, prior.name) if n_res else veh
             n_eq = len(key[2:]) // 2
             eqs = (
                 with_rotation(equipment, prior.direction, key[2 : 2 + n_eq], key[2 + n_eq :])
                 if n_eq
                 else equipment
             )
-            model = frame_input_model(veh, eqs, prior.direction)
-            rigid, modal = split_mode_term(model, outputs, prior.name)
             h = frame_responses_with_laws(
-                veh, eqs, prior.direction, laws, fine_hz, inputs, rigid + modal
-            )  # (n_fine, 2 n_out, q)
+                veh, eqs, prior.direction, laws, fine_hz, inputs, points
+            )  # (n_fine, 3 n_out, q): rigid, the mode's term, the residual modes' terms
             cache.clear()
-            cache[key] = (h[:, : len(rigid)], h[:, len(rigid) :])
+            cache[key] = tuple(h[:, i * n_out : (i + 1) * n_out] for i in range(2 + n_res))
+            if not n_res:  # no residual modes in this form: their terms are left out
+                cache[key] += (np.zeros_like(cache[key][1]),)
         return cache[key]
 
     def predict(theta: np.ndarray) -> np.ndarray:
         ex = np.exp(theta)
-        rigid, modal = parts(tuple(float(x) for x in (*ex[:2], *ex[2 + n_shape :])))
+        rigid, modal, resid = parts(tuple(float(x) for x in (*ex[:2], *ex[2 + n_shape + n_res :])))
         scale = ex[2 : 2 + n_out] if theta.size > 2 and n_shape else np.ones(n_out)
-        h = rigid + scale[None, :, None] * modal
+        amp = float(theta[2 + n_shape]) if theta.size > 2 and n_res else 0.0
+        h = rigid + scale[None, :, None] * modal + amp * resid
         return np.concatenate([sm(h[:, j, :]) for j, sm in enumerate(smooth)])
 
     return predict
@@ -357,13 +376,21 @@ def _n_rotations(equipment: Sequence[EquipmentParams]) -> int:
     return sum(1 for e in equipment if not e.rigid)
 
 
-def _bounds(prior: ModeParams, n_out: int, n_eq: int) -> tuple[np.ndarray, np.ndarray]:
+def _bounds(
+    prior: ModeParams, n_out: int, n_eq: int, residual: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Log bounds of ``(f, zeta, s_1..s_J, rho_1..rho_E, c_1..c_E)`` (:func:`_mode_predictor`)."""
     lower = [0.5 * prior.frequency_hz, ZETA_BOUNDS[0], *[SHAPE_BOUNDS[0]] * n_out]
     upper = [2.0 * prior.frequency_hz, ZETA_BOUNDS[1], *[SHAPE_BOUNDS[1]] * n_out]
     lower += [ROTATION_BOUNDS[0]] * n_eq + [COUPLING_BOUNDS[0]] * n_eq
     upper += [ROTATION_BOUNDS[1]] * n_eq + [COUPLING_BOUNDS[1]] * n_eq
-    return np.log(lower), np.log(upper)
+    lo, hi = np.log(lower), np.log(upper)
+    if residual:  # the residual modes' amplitude, linear, after the shapes
+        lo, hi = (
+            np.insert(lo, 2 + n_out, RESIDUAL_BOUNDS[0]),
+            np.insert(hi, 2 + n_out, RESIDUAL_BOUNDS[1]),
+        )
+    return lo, hi
 
 
 def with_rotation(
@@ -399,17 +426,6 @@ def with_rotation(
             i += 1
         out.append(e)
     return out
-
-
-def split_mode_term(
-    model: LinearModel, outputs: Sequence[str | Point], mode: str
-) -> tuple[list[Point], list[Point]]:
-    """Each output point without the mode's coordinate, and the mode's coordinate term alone."""
-    coord = f"carbody.q_{mode}"
-    pts = [model.points[p] if isinstance(p, str) else p for p in outputs]
-    rigid = [Point({k: v for k, v in p.terms.items() if k != coord}) for p in pts]
-    modal = [Point({coord: p.terms.get(coord, 0.0)}) for p in pts]
-    return rigid, modal
 
 
 def identify_mode(
