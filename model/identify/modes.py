@@ -31,7 +31,6 @@ from .fitting import (
 from .intervals import STEP, Nuisance, half_widths, resolved
 from .leakage import window_smoothers
 from .mounts import stiffness_ratio
-from .residual import RESIDUAL_BOUNDS, residual_names, split_mode_term, with_residual_modes
 
 
 def frame_input_model(
@@ -184,12 +183,9 @@ def fit_mode(
     subs, outs, fulls = [k[0] for k in keep], [k[1] for k in keep], [k[2] for k in keep]
     laws = dict(laws or {})
     args = (fulls, subs, outs, vehicle, equipment, prior, inputs, laws)
-    solved = {level: _solve_mode(args, start, level) for level in (0, 1)}
-    if intervals and _select_form(solved) == 1:  # the residual modes, from the scaled solution
-        theta1 = solved[1][1]
-        solved[2] = _solve_mode(args, np.insert(theta1, 2 + len(outs), 0.0), 2)
-    level = _select_form(solved)
-    prob, theta, cov, s2, dof, lower, upper = solved[level]
+    solved = {scaled: _solve_mode(args, start, scaled) for scaled in (False, True)}
+    scaled = _select_form(solved)
+    prob, theta, cov, s2, dof, lower, upper = solved[scaled]
     coherence = np.concatenate([s.coherence for s in subs])
     status = "ok"
     if theta[0] <= lower[0] + 1e-3 or theta[0] >= upper[0] - 1e-3:
@@ -198,30 +194,25 @@ def fit_mode(
         status = "low_coherence"
     elif theta[1] <= lower[1] + 1e-3 or theta[1] >= upper[1] - 1e-3:
         status = "damping_at_bound"
-    form = FORMS[level]
+    form = "carbody_modal_scaled" if scaled else "carbody_modal"
     if not intervals:
         return make_result(prob, theta, cov, s2, dof, status, model_form=form)
-    nuisance = _equipment_nuisance(*args, equipment_cov or {}, level)
+    nuisance = _equipment_nuisance(*args, equipment_cov or {}, scaled)
     half, basis, parts = half_widths(prob, theta, cov, dof, nuisance)
     status, half = resolved(status, theta, half, (lo, hi), data_half(parts))
     return make_result(prob, theta, cov, s2, dof, status, half, basis, parts, form)
 
 
-#: The mode's model forms by level (:func:`_mode_predictor`): ``(ln f, ln zeta)`` alone; with
-#: the shape scales per output and each equipment's rotation and coupling scales; and with the
-#: residual modes' amplitude besides.
-FORMS = {0: "carbody_modal", 1: "carbody_modal_scaled", 2: "carbody_modal_residual"}
-
-
-def _solve_mode(args: tuple, start: np.ndarray | None, level: int) -> tuple:
+def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
     """One form's least-squares solution: ``(prob, theta, cov, s2, dof, lower, upper)``.
 
-    ``level``: a key of :data:`FORMS`.
+    ``scaled``: with the shape scales per output and each equipment's rotation
+    and coupling scales (:func:`_mode_predictor`); else ``(ln f, ln zeta)`` alone.
     """
     fulls, subs, outs, vehicle, equipment, prior, inputs, laws = args
-    prob = make_problem(subs, _mode_predictor(*args, level=level))
-    n_eq = _n_rotations(equipment) if level and EQUIPMENT_SCALES else 0
-    lower, upper = _bounds(prior, len(outs) if level else 0, n_eq, level == 2)
+    prob = make_problem(subs, _mode_predictor(*args, shapes=scaled))
+    n_eq = _n_rotations(equipment) if scaled and EQUIPMENT_SCALES else 0
+    lower, upper = _bounds(prior, len(outs) if scaled else 0, n_eq)
     z0 = max(prior.damping_ratio, 0.01)
     nuis = np.zeros(lower.size - 2)
     starts = [
@@ -232,7 +223,7 @@ def _solve_mode(args: tuple, start: np.ndarray | None, level: int) -> tuple:
     return (prob, *solve(prob, starts, lower, upper), lower, upper)
 
 
-def _select_form(solved: Mapping[int, tuple]) -> int:
+def _select_form(solved: Mapping[bool, tuple]) -> bool:
     """The form with the lower AIC, ``chi2 / s2 + 2 k`` (``s2`` the richer form's residual variance).
 
     The scales cost their parameters' worth of resolution (the damping is then
@@ -242,9 +233,9 @@ def _select_form(solved: Mapping[int, tuple]) -> int:
     """
     s2 = max(float(solved[max(solved)][3]), 1e-12)  # the richer form's residual variance
     aic = {}
-    for level, (prob, theta, *_rest) in solved.items():
+    for scaled, (prob, theta, *_rest) in solved.items():
         chi2 = float(np.sum(prob.residuals(theta) ** 2))
-        aic[level] = chi2 / s2 + 2 * theta.size
+        aic[scaled] = chi2 / s2 + 2 * theta.size
     return min(aic, key=aic.get)
 
 
@@ -258,7 +249,7 @@ def _equipment_nuisance(
     inputs: Sequence[str],
     laws: Mapping[str, str],
     equipment_cov: Mapping[str, np.ndarray],
-    level: int = 1,
+    shapes: bool = True,
 ) -> Nuisance:
     """The mode model's derivative in each equipment's ``(ln f, ln zeta)``, with their covariance."""
     d = prior.direction
@@ -276,7 +267,7 @@ def _equipment_nuisance(
             )
             for e in equipment
         ]
-        predict = _mode_predictor(fulls, subs, outputs, vehicle, eqs, prior, inputs, laws, level)
+        predict = _mode_predictor(fulls, subs, outputs, vehicle, eqs, prior, inputs, laws, shapes)
         return predict(theta)
 
     def nuisance(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -302,38 +293,30 @@ def _mode_predictor(
     prior: ModeParams,
     inputs: Sequence[str],
     laws: Mapping[str, str],
-    level: int = 1,
+    shapes: bool = True,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """``theta -> E[H1]`` stacked over the estimates (:mod:`~model.identify.leakage`).
 
-    ``theta = (ln f, ln zeta, ln s_1, ..., ln s_J, [r,] ln rho_1, ..., ln rho_E,
-    ln c_1, ..., ln c_E)`` by ``level`` (:data:`FORMS`): ``s_j`` scales the
-    mode's term at output ``j`` (the shape value there times the bogies'), so
-    the damping is read from the resonance's width and not from its height,
-    which a mode shape that is not the uniform beam's gets wrong; ``r``
-    (level 2 only, linear) is the amplitude of the residual modes' terms
-    (:mod:`~model.identify.residual`; 0: none, 1: the uniform beam's);
-    ``rho_e`` scales equipment ``e``'s rotation frequency on its two mount
-    lines (near a node the mode's slope drives that rotation and the two tune
-    against each other), ``c_e`` its coupling. Level 0: ``(ln f, ln zeta)``
-    alone, the rest held at 1 (``r`` at 0, no residual modes).
+    ``theta = (ln f, ln zeta, ln s_1, ..., ln s_J, ln rho_1, ..., ln rho_E)``:
+    ``s_j`` scales the mode's term at output ``j`` (the shape value there times
+    the bogies'), so the damping is read from the resonance's width and not
+    from its height, which a mode shape that is not the uniform beam's gets
+    wrong; ``rho_e`` scales equipment ``e``'s rotation frequency on its two
+    mount lines (near a node the mode's slope drives that rotation and the two
+    tune against each other). A ``theta`` of two entries holds both at 1.
     """
     fine_hz, smooth = window_smoothers(fulls, subs)
     n_out = len(smooth)
-    n_shape = n_out if level else 0
-    n_res = 1 if level == 2 else 0
-    cache: dict[tuple, tuple[np.ndarray, ...]] = {}
-    base = with_residual_modes(vehicle, prior.name) if n_res else vehicle
+    n_shape = n_out if shapes else 0
+    cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
     # the output points depend on positions and shapes only, not on the fitted values
-    model = frame_input_model(base, equipment, prior.direction)
-    names = residual_names(with_residual_modes(vehicle, prior.name), prior.name)
-    terms = split_mode_term(model, outputs, prior.name, names)
-    points = [p for t in terms[: 3 if n_res else 2] for p in t]
+    rigid, modal = split_mode_term(
+        frame_input_model(vehicle, equipment, prior.direction), outputs, prior.name
+    )
 
-    def parts(key: tuple) -> tuple[np.ndarray, ...]:
+    def parts(key: tuple) -> tuple[np.ndarray, np.ndarray]:
         if key not in cache:
             veh = with_mode(vehicle, prior.name, key[0], key[1])
-            veh = with_residual_modes(veh, prior.name) if n_res else veh
             n_eq = len(key[2:]) // 2
             eqs = (
                 with_rotation(equipment, prior.direction, key[2 : 2 + n_eq], key[2 + n_eq :])
@@ -341,20 +324,17 @@ def _mode_predictor(
                 else equipment
             )
             h = frame_responses_with_laws(
-                veh, eqs, prior.direction, laws, fine_hz, inputs, points
-            )  # (n_fine, 3 n_out, q): rigid, the mode's term, the residual modes' terms
+                veh, eqs, prior.direction, laws, fine_hz, inputs, rigid + modal
+            )  # (n_fine, 2 n_out, q)
             cache.clear()
-            cache[key] = tuple(h[:, i * n_out : (i + 1) * n_out] for i in range(2 + n_res))
-            if not n_res:  # no residual modes in this form: their terms are left out
-                cache[key] += (np.zeros_like(cache[key][1]),)
+            cache[key] = (h[:, : len(rigid)], h[:, len(rigid) :])
         return cache[key]
 
     def predict(theta: np.ndarray) -> np.ndarray:
         ex = np.exp(theta)
-        rigid, modal, resid = parts(tuple(float(x) for x in (*ex[:2], *ex[2 + n_shape + n_res :])))
+        rigid, modal = parts(tuple(float(x) for x in (*ex[:2], *ex[2 + n_shape :])))
         scale = ex[2 : 2 + n_out] if theta.size > 2 and n_shape else np.ones(n_out)
-        amp = float(theta[2 + n_shape]) if theta.size > 2 and n_res else 0.0
-        h = rigid + scale[None, :, None] * modal + amp * resid
+        h = rigid + scale[None, :, None] * modal
         return np.concatenate([sm(h[:, j, :]) for j, sm in enumerate(smooth)])
 
     return predict
@@ -376,21 +356,13 @@ def _n_rotations(equipment: Sequence[EquipmentParams]) -> int:
     return sum(1 for e in equipment if not e.rigid)
 
 
-def _bounds(
-    prior: ModeParams, n_out: int, n_eq: int, residual: bool = False
-) -> tuple[np.ndarray, np.ndarray]:
+def _bounds(prior: ModeParams, n_out: int, n_eq: int) -> tuple[np.ndarray, np.ndarray]:
     """Log bounds of ``(f, zeta, s_1..s_J, rho_1..rho_E, c_1..c_E)`` (:func:`_mode_predictor`)."""
     lower = [0.5 * prior.frequency_hz, ZETA_BOUNDS[0], *[SHAPE_BOUNDS[0]] * n_out]
     upper = [2.0 * prior.frequency_hz, ZETA_BOUNDS[1], *[SHAPE_BOUNDS[1]] * n_out]
     lower += [ROTATION_BOUNDS[0]] * n_eq + [COUPLING_BOUNDS[0]] * n_eq
     upper += [ROTATION_BOUNDS[1]] * n_eq + [COUPLING_BOUNDS[1]] * n_eq
-    lo, hi = np.log(lower), np.log(upper)
-    if residual:  # the residual modes' amplitude, linear, after the shapes
-        lo, hi = (
-            np.insert(lo, 2 + n_out, RESIDUAL_BOUNDS[0]),
-            np.insert(hi, 2 + n_out, RESIDUAL_BOUNDS[1]),
-        )
-    return lo, hi
+    return np.log(lower), np.log(upper)
 
 
 def with_rotation(
@@ -426,6 +398,17 @@ def with_rotation(
             i += 1
         out.append(e)
     return out
+
+
+def split_mode_term(
+    model: LinearModel, outputs: Sequence[str | Point], mode: str
+) -> tuple[list[Point], list[Point]]:
+    """Each output point without the mode's coordinate, and the mode's coordinate term alone."""
+    coord = f"carbody.q_{mode}"
+    pts = [model.points[p] if isinstance(p, str) else p for p in outputs]
+    rigid = [Point({k: v for k, v in p.terms.items() if k != coord}) for p in pts]
+    modal = [Point({coord: p.terms.get(coord, 0.0)}) for p in pts]
+    return rigid, modal
 
 
 def identify_mode(

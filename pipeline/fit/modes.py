@@ -34,7 +34,6 @@ from model.identify import (
 from model.identify.intervals import ci_components
 from model.identify.modes import EQUIPMENT_SCALES, with_rotation
 from model.identify.mounts import MountForm, rotation_ratio
-from model.identify.residual import with_residual_modes
 from model.identify.suspension import mount_line_points
 from model.params import EquipmentParams, ModeParams, VehicleParams
 from pipeline.config import Config
@@ -89,7 +88,7 @@ def mode_fits(
             setup.inputs,
             setup.extra,
             setup.fs,
-            [output_point(with_residual_modes(vehicle, mode.name), c, d) for c in cbs],
+            [output_point(vehicle, c, d) for c in cbs],
             current,
             identified_equipment(equipment, fits, d),
             mode.name,

@@ -61,7 +61,6 @@ def test_every_run_is_fitted_with_its_model_form(rows) -> None:
     assert {f for p, f in forms if p.startswith("mode")} <= {
         "carbody_modal",
         "carbody_modal_scaled",
-        "carbody_modal_residual",
     }
     assert all(r[2] is not None for r in rows)
 
