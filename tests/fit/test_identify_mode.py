@@ -101,3 +101,15 @@ def test_single_bogie_input_leaves_the_other_bogie_as_noise(rng):
 
 def test_broadband_helper_is_unit_rms(rng):
     assert abs(np.std(broadband(10000, rng)) - 1) < 1e-9
+
+
+def test_responses_with_laws_match_the_models_frf_for_viscous_mounts():
+    """frame_responses_with_laws (one batched direct solve) equals frame_responses (model.frf)."""
+    from model.identify.modes import frame_responses_with_laws
+
+    veh, eq = vehicle_with_mode(8.5, 0.03), [converter(6.8, 0.1)]
+    f = np.linspace(0.5, 15.0, 60)
+    outs = ["carbody_at_converter", "carbody_centre", "equipment_converter"]
+    ref = frame_responses(frame_input_model(veh, eq, "lateral"), f, INPUTS, outs)
+    got = frame_responses_with_laws(veh, eq, "lateral", {}, f, INPUTS, outs)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
