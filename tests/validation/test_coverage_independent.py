@@ -36,9 +36,11 @@ FULL = os.environ.get("RAILVIB_FULL_VALIDATION") == "1"
 #: Done-when limits not met yet, with what was measured (default suite; full campaign in docs).
 NOT_MET: dict[tuple[str, str], str] = {
     ("suspension_frequency", "coverage"): "measured 83 %: at the node the mount-line motion the "
-    "model predicts (a uniform beam's mode shape) is off, and no residual shows it",
-    ("mode_frequency", "coverage"): "measured 79 %: a -0.4 to -1 % bias (the car body's higher "
-    "modes and mass distribution are not in the model)",
+    "model predicts (a uniform beam's mode shape) is off, and no residual shows it (the mode "
+    "fit's measured shape scale in its place did not help on the development seeds)",
+    ("mode_frequency", "coverage"): "measured 79 %: a -0.4 to -0.9 % bias; on development seeds "
+    "the non-uniform car body's higher modes and shape (box at the centre) and the heavy box's "
+    "coupling (near the node) make it; a fitted higher-mode background gained nothing here",
     ("mode_damping", "half_width"): "measured 34 %: the shape scales leave the damping to the "
     "resonance's width",
     ("mode_damping", "error"): "measured 14 %",
