@@ -88,13 +88,11 @@ def frame_responses_with_laws(
     at every frequency instead of a spring and a dashpot: the model is
     assembled with those mounts undamped, their stiffness matrix found as the
     difference with the mounts twice as stiff, and the system solved per
-    frequency with ``K(f) = K + sum (k*/k_n - 1) K_mounts``.
+    frequency with ``K(f) = K + sum (k*/k_n - 1) K_mounts``. One batched
+    direct solve per frequency for all inputs (one assembly with viscous
+    mounts; the same responses as :func:`frame_responses`).
     """
     hyst = [e for e in equipment if laws.get(e.name, "viscous") == "hysteretic" and not e.rigid]
-    if not hyst:
-        return frame_responses(
-            frame_input_model(vehicle, equipment, direction), freqs_hz, inputs, outputs
-        )
     bare = [replace(e, damping_ratio=0.0) if e in hyst else e for e in equipment]
     base = frame_input_model(vehicle, bare, direction)
     w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
@@ -109,13 +107,12 @@ def frame_responses_with_laws(
         kappa = stiffness_ratio(np.asarray(freqs_hz) / f_n, e.damping_ratio, "hysteretic")
         dyn += (kappa - 1.0)[:, None, None] * d_k[None]
     rq, ru = base.rows(outputs)
-    cols = []
-    for name in inputs:
-        u, f = base.input_vector({name: 1.0})
-        rhs = (base.Ku @ u + base.F @ f)[None, :] + 1j * w[:, None] * (base.Cu @ u)[None, :]
-        q = np.linalg.solve(dyn, rhs[..., None])[..., 0]
-        cols.append(q @ rq.T + (ru @ u)[None, :])
-    return np.stack(cols, axis=2)
+    vecs = [base.input_vector({name: 1.0}) for name in inputs]  # every input in one solve
+    b0 = np.stack([base.Ku @ u + base.F @ f for u, f in vecs], axis=1)  # (n, q)
+    b1 = np.stack([base.Cu @ u for u, _ in vecs], axis=1)
+    q = np.linalg.solve(dyn, b0[None] + 1j * w[:, None, None] * b1[None])  # (nf, n, q)
+    direct = np.stack([ru @ u for u, _ in vecs], axis=1)  # (n_out, q)
+    return np.einsum("on,fnq->foq", rq, q) + direct[None]
 
 
 def fit_mode(
@@ -312,6 +309,10 @@ def _mode_predictor(
     n_out = len(smooth)
     n_shape = n_out if shapes else 0
     cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+    # the output points depend on positions and shapes only, not on the fitted values
+    rigid, modal = split_mode_term(
+        frame_input_model(vehicle, equipment, prior.direction), outputs, prior.name
+    )
 
     def parts(key: tuple) -> tuple[np.ndarray, np.ndarray]:
         if key not in cache:
@@ -322,8 +323,6 @@ def _mode_predictor(
                 if n_eq
                 else equipment
             )
-            model = frame_input_model(veh, eqs, prior.direction)
-            rigid, modal = split_mode_term(model, outputs, prior.name)
             h = frame_responses_with_laws(
                 veh, eqs, prior.direction, laws, fine_hz, inputs, rigid + modal
             )  # (n_fine, 2 n_out, q)
