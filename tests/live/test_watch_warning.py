@@ -68,3 +68,26 @@ def test_watch_warns_before_the_first_alarm(tmp_path, capsys):
     # the true damping averaged over the estimate's window is near the level when it warns
     t = np.linspace(warning["t_start_s"], warning["t_end_s"], 200)
     assert 0.02 < float(np.mean(_zeta(t))) < 0.07
+
+
+def test_one_warning_until_the_damping_recovers():
+    """A damping held below the level gives one ``warning``, not one every 10 s; an estimate
+    back above it re-arms the watch (the mode here at 6 Hz, no speed channel)."""
+    from pipeline.config import parse_config
+    from pipeline.live.damping_watch import DampingWatch
+
+    fs, rng = 40.0, np.random.default_rng(3)
+
+    def ambient(zeta: float) -> np.ndarray:  # 150 s of a 6 Hz mode's response to white noise
+        f = np.fft.rfftfreq(int(150 * fs), 1 / fs) / 6.0
+        y = np.fft.irfft(np.fft.rfft(rng.normal(size=f.size * 2 - 2)) / (1 - f**2 + 2j * zeta * f))
+        return y / y.std() + 0.3 * rng.normal(size=y.size)
+
+    low, high = ambient(0.02), ambient(0.12)
+    watch = DampingWatch(parse_config({}), fs, 0.0, None, (0.46, 0.75))
+    got = watch.feed(low)  # estimates at 60, 70, ..., 150 s: all about 0.02
+    assert [d.state for d in got] == ["warning"]
+    assert got[0].extra["damping_ratio"] < 0.05
+    assert watch.feed(high) == []  # the 90 s window fills with 0.12: no warning
+    assert watch.below is False
+    assert [d.state for d in watch.feed(low)] == ["warning"]  # below again: a new warning
