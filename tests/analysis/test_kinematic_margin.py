@@ -145,13 +145,32 @@ def test_run_margin_without_a_speed_channel():
     from pipeline.config import parse_config
     from pipeline.types import Channel, Run
 
-    x = ambient(np.random.default_rng(11), 180.0, 6.0, 0.08)
-    frame = Channel("bf", "bogie_frame", x, FS, direction="lateral", bogie=1)
-    box = Channel("ab", "axle_box", x, FS, direction="lateral", bogie=1)
-    m = hunting_margin(Run("r", "mem", {"bf": frame, "ab": box}), parse_config({}), [], (R0, B0))
+    rng = np.random.default_rng(11)
+    frame = Channel("bf", "bogie_frame", ambient(rng, 180.0, 6.0, 0.04), FS, direction="lateral")
+    box = Channel("ab", "axle_box", ambient(rng, 180.0, 6.0, 0.08), FS, direction="lateral")
+    run = Run("r", "mem", {"ab": box, "bf": frame})
+    m = hunting_margin(run, parse_config({}), [], (R0, B0))
     assert [s["channel"] for s in m["sections"]] == ["bf", "ab"]  # frames, then axle boxes
-    assert m["status"] == "ok" and m["damping_ratio"] == pytest.approx(0.08, rel=0.2)
+    assert m["sections"][1]["damping_ratio"] == pytest.approx(0.08, rel=0.2)
+    # the run's margin is its lowest resolved damping: the frame's 0.04, below the warning level
+    assert m["status"] == "ok" and m["channel"] == "bf"
+    assert m["damping_ratio"] == pytest.approx(0.04, rel=0.2)
     assert m["speed_kmh"] is None and m["equivalent_conicity"] is None
     assert m["critical_speed_kmh"] is None and m["margin_reason"].startswith("too few speeds: 0")
     assert any("no speed channel" in n for n in m["notes"])
-    assert m["below_warning"] is False
+    assert m["below_warning"] is True
+
+
+def test_trend_interval_widened_by_the_scatter_about_the_line():
+    """Per-run errors that understate the scatter: the slope's standard error is ordinary least
+    squares' ``s / sqrt(Sxx)`` (``s^2`` the residual variance, n - 2 dof), not ``se / sqrt(Sxx)``."""
+    v = np.linspace(180.0, 300.0, 6)
+    z = 0.001 * (330.0 - v) + np.array([0.01, -0.012, 0.004, 0.009, -0.013, 0.002])
+    tr = speed_trend(v, z, np.full(6, 1e-4), 0.05)
+    b, a = np.polyfit(v, z, 1)
+    s2 = float(np.sum((z - a - b * v) ** 2)) / 4
+    assert tr.slope_per_kmh == pytest.approx(b, rel=1e-9)
+    assert tr.slope_se == pytest.approx(math.sqrt(s2 / np.sum((v - v.mean()) ** 2)), rel=1e-9)
+    # errors that overstate it are kept: the interval is never narrowed below them
+    wide = speed_trend(v, z, np.full(6, 0.05), 0.05)
+    assert wide.slope_se == pytest.approx(0.05 / math.sqrt(np.sum((v - v.mean()) ** 2)), rel=1e-9)
