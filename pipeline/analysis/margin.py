@@ -114,17 +114,25 @@ def fieller_interval(
     return ((-qb - root) / (2 * qa), (-qb + root) / (2 * qa))
 
 
-def _weighted_line(v: np.ndarray, z: np.ndarray, se: np.ndarray):
-    """``(a, b, cov, dof)`` of the weighted line about the mean speed (scaled covariance)."""
+def _weighted_lsq(x: np.ndarray, z: np.ndarray, se: np.ndarray):
+    """``(coef, cov, dof)`` of ``z ~ x @ coef``, weights ``1 / se^2``, cov scaled by ``max(1, chi2/dof)``."""
     w = 1.0 / se**2
-    vbar = float(np.sum(w * v) / np.sum(w))
-    x = np.column_stack([np.ones_like(v), v - vbar])
     xtw = x.T * w
-    cov = np.linalg.inv(xtw @ x)
+    cov = np.linalg.pinv(xtw @ x)
     coef = cov @ (xtw @ z)
-    dof = v.size - 2
+    dof = z.size - x.shape[1]
     chi2 = float(np.sum(w * (z - x @ coef) ** 2))
-    cov = cov * max(1.0, chi2 / dof if dof > 0 else 1.0)
+    return coef, cov * max(1.0, chi2 / dof if dof > 0 else 1.0), dof
+
+
+def _wmean(a: np.ndarray, se: np.ndarray) -> float:
+    return float(np.sum(a / se**2) / np.sum(1.0 / se**2))
+
+
+def _weighted_line(v: np.ndarray, z: np.ndarray, se: np.ndarray):
+    """``(a, b, cov, vbar, dof)`` of the weighted line about the mean speed (scaled covariance)."""
+    vbar = _wmean(v, se)
+    coef, cov, dof = _weighted_lsq(np.column_stack([np.ones_like(v), v - vbar]), z, se)
     return float(coef[0]), float(coef[1]), cov, vbar, dof
 
 
@@ -206,15 +214,10 @@ class WearTrend:
 
 def _weighted_plane(v: np.ndarray, m: np.ndarray, z: np.ndarray, se: np.ndarray):
     """``(coef, cov, vbar, mbar, dof)`` of ``zeta = a + b (v - vbar) + c (m - mbar)`` (scaled)."""
-    w = 1.0 / se**2
-    vbar, mbar = float(np.sum(w * v) / np.sum(w)), float(np.sum(w * m) / np.sum(w))
+    vbar, mbar = _wmean(v, se), _wmean(m, se)
     x = np.column_stack([np.ones_like(v), v - vbar, m - mbar])
-    xtw = x.T * w
-    cov = np.linalg.pinv(xtw @ x)
-    coef = cov @ (xtw @ z)
-    dof = v.size - 3
-    chi2 = float(np.sum(w * (z - x @ coef) ** 2))
-    return coef, cov * max(1.0, chi2 / dof if dof > 0 else 1.0), vbar, mbar, dof
+    coef, cov, dof = _weighted_lsq(x, z, se)
+    return coef, cov, vbar, mbar, dof
 
 
 def mileage_trend(
