@@ -122,4 +122,5 @@ class DampingWatch:
         grid = np.arange(t_now, t_now - WINDOW_S - 1.0, -1.0)
         v = np.abs(np.interp(grid, tail.t[ok], tail.v[ok]))
         off = np.abs(v - v[0]) > STEADY_SPEED_CHANGE * max(v[0], 1e-9)
-        return float(grid[np.argmax(off)]) if off.any() else -math.inf
+        # the last steady second before the first one off (off[0] is False: grid[0] is now)
+        return float(grid[np.argmax(off) - 1]) if off.any() else -math.inf

@@ -174,3 +174,10 @@ def test_trend_interval_widened_by_the_scatter_about_the_line():
     # errors that overstate it are kept: the interval is never narrowed below them
     wide = speed_trend(v, z, np.full(6, 0.05), 0.05)
     assert wide.slope_se == pytest.approx(0.05 / math.sqrt(np.sum((v - v.mean()) ** 2)), rel=1e-9)
+
+
+def test_a_peak_narrower_than_half_a_bin_is_unresolved():
+    # zeta = 0.002 at 6 Hz: half-power bandwidth 0.024 Hz, under half of a 0.1 Hz bin
+    est = estimate_mode(ambient(np.random.default_rng(9), 300.0, 6.0, 0.002), FS, SEARCH, 0.1)
+    assert est.status == "unresolved" and "damping not resolved" in est.reason
+    assert est.damping_ratio_ci95 is None

@@ -91,3 +91,27 @@ def test_one_warning_until_the_damping_recovers():
     assert watch.feed(high) == []  # the 90 s window fills with 0.12: no warning
     assert watch.below is False
     assert [d.state for d in watch.feed(low)] == ["warning"]  # below again: a new warning
+
+
+def test_the_window_starts_after_a_speed_change():
+    """200 km/h (damping 0.12), then 250 km/h (0.02) from 100 s: the warning comes from 60 s
+    at the new speed, not from a window straddling the step (the mode's frequency moves with
+    the speed)."""
+    from pipeline.config import parse_config
+    from pipeline.live.damping_watch import DampingWatch
+    from pipeline.live.lane import TrackTail
+
+    fs, rng = 40.0, np.random.default_rng(8)
+    r = np.fft.rfftfreq(int(100 * fs), 1 / fs) / 6.0
+    y = np.concatenate(
+        [
+            np.fft.irfft(np.fft.rfft(rng.normal(size=4000)) / (1 - r**2 + 2j * z * r))
+            for z in (0.12, 0.02)
+        ]
+    )
+    speed = TrackTail()
+    t = np.arange(0.0, 200.0, 0.1)
+    speed.add(t, np.where(t < 100.0, 200.0, 250.0) / 3.6)
+    got = DampingWatch(parse_config({}), fs, 0.0, speed, (0.46, 0.75)).feed(y / y.std())
+    assert [d.state for d in got] == ["warning"]
+    assert got[0].t_start_s >= 100.0 and got[0].t_s >= 160.0
