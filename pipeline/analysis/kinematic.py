@@ -45,8 +45,9 @@ import numpy as np
 from model.identify.leakage import SUBBINS, window_kernel
 from pipeline.dsp.welch import segment_periodograms
 
-#: Welch segments a span needs (10 s segments at 0.1 Hz: about a minute)
-MIN_SEGMENTS = 12
+#: Welch segments a span needs: 11, what 60 s hold (10 s segments at 0.1 Hz, half overlapping),
+#: the shortest span :mod:`pipeline.analysis.hunting_margin` and the live watch estimate
+MIN_SEGMENTS = 11
 #: consecutive blocks of segments of the jackknife
 N_BLOCKS = 8
 #: fit band half-width, as a fraction of the peak frequency

@@ -181,3 +181,18 @@ def test_a_peak_narrower_than_half_a_bin_is_unresolved():
     est = estimate_mode(ambient(np.random.default_rng(9), 300.0, 6.0, 0.002), FS, SEARCH, 0.1)
     assert est.status == "unresolved" and "damping not resolved" in est.reason
     assert est.damping_ratio_ci95 is None
+
+
+def test_the_shortest_span_used_is_estimated():
+    """A span of MIN_SPAN_S (60 s, 11 half-overlapping 10 s segments) is estimated, not
+    ``too_short``: the spans and the watch's window would otherwise start at 65 s."""
+    from pipeline.analysis.hunting_margin import MIN_SPAN_S
+    from pipeline.live.damping_watch import MIN_WINDOW_S
+
+    assert MIN_SPAN_S == MIN_WINDOW_S == 60.0
+    covered = 0
+    for seed in range(10):
+        est = estimate_mode(ambient(np.random.default_rng(seed), 60.0, 6.0, 0.08), FS, SEARCH, 0.1)
+        assert est.status == "ok", est.reason
+        covered += est.damping_ratio_ci95[0] <= 0.08 <= est.damping_ratio_ci95[1]
+    assert covered >= 8  # a minute's estimate is rough (0.064-0.101 here), its interval says so
