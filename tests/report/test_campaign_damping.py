@@ -50,3 +50,18 @@ def test_no_stability_table_is_said(tmp_path):
     html = b.render()
     assert "Kinematic-mode damping against speed" in html
     assert "no steady span with a resolved kinematic mode and a speed" in html
+
+
+def test_the_report_section_says_the_campaigns_critical_speed(monkeypatch, tmp_path):
+    """The section drawn from a ``stability`` table: figure, and the margin in the caption."""
+    from pipeline import tables
+    from pipeline.outputs import campaign_stability
+
+    rows = [{**r, "warning_damping_ratio": 0.05} for r in _rows()]
+    table = tables.make_table("stability", rows)
+    monkeypatch.setattr(campaign_stability, "campaign_table", lambda out, name: table)
+    b = ReportBuilder("t", "s")
+    add_damping(b, tmp_path)
+    html = b.render()
+    assert "bf1_lat: critical speed 330 km/h (95 % 318-346)" in html
+    assert "no steady span" not in html
