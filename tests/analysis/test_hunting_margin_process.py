@@ -75,7 +75,8 @@ def test_process_gives_each_runs_margin_and_the_campaigns_critical_speed(tmp_pat
     assert all(r["status"] == "ok" for r in stab)
     crit = stab[0]["critical_speed_kmh"]
     assert crit == pytest.approx(330.0, rel=0.07)
-    assert stab[0]["critical_speed_ci95_lo_kmh"] < crit < stab[0]["critical_speed_ci95_hi_kmh"]
+    # the interval covers the truth (325-345 km/h here), not only its own centre
+    assert stab[0]["critical_speed_ci95_lo_kmh"] <= 330.0 <= stab[0]["critical_speed_ci95_hi_kmh"]
     assert stab[0]["warning_speed_kmh"] == pytest.approx(280.0, rel=0.07)
     cone = [r["equivalent_conicity"] for r in stab]
     assert cone == pytest.approx([0.15] * 4, rel=0.03)
