@@ -68,3 +68,50 @@ def test_watch_warns_before_the_first_alarm(tmp_path, capsys):
     # the true damping averaged over the estimate's window is near the level when it warns
     t = np.linspace(warning["t_start_s"], warning["t_end_s"], 200)
     assert 0.02 < float(np.mean(_zeta(t))) < 0.07
+
+
+def test_one_warning_until_the_damping_recovers():
+    """A damping held below the level gives one ``warning``, not one every 10 s; an estimate
+    back above it re-arms the watch (the mode here at 6 Hz, no speed channel)."""
+    from pipeline.config import parse_config
+    from pipeline.live.damping_watch import DampingWatch
+
+    fs, rng = 40.0, np.random.default_rng(3)
+
+    def ambient(zeta: float) -> np.ndarray:  # 150 s of a 6 Hz mode's response to white noise
+        f = np.fft.rfftfreq(int(150 * fs), 1 / fs) / 6.0
+        y = np.fft.irfft(np.fft.rfft(rng.normal(size=f.size * 2 - 2)) / (1 - f**2 + 2j * zeta * f))
+        return y / y.std() + 0.3 * rng.normal(size=y.size)
+
+    low, high = ambient(0.02), ambient(0.12)
+    watch = DampingWatch(parse_config({}), fs, 0.0, None, (0.46, 0.75))
+    got = watch.feed(low)  # estimates at 60, 70, ..., 150 s: all about 0.02
+    assert [d.state for d in got] == ["warning"]
+    assert got[0].extra["damping_ratio"] < 0.05
+    assert watch.feed(high) == []  # the 90 s window fills with 0.12: no warning
+    assert watch.below is False
+    assert [d.state for d in watch.feed(low)] == ["warning"]  # below again: a new warning
+
+
+def test_the_window_starts_after_a_speed_change():
+    """200 km/h (damping 0.12), then 250 km/h (0.02) from 100 s: the warning comes from 60 s
+    at the new speed, not from a window straddling the step (the mode's frequency moves with
+    the speed)."""
+    from pipeline.config import parse_config
+    from pipeline.live.damping_watch import DampingWatch
+    from pipeline.live.lane import TrackTail
+
+    fs, rng = 40.0, np.random.default_rng(8)
+    r = np.fft.rfftfreq(int(100 * fs), 1 / fs) / 6.0
+    y = np.concatenate(
+        [
+            np.fft.irfft(np.fft.rfft(rng.normal(size=4000)) / (1 - r**2 + 2j * z * r))
+            for z in (0.12, 0.02)
+        ]
+    )
+    speed = TrackTail()
+    t = np.arange(0.0, 200.0, 0.1)
+    speed.add(t, np.where(t < 100.0, 200.0, 250.0) / 3.6)
+    got = DampingWatch(parse_config({}), fs, 0.0, speed, (0.46, 0.75)).feed(y / y.std())
+    assert [d.state for d in got] == ["warning"]
+    assert got[0].t_start_s >= 100.0 and got[0].t_s >= 160.0
