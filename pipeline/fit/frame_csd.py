@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -126,6 +127,25 @@ def _equipment(d: dict) -> EquipmentParams:
     return EquipmentParams(**d, inner=InnerStage(**inner) if inner else None)
 
 
+def _check_directions(meta: dict, arrays: dict) -> None:
+    """Raise ``ValueError`` when a stored direction's entry or arrays are not there."""
+    if not isinstance(meta.get("limits"), dict) or not isinstance(meta.get("directions"), dict):
+        raise ValueError("no limits or directions")
+    for d, entry in meta["directions"].items():
+        if "skipped" in entry:
+            continue
+        for key in ("inputs", "floor", "duration_s"):
+            if key not in entry:
+                raise ValueError(f"direction {d!r} without {key!r}")
+        f, s = arrays.get(f"{d}_freqs_hz"), arrays.get(f"{d}_csd")
+        if (
+            f is None
+            or s is None
+            or s.shape != (f.size, len(entry["inputs"]), len(entry["inputs"]))
+        ):
+            raise ValueError(f"the {d} arrays are missing or do not match its inputs")
+
+
 def read_frame_csd(path: Path) -> tuple[dict, VehicleParams, tuple[EquipmentParams, ...], dict]:
     """``(meta, vehicle, equipment, arrays)`` of a ``frame_csd.npz`` (see the module docstring).
 
@@ -142,6 +162,15 @@ def read_frame_csd(path: Path) -> tuple[dict, VehicleParams, tuple[EquipmentPara
             raise ValueError(f"version {meta.get('version')!r}, expected {VERSION}")
         vehicle = _vehicle(dict(meta["vehicle"]))
         equipment = tuple(_equipment(dict(e)) for e in meta["equipment"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        _check_directions(meta, arrays)
+    except (
+        OSError,
+        EOFError,
+        ValueError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        zipfile.BadZipFile,
+    ) as exc:
         raise ValueError(f"{path}: not a railvib {FRAME_CSD} ({exc})") from None
     return meta, vehicle, equipment, arrays

@@ -87,6 +87,11 @@ def load_run(folder: str | Path) -> ProcessedRun:
         )
     try:
         fit = json.loads(fit_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{fit_path}: not readable JSON ({exc})") from None
+    if not isinstance(fit, dict):
+        raise InputError(f"{fit_path}: not a railvib {FIT_JSON} (not a JSON object)")
+    try:
         meta, vehicle, equipment, arrays = read_frame_csd(csd_path)
     except ValueError as exc:
         raise InputError(str(exc).replace("\n", " ")) from None

@@ -129,3 +129,31 @@ def test_an_unresolved_mode_is_missing_not_defaulted(processed: Path) -> None:
     assert isinstance(got, list)
     assert "car-body mode 'diamond' (lateral) not identified (unresolved)" in got
     assert not isinstance(case(pr, "converter", "lateral"), list)  # as identified: tuned
+
+
+@pytest.mark.parametrize(
+    "broken",
+    ["fit_syntax", "fit_list", "npz_truncated", "npz_without_csd"],
+)
+def test_corrupt_run_files_exit_2_naming_the_file(
+    processed: Path, tmp_path: Path, capsys, broken: str
+) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(processed, run)
+    if broken == "fit_syntax":
+        (run / "fit.json").write_text("{", encoding="utf-8")
+    elif broken == "fit_list":
+        (run / "fit.json").write_text("[1, 2]", encoding="utf-8")
+    elif broken == "npz_truncated":
+        data = (processed / FRAME_CSD).read_bytes()
+        (run / FRAME_CSD).write_bytes(data[:500])
+    else:
+        with np.load(processed / FRAME_CSD) as z:
+            arrays = {k: z[k] for k in z.files if k != "lateral_csd"}
+        np.savez_compressed(run / FRAME_CSD, **arrays)
+    assert main(["tune", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    name = "fit.json" if broken.startswith("fit") else FRAME_CSD
+    assert len(err) == 1 and err[0].startswith("railvib: error:") and name in err[0], err
