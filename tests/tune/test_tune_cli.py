@@ -51,6 +51,14 @@ def test_tune_writes_tune_json_and_says_what_is_missing(processed: Path, capsys)
         assert conv[key]["floor_weighted_rms_ms2"] <= conv["current"]["floor_weighted_rms_ms2"]
     a, b = conv["optimum"]["improvement_ci_pct"]
     assert a <= conv["optimum"]["improvement_pct"] <= b
+    # the scenarios: the identified model and the four corners of the diamond mode's intervals
+    (mode,) = [m for m in fit["carbody_modes"] if m["name"] == "diamond"]
+    corners = [
+        f"diamond {f:.4g} Hz {z:.3g}"
+        for f in mode["frequency_ci95_hz"]
+        for z in mode["damping_ratio_ci95"]
+    ]
+    assert conv["scenarios"] == ["identified", *corners]
     missing = {(m["equipment"], m["direction"]): m["reasons"] for m in doc["missing"]}
     assert any("no bogie_frame vertical channel" in r for r in missing[("converter", "vertical")])
     assert any("not identified" in r for r in missing[("battery", "lateral")])

@@ -47,17 +47,20 @@ def test_factored_mount_matches_the_assembled_model(direction: str, rng) -> None
     )
     for i, (f, z) in enumerate(cand):
         eq = replace(box.with_frequency(f), damping_ratio=z)
-        x0 = eq.position_m - eq.length_m / 2
-        rel = carbody_point(v, x0, direction) - equipment_body(eq, direction).point(x0)
+        rel = [
+            carbody_point(v, x, direction) - equipment_body(eq, direction).point(x)
+            for x in (eq.position_m - eq.length_m / 2, eq.position_m + eq.length_m / 2)
+        ]
         model = frame_input_model(v, [other, eq], direction)
-        h = frame_responses(model, FREQS, inputs, [*floor, "equipment_box", rel])
+        h = frame_responses(model, FREQS, inputs, [*floor, "equipment_box", *rel])
         s_out = predicted_csd(h, s_in)[0]
         np.testing.assert_allclose(p.floor_psd[i], s_out[:, [0, 1], [0, 1]].real, rtol=1e-8)
         df = FREQS[1] - FREQS[0]
         assert p.equipment_ms[i] == pytest.approx(s_out[:, 2, 2].real.sum() * df, rel=1e-8)
         # relative displacement from relative acceleration: / w^4 in the PSD
-        stroke = (s_out[:, 3, 3].real / (2 * np.pi * FREQS) ** 4).sum() * df
-        assert p.stroke_ms[i] >= stroke * (1 - 1e-8)  # the larger of the two mount lines
+        lines = [(s_out[:, j, j].real / (2 * np.pi * FREQS) ** 4).sum() * df for j in (3, 4)]
+        assert abs(lines[0] / lines[1] - 1) > 0.01  # the two lines differ here
+        assert p.stroke_ms[i] == pytest.approx(max(lines), rel=1e-8)  # the larger mount line
 
 
 def test_a_rigid_equipment_has_no_mount_to_tune() -> None:
