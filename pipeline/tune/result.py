@@ -122,12 +122,16 @@ def current_mount(cases: Sequence[Case]) -> tuple[tuple[float, float], tuple[tup
 def improvement(
     pred: Predictor, current: tuple, current_ci: tuple, f: float, z: float
 ) -> tuple[float, list[float]]:
-    """``(improvement %, [low, high] %)`` of mount ``(f, z)`` over the current one (module docstring)."""
+    """``(improvement %, [low, high] %)`` of mount ``(f, z)`` over the current one (module docstring).
+
+    The current mount's corners: frequency x damping interval bounds; an
+    interval with a null bound is not varied (the other one still is).
+    """
     f0, z0 = current
     (flo, fhi), (zlo, zhi) = current_ci
-    cur = [(f0, z0)] + [
-        (a, b) for a in (flo, fhi) for b in (zlo, zhi) if a is not None and b is not None
-    ]
+    fs = [f0] if flo is None or fhi is None else [flo, fhi]  # an unbounded interval: not varied
+    zs = [z0] if zlo is None or zhi is None else [zlo, zhi]
+    cur = [(f0, z0)] + [(a, b) for a in fs for b in zs if (a, b) != (f0, z0)]
     new = pred(np.array([f]), np.array([z])).floor_rms[:, 0]
     base = pred(np.array([c[0] for c in cur]), np.array([c[1] for c in cur]))
     ratios = [1.0 - new[s] / base.floor_rms[s, 0] for s in range(pred.n_scen)]

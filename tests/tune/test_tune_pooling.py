@@ -49,7 +49,7 @@ def test_runs_pool_by_duration_and_the_stroke_is_the_largest_run() -> None:
         Predictor([a], "equipment", "lateral")(f, z),
         Predictor([b], "equipment", "lateral")(f, z),
     )
-    both = Predictor([a, b], "equipment", "lateral")(f, z)
+    both = Predictor([b, a], "equipment", "lateral")(f, z)  # the louder first
     ms = (30.0 * pa.floor_rms**2 + 90.0 * pb.floor_rms**2) / 120.0
     np.testing.assert_allclose(both.floor_rms, np.sqrt(ms), rtol=1e-12)
     assert pb.stroke_rms[0, 0] > pa.stroke_rms[0, 0]  # the louder run moves the mount more
@@ -82,13 +82,13 @@ def _scenarios(case: Case, modes: list[tuple[float, float]]) -> list[Scenario]:
     ]
 
 
-MODES = [(8.5, 0.02), (7.5, 0.015), (7.5, 0.03), (9.5, 0.015), (9.5, 0.03)]
+MODES = [(8.5, 0.02), (8.2, 0.015), (8.2, 0.025), (8.8, 0.015), (8.8, 0.025)]
 
 
 def test_robust_optimum_is_the_minimax_and_improvement_spans_the_corners() -> None:
     base = run(1e-3, 60.0)
     eq = base.scenarios[0].equipment[0]
-    case = replace(base, scenarios=_scenarios(base, MODES), current_ci=((10.5, 11.5), (None, None)))
+    case = replace(base, scenarios=_scenarios(base, MODES), current_ci=((7.0, 16.0), (None, None)))
     entry = tune_entry([case], eq, "lateral", dict(LIM))
     rob, opt = entry["robust"], entry["optimum"]
     # minimax: no grid point has a lower worst case over the scenarios than the robust mount
@@ -102,7 +102,7 @@ def test_robust_optimum_is_the_minimax_and_improvement_spans_the_corners() -> No
     # the interval: each scenario tuned alone (current mount in it), and the current mount's corners
     f, z = opt["frequency_hz"], opt["damping_ratio"]
     singles = [replace(case, scenarios=[s]) for s in case.scenarios]
-    singles += [replace(case, current=(fc, 0.01)) for fc in (10.5, 11.5)]
+    singles += [replace(case, current=(fc, 0.01)) for fc in (7.0, 16.0)]
     imps = []
     for c in singles:
         p = Predictor([c], "equipment", "lateral")
@@ -113,3 +113,5 @@ def test_robust_optimum_is_the_minimax_and_improvement_spans_the_corners() -> No
     lo, hi = opt["improvement_ci_pct"]
     assert lo == pytest.approx(min(imps), abs=0.01) and hi == pytest.approx(max(imps), abs=0.01)
     assert hi - lo > 1.0  # the scenarios matter here
+    scen = imps[: len(MODES)]
+    assert min(imps) < min(scen) - 0.1 or max(imps) > max(scen) + 0.1  # so do the mount's corners
