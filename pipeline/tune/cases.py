@@ -18,7 +18,6 @@ direction (4 for one mode; a null bound is not varied and is said in
 from __future__ import annotations
 
 import itertools
-import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -85,12 +84,9 @@ def load_run(folder: str | Path) -> ProcessedRun:
             f"{csd_path}: missing; the run was processed by a railvib without `tune` "
             "(process it again with --force)"
         )
-    try:
-        fit = json.loads(fit_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{fit_path}: not readable JSON ({exc})") from None
-    if not isinstance(fit, dict):
-        raise InputError(f"{fit_path}: not a railvib {FIT_JSON} (not a JSON object)")
+    from pipeline.results.fitdocs import read_json_object  # lazily: the results' store is heavy
+
+    fit = read_json_object(fit_path)
     try:
         meta, vehicle, equipment, arrays = read_frame_csd(csd_path)
     except ValueError as exc:

@@ -88,7 +88,7 @@ def test_figure6_recommends_the_hunting_frequency_and_the_amplitude_falls() -> N
     assert opt["damping_ratio"] == pytest.approx(0.01, rel=0.05)  # the least damping: undamped DVA
     # the seed: 0.23 -> 0.05 m/s^2 (a factor 4.6); the car body falls by well over half
     ratio = entry["current"]["floor_weighted_rms_ms2"] / opt["floor_weighted_rms_ms2"]
-    assert ratio > 4.0, ratio
+    assert ratio > 10.0, ratio  # docs/design-rules.md §8: about twelve-fold
     assert opt["improvement_pct"] > 75.0
 
 
