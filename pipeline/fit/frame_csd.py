@@ -9,8 +9,9 @@ X_d)``) over :func:`tune_band` at the resolution of the model-vs-measurement
 comparison (at least 15 segments, no finer than 0.1 Hz), and the car-body
 floor channels with their model positions. ``meta`` (a JSON string) holds the
 config's vehicle and equipment as :mod:`model.params` fields (SI), each
-equipment's mount limits, and per direction the inputs, channels, bin width,
-segment count, or ``{"skipped": reason}``. Arrays: ``<direction>_freqs_hz``
+equipment's mount limits, and per direction the inputs, channels, the floor
+channels left out (``floor_left_out``: no model position), bin width, segment
+count, or ``{"skipped": reason}``. Arrays: ``<direction>_freqs_hz``
 ``(nf,)`` and ``<direction>_csd`` ``(nf, q, q)`` complex.
 """
 
@@ -57,6 +58,8 @@ def _direction(run: Run, cfg: Config, vehicle, equipment, d: str) -> tuple[dict,
     """``(meta entry, arrays)`` of direction ``d``."""
     channels = positioned_car_body(run, vehicle, d)
     floor = [f for f in (_floor(c, equipment) for c in channels) if f is not None]
+    used = {f["channel"] for f in floor}
+    left_out = [c.name for c in run.select(role="car_body", direction=d) if c.name not in used]
     if not floor:
         return {"skipped": f"no car_body {d} channel with a position"}, {}
     setup = frame_inputs(run, d, [])
@@ -74,6 +77,7 @@ def _direction(run: Run, cfg: Config, vehicle, equipment, d: str) -> tuple[dict,
         "inputs": setup.input_names,
         "input_channels": setup.input_channels,
         "floor": floor,
+        "floor_left_out": left_out,
         "bin_width_hz": bw,
         "n_segments": nseg,
         "duration_s": n / fs,

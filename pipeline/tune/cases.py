@@ -183,7 +183,10 @@ def case(pr: ProcessedRun, name: str, d: str) -> Case | list[str]:
     rows = _mode_rows(pr, d, missing)
     if missing:
         return missing
-    assumed: list[str] = []
+    assumed = [
+        f"car_body channel {ch!r} ({d}): no model position, not in the floor rms"
+        for ch in entry.get("floor_left_out", [])
+    ]
     eqs = _identified_equipment(pr, d, assumed)
     return Case(
         run=pr.fit.get("run") or pr.folder.name,

@@ -165,3 +165,27 @@ def test_corrupt_run_files_exit_2_naming_the_file(
     err = capsys.readouterr().err.strip().splitlines()
     name = "fit.json" if broken.startswith("fit") else FRAME_CSD
     assert len(err) == 1 and err[0].startswith("railvib: error:") and name in err[0], err
+
+
+def test_a_floor_channel_without_position_is_said_not_dropped(tmp_path: Path) -> None:
+    """A lateral car_body channel with no model position is not in the floor rms and says so."""
+    text = (SAMPLE / "campaign.toml").read_text(encoding="utf-8")
+    block = (
+        'name = "cb_conv_long"\nsource = "/carbody/floor_converter/accel:x"\nrole = "car_body"\n'
+    )
+    old = block + 'direction = "longitudinal"\nunit = "g"\nposition_m = 12.0\n'
+    assert old in text
+    # the longitudinal floor channel relabelled as a lateral one without a position
+    text = text.replace(old, block + 'direction = "lateral"\nunit = "g"\n')
+    cfg = tmp_path / "campaign.toml"
+    cfg.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    args = ["process", str(SAMPLE / "hd250_day1.mcap"), "-c", str(cfg), "-o", str(out)]
+    assert main([*args, "--no-report", "--no-rerun", "-q", "--workers", "1"]) == 0
+    meta = read_frame_csd(out / "hd250_day1" / FRAME_CSD)[0]
+    assert meta["directions"]["lateral"]["floor_left_out"] == ["cb_conv_long"]
+    assert main(["tune", str(out / "hd250_day1"), "--equipment", "converter"]) == 0
+    doc = json.loads((out / "hd250_day1" / "tune.json").read_text())
+    (conv,) = [e for e in doc["results"] if e["direction"] == "lateral"]
+    assert [f["channel"] for f in conv["current"]["floor"]] == ["cb_conv_lat"]
+    assert any("cb_conv_long" in a and "not in the floor rms" in a for a in conv["assumed"])
