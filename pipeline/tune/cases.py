@@ -11,8 +11,9 @@ keeps its config mount, said in ``assumed``.
 
 **Scenarios** (the identification's 95 % intervals): the identified model
 first, then each corner of the modes' frequency x damping intervals of the
-direction (4 for one mode; a null bound is not varied and is said in
-``assumed``).
+direction (4 for one mode; a null bound is not varied, its corners repeat
+the identified value, so that every run has the same scenarios in the same
+order to pool, and is said in ``assumed``).
 """
 
 from __future__ import annotations
@@ -138,7 +139,7 @@ def _bounds(row: dict, key: str, ci_key: str, label: str, assumed: list[str]) ->
     lo, hi = (row.get(ci_key) or [None, None])[:2]
     if lo is None or hi is None:
         assumed.append(f"mode {row['name']!r}: {label} interval unbounded, not varied")
-        return [row[key]]
+        return [row[key], row[key]]  # two entries all the same: runs' corners pair by position
     return [lo, hi]
 
 

@@ -189,3 +189,25 @@ def test_a_floor_channel_without_position_is_said_not_dropped(tmp_path: Path) ->
     (conv,) = [e for e in doc["results"] if e["direction"] == "lateral"]
     assert [f["channel"] for f in conv["current"]["floor"]] == ["cb_conv_lat"]
     assert any("cb_conv_long" in a and "not in the floor rms" in a for a in conv["assumed"])
+
+
+def test_runs_scenarios_pair_by_corner_when_an_interval_is_unbounded(processed: Path) -> None:
+    """A run whose mode damping interval is null has the same corners as one where it is not."""
+    from dataclasses import replace
+
+    from pipeline.tune.cases import case, load_run
+
+    pr = load_run(processed)
+    fit = json.loads(json.dumps(pr.fit))
+    (mode,) = [m for m in fit["carbody_modes"] if m["name"] == "diamond"]
+    mode["damping_ratio_ci95"] = None
+    full, open_ = (
+        case(pr, "converter", "lateral"),
+        case(replace(pr, fit=fit), "converter", "lateral"),
+    )
+    assert len(open_.scenarios) == len(full.scenarios) == 5
+    for a, b in zip(full.scenarios[1:], open_.scenarios[1:], strict=True):
+        (ma,), (mb,) = a.vehicle.modes_in("lateral"), b.vehicle.modes_in("lateral")
+        assert ma.frequency_hz == mb.frequency_hz  # the same frequency corner
+        assert mb.damping_ratio == mode["damping_ratio"]  # the damping not varied
+    assert any("damping interval unbounded" in x for x in open_.assumed)
