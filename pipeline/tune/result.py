@@ -206,10 +206,11 @@ def tune_entry(
             out[key] = {"missing": "no mount within the limits (stroke exceeded everywhere)"}
             continue
         entry = mount_entry(pred, f, z, count)
-        entry["binding"] = binding(f, z, entry["stroke_rms_mm"] / 1000.0, lim)
-        entry["worst_case_floor_rms_ms2"] = float(
-            pred(np.array([f]), np.array([z])).floor_rms.max()
-        )
+        every = pred(np.array([f]), np.array([z]))  # all scenarios
+        # the stroke the search held: the identified model's, or the worst scenario's (minimax)
+        stroke = float(every.stroke_rms.max()) if minimax else entry["stroke_rms_mm"] / 1000.0
+        entry["binding"] = binding(f, z, stroke, lim)
+        entry["worst_case_floor_rms_ms2"] = float(every.floor_rms.max())
         entry["improvement_pct"], entry["improvement_ci_pct"] = improvement(
             pred, (f0, z0), ci, f, z
         )

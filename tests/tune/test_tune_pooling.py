@@ -115,3 +115,21 @@ def test_robust_optimum_is_the_minimax_and_improvement_spans_the_corners() -> No
     assert hi - lo > 1.0  # the scenarios matter here
     scen = imps[: len(MODES)]
     assert min(imps) < min(scen) - 0.1 or max(imps) > max(scen) + 0.1  # so do the mount's corners
+
+
+def test_robust_stroke_limit_binds_on_the_worst_scenario() -> None:
+    """The minimax search holds the stroke in every scenario; ``binding`` says so."""
+    base = run(1e-3, 60.0)
+    eq = base.scenarios[0].equipment[0]
+    spread = [(8.5, 0.02), (7.0, 0.01), (7.0, 0.03), (10.0, 0.01), (10.0, 0.03)]
+    case = replace(base, scenarios=_scenarios(base, spread))
+    free = tune_entry([case], eq, "lateral", dict(LIM))["robust"]
+    pred = Predictor([case], "equipment", "lateral")
+    f, z = np.array([free["frequency_hz"]]), np.array([free["damping_ratio"]])
+    peaks = 3000.0 * pred(f, z).stroke_rms[:, 0]  # mm, per scenario
+    stroke = 0.5 * (peaks[0] + peaks.max())  # above the identified model's peak, below the worst
+    held = tune_entry([case], eq, "lateral", {**LIM, "mount_stroke_mm": stroke})["robust"]
+    f, z = np.array([held["frequency_hz"]]), np.array([held["damping_ratio"]])
+    assert 3000.0 * pred(f, z).stroke_rms.max() <= stroke * 1.0001
+    assert held["stroke_peak_mm"] < 0.98 * stroke  # the identified model's is not the one held
+    assert any(b.startswith("stroke") for b in held["binding"])
