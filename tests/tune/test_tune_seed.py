@@ -105,6 +105,13 @@ def test_sperling_of_a_sine_line_and_limits() -> None:
     lim = limits((4.0, 8.0), "vertical", {"max_static_deflection_mm": 10.0})
     assert lim.f_lo == pytest.approx(4.9841, abs=1e-3) and "static deflection" in lim.f_lo_from
     assert limits((4.0, 8.0), "lateral", {"max_static_deflection_mm": 10.0}).f_lo == 4.0
+    # type D's open range: up to twice its lower bound; a 20 mm deflection allows 3.52 Hz
+    open_ = limits((10.0, None), "lateral", {"max_static_deflection_mm": 10.0})
+    assert (open_.f_lo, open_.f_hi) == (10.0, 20.0) and "twice" in open_.f_hi_from
+    soft = limits((3.0, 8.0), "vertical", {"max_static_deflection_mm": 20.0})
+    assert soft.f_lo == pytest.approx(3.5243, abs=1e-3)
+    assert soft.stroke_m is None
+    assert limits((4.0, 8.0), "lateral", {"mount_stroke_mm": 12.0}).stroke_m == 0.012
 
 
 def test_type_c_without_identified_hunting_has_no_rule() -> None:
