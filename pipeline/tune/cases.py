@@ -80,14 +80,19 @@ def load_run(folder: str | Path) -> ProcessedRun:
     fit_path, csd_path = folder / FIT_JSON, folder / FRAME_CSD
     if not fit_path.is_file():
         raise InputError(f"{folder}: no {FIT_JSON}; not a processed run folder (railvib process)")
+    from pipeline.results.fitdocs import read_json_object  # lazily: the results' store is heavy
+
+    fit = read_json_object(fit_path)
     if not csd_path.is_file():
+        why = "; ".join(
+            str(r.get("reason")) for r in fit.get("skipped") or [] if isinstance(r, dict)
+        )
+        if "[vehicle]" in why:
+            raise InputError(f"{fit_path}: {why}; nothing to tune (add a [vehicle] and process)")
         raise InputError(
             f"{csd_path}: missing; the run was processed by a railvib without `tune` "
             "(process it again with --force)"
         )
-    from pipeline.results.fitdocs import read_json_object  # lazily: the results' store is heavy
-
-    fit = read_json_object(fit_path)
     try:
         meta, vehicle, equipment, arrays = read_frame_csd(csd_path)
     except ValueError as exc:

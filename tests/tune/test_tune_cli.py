@@ -211,3 +211,20 @@ def test_runs_scenarios_pair_by_corner_when_an_interval_is_unbounded(processed: 
         assert ma.frequency_hz == mb.frequency_hz  # the same frequency corner
         assert mb.damping_ratio == mode["damping_ratio"]  # the damping not varied
     assert any("damping interval unbounded" in x for x in open_.assumed)
+
+
+def test_a_run_without_vehicle_says_so(processed: Path, tmp_path: Path, capsys) -> None:
+    """No ``[vehicle]``: fit.json's skipped reason, not a "process it again" that cannot help."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(processed, run)
+    (run / FRAME_CSD).unlink()
+    fit = {"skipped": [{"reason": "no [vehicle] table in the config: nothing identified"}]}
+    (run / "fit.json").write_text(json.dumps(fit), encoding="utf-8")
+    assert main(["tune", str(run)]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert err.startswith("railvib: error:") and "fit.json" in err and "[vehicle]" in err
+    (run / "fit.json").write_text(json.dumps({"skipped": []}), encoding="utf-8")
+    assert main(["tune", str(run)]) == 2
+    assert "frame_csd.npz: missing" in capsys.readouterr().err
