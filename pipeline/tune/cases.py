@@ -28,6 +28,7 @@ from model.params import EquipmentParams, VehicleParams
 from pipeline.errors import InputError
 from pipeline.fit.equipment import USABLE_STATUSES
 from pipeline.fit.frame_csd import FRAME_CSD, read_frame_csd
+from pipeline.results.fitdocs import read_json_object
 from pipeline.tables import FIT_JSON
 
 
@@ -80,8 +81,6 @@ def load_run(folder: str | Path) -> ProcessedRun:
     fit_path, csd_path = folder / FIT_JSON, folder / FRAME_CSD
     if not fit_path.is_file():
         raise InputError(f"{folder}: no {FIT_JSON}; not a processed run folder (railvib process)")
-    from pipeline.results.fitdocs import read_json_object  # lazily: the results' store is heavy
-
     fit = read_json_object(fit_path)
     if not csd_path.is_file():
         why = "; ".join(
