@@ -9,8 +9,9 @@ X_d)``) over :func:`tune_band` at the resolution of the model-vs-measurement
 comparison (at least 15 segments, no finer than 0.1 Hz), and the car-body
 floor channels with their model positions. ``meta`` (a JSON string) holds the
 config's vehicle and equipment as :mod:`model.params` fields (SI), each
-equipment's mount limits, and per direction the inputs, channels, bin width,
-segment count, or ``{"skipped": reason}``. Arrays: ``<direction>_freqs_hz``
+equipment's mount limits, and per direction the inputs, channels, the floor
+channels left out (``floor_left_out``: no model position), bin width, segment
+count, or ``{"skipped": reason}``. Arrays: ``<direction>_freqs_hz``
 ``(nf,)`` and ``<direction>_csd`` ``(nf, q, q)`` complex.
 """
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -56,6 +58,8 @@ def _direction(run: Run, cfg: Config, vehicle, equipment, d: str) -> tuple[dict,
     """``(meta entry, arrays)`` of direction ``d``."""
     channels = positioned_car_body(run, vehicle, d)
     floor = [f for f in (_floor(c, equipment) for c in channels) if f is not None]
+    used = {f["channel"] for f in floor}
+    left_out = [c.name for c in run.select(role="car_body", direction=d) if c.name not in used]
     if not floor:
         return {"skipped": f"no car_body {d} channel with a position"}, {}
     setup = frame_inputs(run, d, [])
@@ -73,6 +77,7 @@ def _direction(run: Run, cfg: Config, vehicle, equipment, d: str) -> tuple[dict,
         "inputs": setup.input_names,
         "input_channels": setup.input_channels,
         "floor": floor,
+        "floor_left_out": left_out,
         "bin_width_hz": bw,
         "n_segments": nseg,
         "duration_s": n / fs,
@@ -126,6 +131,25 @@ def _equipment(d: dict) -> EquipmentParams:
     return EquipmentParams(**d, inner=InnerStage(**inner) if inner else None)
 
 
+def _check_directions(meta: dict, arrays: dict) -> None:
+    """Raise ``ValueError`` when a stored direction's entry or arrays are not there."""
+    if not isinstance(meta.get("limits"), dict) or not isinstance(meta.get("directions"), dict):
+        raise ValueError("no limits or directions")
+    for d, entry in meta["directions"].items():
+        if "skipped" in entry:
+            continue
+        for key in ("inputs", "floor", "duration_s"):
+            if key not in entry:
+                raise ValueError(f"direction {d!r} without {key!r}")
+        f, s = arrays.get(f"{d}_freqs_hz"), arrays.get(f"{d}_csd")
+        if (
+            f is None
+            or s is None
+            or s.shape != (f.size, len(entry["inputs"]), len(entry["inputs"]))
+        ):
+            raise ValueError(f"the {d} arrays are missing or do not match its inputs")
+
+
 def read_frame_csd(path: Path) -> tuple[dict, VehicleParams, tuple[EquipmentParams, ...], dict]:
     """``(meta, vehicle, equipment, arrays)`` of a ``frame_csd.npz`` (see the module docstring).
 
@@ -142,6 +166,15 @@ def read_frame_csd(path: Path) -> tuple[dict, VehicleParams, tuple[EquipmentPara
             raise ValueError(f"version {meta.get('version')!r}, expected {VERSION}")
         vehicle = _vehicle(dict(meta["vehicle"]))
         equipment = tuple(_equipment(dict(e)) for e in meta["equipment"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        _check_directions(meta, arrays)
+    except (
+        OSError,
+        EOFError,
+        ValueError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        zipfile.BadZipFile,
+    ) as exc:
         raise ValueError(f"{path}: not a railvib {FRAME_CSD} ({exc})") from None
     return meta, vehicle, equipment, arrays

@@ -11,14 +11,14 @@ keeps its config mount, said in ``assumed``.
 
 **Scenarios** (the identification's 95 % intervals): the identified model
 first, then each corner of the modes' frequency x damping intervals of the
-direction (4 for one mode; a null bound is not varied and is said in
-``assumed``).
+direction (4 for one mode; a null bound is not varied, its corners repeat
+the identified value, so that every run has the same scenarios in the same
+order to pool, and is said in ``assumed``).
 """
 
 from __future__ import annotations
 
 import itertools
-import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from model.params import EquipmentParams, VehicleParams
 from pipeline.errors import InputError
 from pipeline.fit.equipment import USABLE_STATUSES
 from pipeline.fit.frame_csd import FRAME_CSD, read_frame_csd
+from pipeline.results.fitdocs import read_json_object
 from pipeline.tables import FIT_JSON
 
 
@@ -80,13 +81,18 @@ def load_run(folder: str | Path) -> ProcessedRun:
     fit_path, csd_path = folder / FIT_JSON, folder / FRAME_CSD
     if not fit_path.is_file():
         raise InputError(f"{folder}: no {FIT_JSON}; not a processed run folder (railvib process)")
+    fit = read_json_object(fit_path)
     if not csd_path.is_file():
+        why = "; ".join(
+            str(r.get("reason")) for r in fit.get("skipped") or [] if isinstance(r, dict)
+        )
+        if "[vehicle]" in why:
+            raise InputError(f"{fit_path}: {why}; nothing to tune (add a [vehicle] and process)")
         raise InputError(
             f"{csd_path}: missing; the run was processed by a railvib without `tune` "
             "(process it again with --force)"
         )
     try:
-        fit = json.loads(fit_path.read_text(encoding="utf-8"))
         meta, vehicle, equipment, arrays = read_frame_csd(csd_path)
     except ValueError as exc:
         raise InputError(str(exc).replace("\n", " ")) from None
@@ -137,7 +143,7 @@ def _bounds(row: dict, key: str, ci_key: str, label: str, assumed: list[str]) ->
     lo, hi = (row.get(ci_key) or [None, None])[:2]
     if lo is None or hi is None:
         assumed.append(f"mode {row['name']!r}: {label} interval unbounded, not varied")
-        return [row[key]]
+        return [row[key], row[key]]  # two entries all the same: runs' corners pair by position
     return [lo, hi]
 
 
@@ -182,7 +188,10 @@ def case(pr: ProcessedRun, name: str, d: str) -> Case | list[str]:
     rows = _mode_rows(pr, d, missing)
     if missing:
         return missing
-    assumed: list[str] = []
+    assumed = [
+        f"car_body channel {ch!r} ({d}): no model position, not in the floor rms"
+        for ch in entry.get("floor_left_out", [])
+    ]
     eqs = _identified_equipment(pr, d, assumed)
     return Case(
         run=pr.fit.get("run") or pr.folder.name,

@@ -51,6 +51,14 @@ def test_tune_writes_tune_json_and_says_what_is_missing(processed: Path, capsys)
         assert conv[key]["floor_weighted_rms_ms2"] <= conv["current"]["floor_weighted_rms_ms2"]
     a, b = conv["optimum"]["improvement_ci_pct"]
     assert a <= conv["optimum"]["improvement_pct"] <= b
+    # the scenarios: the identified model and the four corners of the diamond mode's intervals
+    (mode,) = [m for m in fit["carbody_modes"] if m["name"] == "diamond"]
+    corners = [
+        f"diamond {f:.4g} Hz {z:.3g}"
+        for f in mode["frequency_ci95_hz"]
+        for z in mode["damping_ratio_ci95"]
+    ]
+    assert conv["scenarios"] == ["identified", *corners]
     missing = {(m["equipment"], m["direction"]): m["reasons"] for m in doc["missing"]}
     assert any("no bogie_frame vertical channel" in r for r in missing[("converter", "vertical")])
     assert any("not identified" in r for r in missing[("battery", "lateral")])
@@ -129,3 +137,94 @@ def test_an_unresolved_mode_is_missing_not_defaulted(processed: Path) -> None:
     assert isinstance(got, list)
     assert "car-body mode 'diamond' (lateral) not identified (unresolved)" in got
     assert not isinstance(case(pr, "converter", "lateral"), list)  # as identified: tuned
+
+
+@pytest.mark.parametrize(
+    "broken",
+    ["fit_syntax", "fit_list", "npz_truncated", "npz_without_csd"],
+)
+def test_corrupt_run_files_exit_2_naming_the_file(
+    processed: Path, tmp_path: Path, capsys, broken: str
+) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(processed, run)
+    if broken == "fit_syntax":
+        (run / "fit.json").write_text("{", encoding="utf-8")
+    elif broken == "fit_list":
+        (run / "fit.json").write_text("[1, 2]", encoding="utf-8")
+    elif broken == "npz_truncated":
+        data = (processed / FRAME_CSD).read_bytes()
+        (run / FRAME_CSD).write_bytes(data[:500])
+    else:
+        with np.load(processed / FRAME_CSD) as z:
+            arrays = {k: z[k] for k in z.files if k != "lateral_csd"}
+        np.savez_compressed(run / FRAME_CSD, **arrays)
+    assert main(["tune", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    name = "fit.json" if broken.startswith("fit") else FRAME_CSD
+    assert len(err) == 1 and err[0].startswith("railvib: error:") and name in err[0], err
+
+
+def test_a_floor_channel_without_position_is_said_not_dropped(tmp_path: Path) -> None:
+    """A lateral car_body channel with no model position is not in the floor rms and says so."""
+    text = (SAMPLE / "campaign.toml").read_text(encoding="utf-8")
+    block = (
+        'name = "cb_conv_long"\nsource = "/carbody/floor_converter/accel:x"\nrole = "car_body"\n'
+    )
+    old = block + 'direction = "longitudinal"\nunit = "g"\nposition_m = 12.0\n'
+    assert old in text
+    # the longitudinal floor channel relabelled as a lateral one without a position
+    text = text.replace(old, block + 'direction = "lateral"\nunit = "g"\n')
+    cfg = tmp_path / "campaign.toml"
+    cfg.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    args = ["process", str(SAMPLE / "hd250_day1.mcap"), "-c", str(cfg), "-o", str(out)]
+    assert main([*args, "--no-report", "--no-rerun", "-q", "--workers", "1"]) == 0
+    meta = read_frame_csd(out / "hd250_day1" / FRAME_CSD)[0]
+    assert meta["directions"]["lateral"]["floor_left_out"] == ["cb_conv_long"]
+    assert main(["tune", str(out / "hd250_day1"), "--equipment", "converter"]) == 0
+    doc = json.loads((out / "hd250_day1" / "tune.json").read_text())
+    (conv,) = [e for e in doc["results"] if e["direction"] == "lateral"]
+    assert [f["channel"] for f in conv["current"]["floor"]] == ["cb_conv_lat"]
+    assert any("cb_conv_long" in a and "not in the floor rms" in a for a in conv["assumed"])
+
+
+def test_runs_scenarios_pair_by_corner_when_an_interval_is_unbounded(processed: Path) -> None:
+    """A run whose mode damping interval is null has the same corners as one where it is not."""
+    from dataclasses import replace
+
+    from pipeline.tune.cases import case, load_run
+
+    pr = load_run(processed)
+    fit = json.loads(json.dumps(pr.fit))
+    (mode,) = [m for m in fit["carbody_modes"] if m["name"] == "diamond"]
+    mode["damping_ratio_ci95"] = None
+    full, open_ = (
+        case(pr, "converter", "lateral"),
+        case(replace(pr, fit=fit), "converter", "lateral"),
+    )
+    assert len(open_.scenarios) == len(full.scenarios) == 5
+    for a, b in zip(full.scenarios[1:], open_.scenarios[1:], strict=True):
+        (ma,), (mb,) = a.vehicle.modes_in("lateral"), b.vehicle.modes_in("lateral")
+        assert ma.frequency_hz == mb.frequency_hz  # the same frequency corner
+        assert mb.damping_ratio == mode["damping_ratio"]  # the damping not varied
+    assert any("damping interval unbounded" in x for x in open_.assumed)
+
+
+def test_a_run_without_vehicle_says_so(processed: Path, tmp_path: Path, capsys) -> None:
+    """No ``[vehicle]``: fit.json's skipped reason, not a "process it again" that cannot help."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(processed, run)
+    (run / FRAME_CSD).unlink()
+    fit = {"skipped": [{"reason": "no [vehicle] table in the config: nothing identified"}]}
+    (run / "fit.json").write_text(json.dumps(fit), encoding="utf-8")
+    assert main(["tune", str(run)]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert err.startswith("railvib: error:") and "fit.json" in err and "[vehicle]" in err
+    (run / "fit.json").write_text(json.dumps({"skipped": []}), encoding="utf-8")
+    assert main(["tune", str(run)]) == 2
+    assert "frame_csd.npz: missing" in capsys.readouterr().err
