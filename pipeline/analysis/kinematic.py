@@ -48,6 +48,9 @@ from pipeline.dsp.welch import segment_periodograms
 #: Welch segments a span needs: 11, what 60 s hold (10 s segments at 0.1 Hz, half overlapping),
 #: the shortest span :mod:`pipeline.analysis.hunting_margin` and the live watch estimate
 MIN_SEGMENTS = 11
+#: evaluations one least-squares fit may take: a resolved mode converges in a few tens (99 % of
+#: the tests' fits in 55 or fewer); a spectrum without one wanders (1000, 0.5 s a fit, 6-min run)
+MAX_NFEV = 200
 #: consecutive blocks of segments of the jackknife
 N_BLOCKS = 8
 #: fit band half-width, as a fraction of the peak frequency
@@ -124,7 +127,12 @@ def _expected(theta: np.ndarray, f_hz: np.ndarray, bw: float) -> tuple[np.ndarra
 def _fit(
     f: np.ndarray, p: np.ndarray, bw: float, starts: list[np.ndarray]
 ) -> tuple[np.ndarray, float] | None:
-    """Least squares of ``log p`` on :func:`expected_welch`; the best of ``starts``, or None."""
+    """Least squares of ``log p`` on :func:`expected_welch`; the best of ``starts``, or None.
+
+    The starts are tried in the order of their initial cost; a start whose
+    fit runs out of :data:`MAX_NFEV` evaluations ends the search (a spectrum
+    without a resonance the model settles on: the others would wander too).
+    """
     from scipy import optimize
 
     lo = np.array([-LOG_RANGE, f[0], math.log(ZETA_RANGE[0]), -LOG_RANGE, -8.0])
@@ -140,12 +148,17 @@ def _fit(
 
     best: tuple[np.ndarray, float] | None = None
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        starts = [np.clip(x0, lo + 1e-9, hi - 1e-9) for x0 in starts]
+        starts.sort(key=lambda x0: float(np.nansum(resid(x0) ** 2)))  # the likeliest first
         for x0 in starts:
-            x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
             try:
-                sol = optimize.least_squares(resid, x0, jac=jac, bounds=(lo, hi), x_scale="jac")
+                sol = optimize.least_squares(
+                    resid, x0, jac=jac, bounds=(lo, hi), x_scale="jac", max_nfev=MAX_NFEV
+                )
             except (ValueError, FloatingPointError, np.linalg.LinAlgError):
                 continue
+            if sol.status == 0:  # the evaluations ran out: no resonance the model settles on
+                break
             if np.isfinite(sol.cost) and (best is None or sol.cost < best[1]):
                 best = (sol.x, float(sol.cost))
     return best
