@@ -103,9 +103,17 @@ def build_campaign_report(out_dir: Path, run_names: Sequence[str] | None = None)
 
 
 def _tuning(b: ReportBuilder, dirs: Sequence[Path]) -> None:
-    """The mount tuning with every run's excitation pooled (runs without ``frame_csd.npz`` left out)."""
+    """The mount tuning with every run's excitation pooled (runs without ``frame_csd.npz`` left out).
+
+    With one such run there is nothing to pool: the section points to its
+    report instead of computing the same map again.
+    """
     usable = [d for d in dirs if (d / FRAME_CSD).is_file()]
-    doc, why = tune_doc(usable) if usable else (None, f"no run folder has {FRAME_CSD}")
+    if len(usable) == 1:  # nothing to pool: the same map is in the run's own report
+        why = f"one run with {FRAME_CSD}: its mount tuning is in {usable[0].name}/report.html"
+        doc = None
+    else:
+        doc, why = tune_doc(usable) if usable else (None, f"no run folder has {FRAME_CSD}")
     add_tune_section(b, doc, "Mount tuning (runs pooled)", why)
 
 

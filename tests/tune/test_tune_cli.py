@@ -18,7 +18,8 @@ SAMPLE = ROOT / "data" / "sample"
 @pytest.fixture(scope="module")
 def processed(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("tune_out")
-    args = ["process", str(SAMPLE / "hd250_day1.mcap"), "-c", str(SAMPLE / "campaign.toml")]
+    runs = [str(SAMPLE / "hd250_day1.mcap"), str(SAMPLE / "hd250_day3.mcap")]
+    args = ["process", *runs, "-c", str(SAMPLE / "campaign.toml")]
     assert main([*args, "-o", str(out), "--no-report", "--no-rerun", "-q", "--workers", "1"]) == 0
     return out / "hd250_day1"
 
@@ -96,6 +97,17 @@ def test_campaign_report_has_the_tuning_map(processed: Path) -> None:
     assert "Mount tuning (runs pooled)" in html
     assert "Mount tuning: predicted floor rms" in html  # the figure's title
     assert "Not tuned: battery (lateral)" in html
+
+
+def test_campaign_report_of_one_run_points_to_its_report(processed: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from pipeline.outputs.campaign_report import build_campaign_report
+
+    shutil.copytree(processed, tmp_path / processed.name)
+    html = build_campaign_report(tmp_path)
+    assert f"its mount tuning is in {processed.name}/report.html" in html
+    assert "Mount tuning: predicted floor rms" not in html  # not computed twice
 
 
 def test_tune_figure_draws_the_grid_and_marks_the_mounts() -> None:
