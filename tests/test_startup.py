@@ -32,7 +32,8 @@ def _child(code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def test_process_without_report_imports_no_query_engine(tmp_path):
+def _hunting_run(tmp_path):
+    """A 3-s MCAP run of one lateral frame channel hunting at 7.6 Hz, and its config."""
     t = np.arange(6000) / 2000
     series = ArraySeries("/bogie1/frame/accel", {"y": 0.3 * np.sin(2 * np.pi * 7.6 * t)}, 2000.0, 0)
     run = tmp_path / "a.mcap"
@@ -40,7 +41,11 @@ def test_process_without_report_imports_no_query_engine(tmp_path):
     ch = channel_toml(
         "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
     )
-    cfg = write_config(tmp_path / "c.toml", ch)
+    return run, write_config(tmp_path / "c.toml", ch)
+
+
+def test_process_without_report_imports_no_query_engine(tmp_path):
+    run, cfg = _hunting_run(tmp_path)
     out = tmp_path / "o"
     argv = ["process", str(run), "-c", str(cfg), "-o", str(out), "-q", "--no-report", "--no-rerun"]
     code = (
@@ -118,14 +123,7 @@ def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_pat
     its stages use (a lazy ``import`` in a stage, e.g. ``pyarrow.compute`` under rerun's bar
     charts, would be paid by every worker).
     """
-    t = np.arange(6000) / 2000
-    series = ArraySeries("/bogie1/frame/accel", {"y": 0.3 * np.sin(2 * np.pi * 7.6 * t)}, 2000.0, 0)
-    run = tmp_path / "a.mcap"
-    write_mcap_run(run, [series])
-    ch = channel_toml(
-        "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
-    )
-    cfg = write_config(tmp_path / "c.toml", ch)
+    run, cfg = _hunting_run(tmp_path)
     code = (
         "import sys, json, importlib\nfrom pipeline import scipy_docs\nscipy_docs.install()\n"
         "from pipeline.commands import process_run as pr\n"
