@@ -55,30 +55,29 @@ def _row(run: dict, s: dict) -> dict:
     }
 
 
-def speed_trends(rows: list[dict], warning: float) -> dict[str, SpeedTrend]:
-    """Per channel, the damping-speed trend of its resolved rows with a speed."""
-    out = {}
-    for ch in dict.fromkeys(r["channel"] for r in rows):
-        ok = [r for r in rows if r["channel"] == ch and r["status"] == "ok"]
-        v = np.array([np.nan if r["speed_kmh"] is None else r["speed_kmh"] for r in ok])
-        z = np.array([r["damping_ratio"] for r in ok], dtype=float)
-        se = np.array([r["damping_se"] for r in ok], dtype=float)
-        out[ch] = speed_trend(v, z, se, warning)
-    return out
-
-
 def _column(rows: list[dict], key: str) -> np.ndarray:
     return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
 
 
-def wear_trends(rows: list[dict]) -> dict[str, WearTrend]:
-    """Per channel, the damping's trend with speed and mileage over its resolved rows."""
+def _resolved(rows: list[dict], *keys: str) -> dict[str, list[np.ndarray]]:
+    """Per channel (first-seen order), the ``keys`` columns of its resolved (``ok``) rows."""
     out = {}
     for ch in dict.fromkeys(r["channel"] for r in rows):
         ok = [r for r in rows if r["channel"] == ch and r["status"] == "ok"]
-        cols = (_column(ok, k) for k in ("speed_kmh", "mileage_km", "damping_ratio", "damping_se"))
-        out[ch] = mileage_trend(*cols)
+        out[ch] = [_column(ok, k) for k in keys]
     return out
+
+
+def speed_trends(rows: list[dict], warning: float) -> dict[str, SpeedTrend]:
+    """Per channel, the damping-speed trend of its resolved rows with a speed."""
+    cols = _resolved(rows, "speed_kmh", "damping_ratio", "damping_se")
+    return {ch: speed_trend(v, z, se, warning) for ch, (v, z, se) in cols.items()}
+
+
+def wear_trends(rows: list[dict]) -> dict[str, WearTrend]:
+    """Per channel, the damping's trend with speed and mileage over its resolved rows."""
+    cols = _resolved(rows, "speed_kmh", "mileage_km", "damping_ratio", "damping_se")
+    return {ch: mileage_trend(*c) for ch, c in cols.items()}
 
 
 def _wear_flat(w: WearTrend) -> dict:
