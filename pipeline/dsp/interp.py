@@ -43,7 +43,8 @@ def cubic_at(k: np.ndarray, v: np.ndarray, g: np.ndarray, max_step: float) -> np
     -------
     numpy.ndarray
         Cubic through the four samples around each point, linear where the
-        outer ones are missing or beyond a gap, NaN inside a gap.
+        outer ones are missing or beyond a gap, NaN strictly inside a gap (a
+        sample at either end of a gap keeps its value).
     """
     n = k.size
     j = np.clip(np.searchsorted(k, g, side="right") - 1, 0, max(n - 2, 0))
@@ -53,7 +54,8 @@ def cubic_at(k: np.ndarray, v: np.ndarray, g: np.ndarray, max_step: float) -> np
     wide = h > max_step
     x0, x1 = k[j], k[j + 1]
     lin = v[j] + (v[j + 1] - v[j]) * ((g - x0) / (x1 - x0))
-    out = np.where(wide[j] & (g != x0), np.nan, lin)
+    # a point on either end of a gap is a sample, not the gap (the last node ends its interval)
+    out = np.where(wide[j] & (g != x0) & (g != x1), np.nan, lin)
     # the cubic where both outer nodes exist and no interval of the four is a gap
     ok = (j >= 1) & (j + 2 <= n - 1)
     ok &= ~wide[np.clip(j - 1, 0, n - 2)] & ~wide[j] & ~wide[np.clip(j + 1, 0, n - 2)]

@@ -100,3 +100,11 @@ def test_cubic_interpolation_gain_matches_its_closed_form():
     # a gap stays a gap
     kk = np.array([0.0, 1, 2, 3, 10, 11, 12])
     assert np.isnan(cubic_at(kk, kk, np.array([5.0]), 3.0)).all()
+
+
+def test_a_sample_that_ends_a_gap_keeps_its_value() -> None:
+    # the last node ends a gap: it is data, not part of the gap (the grid counts it as data)
+    k = np.array([0.0, 1.0, 5.0])
+    out = cubic_at(k, np.array([1.0, 2.0, 3.0]), np.arange(6.0), 2.0)
+    np.testing.assert_array_equal(out[[0, 1, 5]], [1.0, 2.0, 3.0])
+    assert np.isnan(out[2:5]).all()
