@@ -34,12 +34,11 @@ import pyarrow as pa
 from pipeline.config import ChannelConfig, Config
 from pipeline.errors import IngestError
 from pipeline.io.base import Block, RunSource, run_files
-from pipeline.io.resolve import DEFAULT_TIME_NAMES, not_found, sensor_scale
+from pipeline.io.resolve import DEFAULT_TIME_NAMES, not_found, regular_times, sensor_scale
 from pipeline.io.text import parse
 from pipeline.io.text.columns import (
     SUFFIX_SCALE,
     counter_times,
-    index_times,
     numeric_time,
     time_scale_ns,
     to_ns,
@@ -232,7 +231,7 @@ class CsvRunSource(RunSource):
                 if clock.kind == "counter":
                     t = counter_times(table.column(clock.column), rate, f, clock.column)
                 else:
-                    t = index_times(row, table.num_rows, rate)
+                    t = regular_times(0, rate, row, row + table.num_rows)
                 yield Block(ch, t, vals, rate_hz=rate, time_name=clock.column, origin=f.name)
             row += table.num_rows
 

@@ -9,7 +9,7 @@ exports such as Sensor Logger write epoch ns in ``time`` next to
 ``seconds_elapsed``).
 
 A file without a time column is timed by its sample clock
-(:func:`index_times`): the row index, or a sample-counter column, divided by
+(:func:`pipeline.io.resolve.regular_times`): the row index, or a sample-counter column, divided by
 the declared rate, from t = 0.
 """
 
@@ -145,11 +145,6 @@ def to_ns(col: pa.ChunkedArray, scale: int, path: Path, name: str, t0_ns: int = 
             raise IngestError(f"{path}: time column {name!r}: {exc}") from None
         i += arr.size
     return out
-
-
-def index_times(first: int, n: int, rate_hz: float, t0_ns: int = 0) -> np.ndarray:
-    """int64 ns of rows ``first .. first+n-1`` of a sample clock at ``rate_hz`` from ``t0_ns``."""
-    return t0_ns + np.rint(np.arange(first, first + n) * (1e9 / rate_hz)).astype(np.int64)
 
 
 def counter_times(col: pa.ChunkedArray, rate_hz: float, path: Path, name: str) -> np.ndarray:
