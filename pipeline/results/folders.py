@@ -69,14 +69,11 @@ def stale_runs(out: str | Path, failed: Mapping[str, str], fresh: Sequence[str] 
     not in ``fresh`` (done or skipped in this call) whose ``run.json`` is
     unchanged since.
     """
-    entries = {}
-    gen = campaign_generation(out) or {}
-    for e in gen.get("stale") or ():
-        name = e.get("run") if isinstance(e, dict) else None
-        if name and name not in fresh and name not in failed:
-            sha = _sha256(os.path.join(out, name, MANIFEST))
-            if sha is not None and sha == e.get("run_json_sha256"):
-                entries[name] = e
+    entries = {
+        name: e
+        for name, e in _recorded_stale(out).items()
+        if name not in fresh and name not in failed
+    }
     for name, reason in failed.items():
         sha = _sha256(os.path.join(out, name, MANIFEST))
         if sha is not None:
@@ -90,12 +87,23 @@ def stale_in(campaign: str | Path) -> dict[str, str]:
     Only a run whose ``run.json`` still has the SHA-256 recorded counts (a folder
     replaced since holds another result).
     """
+    return {
+        name: f"its latest processing failed: {e.get('reason') or 'no reason recorded'}"
+        for name, e in _recorded_stale(campaign).items()
+    }
+
+
+def _recorded_stale(campaign: str | Path) -> dict[str, dict]:
+    """Run name -> entry of the current generation's stale runs whose ``run.json`` is unchanged."""
     gen = campaign_generation(campaign) or {}
-    out: dict[str, str] = {}
+    out: dict[str, dict] = {}
     for e in gen.get("stale") or ():
         name = e.get("run") if isinstance(e, dict) else None
-        if name and _sha256(os.path.join(campaign, name, MANIFEST)) == e.get("run_json_sha256"):
-            out[name] = f"its latest processing failed: {e.get('reason') or 'no reason recorded'}"
+        if not name:
+            continue
+        sha = _sha256(os.path.join(campaign, name, MANIFEST))
+        if sha is not None and sha == e.get("run_json_sha256"):
+            out[name] = e
     return out
 
 
