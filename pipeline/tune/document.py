@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from model.identify import rounded
 from pipeline.errors import InputError
 from pipeline.fit.equipment import DIRECTIONS
@@ -55,7 +57,27 @@ def tune_pair(
     r0, eq, _ = cases[0]
     entry = tune_entry([c for _, _, c in cases], eq, d, r0.meta["limits"].get(name, {}), robust)
     entry["runs_left_out"] = lacking
+    entry["assumed"] = sorted({*entry["assumed"], *_differing(cases, name)})
     return entry, lacking
+
+
+def _differing(cases: Sequence[tuple], name: str) -> list[str]:
+    """What the pooled runs state differently for equipment ``name`` (the first run's is used)."""
+    r0, eq0, _ = cases[0]
+    notes = []
+    for r, eq, _ in cases[1:]:
+        if not np.isclose(eq.mass_kg, eq0.mass_kg, rtol=1e-6):
+            notes.append(
+                f"{name}: run {r.folder.name!r} states {eq.mass_kg:g} kg, run "
+                f"{r0.folder.name!r} {eq0.mass_kg:g} kg; the limits and design range are "
+                f"{r0.folder.name!r}'s"
+            )
+        if r.meta["limits"].get(name, {}) != r0.meta["limits"].get(name, {}):
+            notes.append(
+                f"{name}: run {r.folder.name!r} states other mount limits than "
+                f"{r0.folder.name!r}; {r0.folder.name!r}'s are used"
+            )
+    return notes
 
 
 def tune_document(

@@ -240,3 +240,26 @@ def test_a_run_without_vehicle_says_so(processed: Path, tmp_path: Path, capsys) 
     (run / "fit.json").write_text(json.dumps({"skipped": []}), encoding="utf-8")
     assert main(["tune", str(run)]) == 2
     assert "frame_csd.npz: missing" in capsys.readouterr().err
+
+
+def test_pooled_runs_that_state_another_mass_or_limits_say_whose_are_used(processed: Path) -> None:
+    """Pooling runs whose converter differs: the first run's mass and limits, and tune.json says so."""
+    from dataclasses import replace
+
+    from pipeline.tune.cases import load_run
+    from pipeline.tune.document import tune_pair
+
+    pr = load_run(processed)
+    heavier = [
+        replace(e, mass_kg=e.mass_kg * 1.1) if e.name == "converter" else e for e in pr.equipment
+    ]
+    meta = json.loads(json.dumps(pr.meta))
+    meta["limits"].setdefault("converter", {})["mount_stroke_mm"] = 1.0
+    other = replace(pr, folder=pr.folder.with_name("other"), equipment=heavier, meta=meta)
+    same, _ = tune_pair(
+        [pr, replace(pr, folder=pr.folder.with_name("twin"))], "converter", "lateral", False
+    )
+    assert not any("states" in a for a in same["assumed"])
+    entry, _ = tune_pair([pr, other], "converter", "lateral", False)
+    notes = [a for a in entry["assumed"] if "'other' states" in a]
+    assert len(notes) == 2 and "kg" in notes[0] and "limits" in notes[1]
