@@ -89,9 +89,13 @@ def test_campaigns_runs_and_critical_speed():
 
 
 def test_constant_damping_gives_no_critical_speed():
-    _, tr = _campaign(3, zeta_of=lambda v: 0.06)
-    assert tr.critical_speed_kmh is None and tr.critical_speed_ci95_kmh is None
-    assert "no significant fall of damping with speed" in tr.reason
+    """8 seeded campaigns at a constant 0.06: a one-sided 95 % test may cry wolf in one at most."""
+    trends = [_campaign(100 + seed, zeta_of=lambda v: 0.06)[1] for seed in range(8)]
+    quiet = [tr for tr in trends if tr.critical_speed_kmh is None]
+    assert len(quiet) >= 7
+    for tr in quiet:
+        assert tr.critical_speed_ci95_kmh is None
+        assert "no significant fall of damping with speed" in tr.reason
 
 
 def test_too_few_speeds_and_unresolved_mode():
