@@ -23,8 +23,13 @@ import numpy as np
 import pyarrow as pa
 
 from pipeline import tables
-from pipeline.analysis.hunting_margin import trend_fields
-from pipeline.analysis.margin import SpeedTrend, WearTrend, mileage_trend, speed_trend
+from pipeline.analysis.margin import (
+    SpeedTrend,
+    WearTrend,
+    mileage_trend,
+    speed_trend,
+    trend_fields,
+)
 from pipeline.config import Config, parse_config
 from pipeline.results.fitdocs import read_fit, read_manifest, run_row
 from pipeline.tables import FIT_JSON, MANIFEST

@@ -19,8 +19,16 @@ from railvib_testkit import channel_toml, write_config
 from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
 
 ROOT = Path(__file__).resolve().parents[1]
-#: pydantic too: the config is validated by msgspec (its import and model build cost ~0.3 s)
-NOT_ON_THE_PROCESS_PATH = ("duckdb", "pyarrow.compute", "pyarrow.dataset", "pandas", "pydantic")
+#: pydantic too: the config is validated by msgspec (its import and model build cost ~0.3 s);
+#: and what only the report and the recording use (matplotlib, jinja2, rerun: ~0.5-1 s)
+NOT_ON_THE_PROCESS_PATH = (
+    *("duckdb", "pyarrow.compute", "pyarrow.dataset", "pandas", "pydantic"),
+    *("matplotlib", "jinja2", "rerun", "pipeline.outputs.run_report", "pipeline.outputs.recording"),
+)
+#: what a run whose outputs are current does not import: the skip is decided from names, sizes
+#: and modification times, and the campaign tables are concatenated with pyarrow (scipy.signal's
+#: import is ~0.6 s CPU of such a process's ~1.1 s)
+NOT_ON_THE_SKIP_PATH = ("scipy", "mcap", "pipeline.wide.lane", "pipeline.analysis.stage")
 
 
 def _child(code: str) -> dict:
@@ -60,6 +68,25 @@ def test_process_without_report_imports_no_query_engine(tmp_path):
 
     quality = pq.read_table(out / "quality.parquet")
     assert quality.column("channel").to_pylist() == ["bf1_lat"]
+
+
+def test_a_skipped_run_imports_no_scipy(tmp_path):
+    """``process`` of an unchanged run (skipped) rebuilds the campaign tables without scipy."""
+    run, cfg = _hunting_run(tmp_path)
+    out = tmp_path / "o"
+    argv = ["process", str(run), "-c", str(cfg), "-o", str(out), "-q", "--no-report", "--no-rerun"]
+    code = (
+        "import sys, json\nfrom pipeline.commands.cli import main\n"
+        f"assert main({argv!r}) == 0\n"
+        "print(json.dumps(sorted(sys.modules)))"
+    )
+    first = set(_child(code))
+    assert "scipy.signal" in first  # processed: the analysis lane's filters
+    quality = out / "quality.parquet"
+    written = quality.stat().st_mtime_ns
+    mods = set(_child(code))  # the same call again: the run is skipped
+    assert (out / "a" / "run.json").exists() and quality.stat().st_mtime_ns > written
+    assert [m for m in NOT_ON_THE_SKIP_PATH if m in mods] == []
 
 
 def test_scipy_keeps_docstrings_as_they_are_after_install():

@@ -46,7 +46,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import optimize
 
 from pipeline.analysis.en14363 import (
     en14363_limit_ms2,
@@ -140,6 +139,8 @@ def dominant_frequency(x: np.ndarray, fs: float, band_hz: tuple[float, float]) -
 
     def neg_mag(freq: float) -> float:
         return -abs(np.dot(seg, np.exp(-2j * np.pi * freq * t)))
+
+    from scipy import optimize  # here: the campaign tables of a skipped run import this module
 
     df = fs / nfft
     res = optimize.minimize_scalar(

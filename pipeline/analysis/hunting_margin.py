@@ -33,7 +33,7 @@ import numpy as np
 from pipeline.analysis.en14363 import interp_channel
 from pipeline.analysis.hunting import HUNTING_ROLES, HuntingEvent
 from pipeline.analysis.kinematic import ModeEstimate, estimate_mode
-from pipeline.analysis.margin import SpeedTrend, speed_trend
+from pipeline.analysis.margin import speed_trend, trend_fields
 from pipeline.analysis.stability import equivalent_conicity
 from pipeline.config import Config
 from pipeline.types import Channel, Run
@@ -136,21 +136,6 @@ def _row(ch: Channel, span: tuple[float, float], v: float | None, est: ModeEstim
         if est.status == "ok"
         else None,
         "equivalent_conicity_ci95": cone if cone and None not in cone else None,
-    }
-
-
-def trend_fields(trend: SpeedTrend) -> dict[str, object]:
-    """A :class:`SpeedTrend`'s speeds as JSON fields (intervals as ``[lo, hi]``)."""
-    crit, warn = trend.critical_speed_ci95_kmh, trend.warning_speed_ci95_kmh
-    return {
-        "critical_speed_kmh": trend.critical_speed_kmh,
-        "critical_speed_ci95_kmh": list(crit) if crit else None,
-        "warning_speed_kmh": trend.warning_speed_kmh,
-        "warning_speed_ci95_kmh": list(warn) if warn else None,
-        "damping_slope_per_100kmh": 100 * trend.slope_per_kmh
-        if trend.slope_per_kmh is not None
-        else None,
-        "margin_reason": trend.reason,
     }
 
 

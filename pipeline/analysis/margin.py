@@ -88,6 +88,21 @@ class SpeedTrend:
         return zeta, zeta - half, zeta + half
 
 
+def trend_fields(trend: SpeedTrend) -> dict[str, object]:
+    """A :class:`SpeedTrend`'s speeds as JSON fields (intervals as ``[lo, hi]``)."""
+    crit, warn = trend.critical_speed_ci95_kmh, trend.warning_speed_ci95_kmh
+    return {
+        "critical_speed_kmh": trend.critical_speed_kmh,
+        "critical_speed_ci95_kmh": list(crit) if crit else None,
+        "warning_speed_kmh": trend.warning_speed_kmh,
+        "warning_speed_ci95_kmh": list(warn) if warn else None,
+        "damping_slope_per_100kmh": 100 * trend.slope_per_kmh
+        if trend.slope_per_kmh is not None
+        else None,
+        "margin_reason": trend.reason,
+    }
+
+
 def _t975(dof: int) -> float:
     from scipy import stats
 

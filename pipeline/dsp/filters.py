@@ -1,4 +1,9 @@
-"""Zero-phase band-pass filters of the analysis lane, gap by gap."""
+"""Zero-phase band-pass filters of the analysis lane, gap by gap.
+
+scipy.signal is imported inside the functions: the modules that import these
+(the hunting criteria, the line and hot-spot tables) are also on the path of a
+skipped run's campaign tables, which filter nothing.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import signal
 
 from pipeline.dsp.checks import as_1d
 from pipeline.dsp.gaps import finite_runs
@@ -65,6 +69,8 @@ def _bandpass_sos(lo: float, hi: float, rate_hz: float, order: int, zero_phase: 
         lo = fc2 / hi
         if hi >= rate_hz / 2:
             hi = min(hi, 0.499 * rate_hz)
+    from scipy import signal
+
     return signal.butter(order, [lo, hi], btype="bandpass", fs=rate_hz, output="sos")
 
 
@@ -128,6 +134,8 @@ def sosfiltfilt_into(sos: np.ndarray, x: np.ndarray, out: np.ndarray, padlen: in
     copies of ``x`` (the extended record, the forward pass, its reversal, the
     backward pass, the result). ``x`` may be float32; it is filtered in float64.
     """
+    from scipy import signal
+
     n = x.size
     zi = signal.sosfilt_zi(sos)
     left = 2 * float(x[0]) - np.asarray(x[padlen:0:-1], dtype=np.float64)
