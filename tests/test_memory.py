@@ -134,3 +134,34 @@ def test_trailing_rms_by_stretches_is_the_whole_record_rms():
     direct = np.array([np.sqrt(np.mean(x32[e + 1 - n : e + 1] ** 2)) for e in ends])
     np.testing.assert_allclose(cc, direct, rtol=1e-9)  # NaN where the window holds the gap
     assert np.isnan(cc).sum() == 5
+
+
+def _mode_peak_bytes(seconds: float) -> int:
+    """tracemalloc peak of one kinematic-mode estimate of a float32 span of ``seconds``, bytes."""
+    from pipeline.analysis.kinematic import estimate_mode
+
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal(int(seconds * FS)).astype(np.float32)
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        est = estimate_mode(x, FS, (2.0, 9.0), 0.1)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert est.n_segments == 2 * int(seconds / 10) - 1  # 10-s segments, half overlapping
+    return peak - base
+
+
+def test_kinematic_mode_memory_does_not_grow_with_the_span():
+    """A steady span's mode estimate keeps block sums of periodograms, not one row a segment.
+
+    One row per segment (2501 bins every 5 s at 500 Hz) is a float64 copy of the span, and
+    the float32 lane's float64 copy another: the estimate grew by 2.4 copies (18 MB for 1000 s
+    more); the block sums and one batch of segments (64, 2.6 MB) hold the same for any span
+    longer than a few batches.
+    """
+    _mode_peak_bytes(60.0)  # first-call costs out of the way
+    grow = _mode_peak_bytes(2000.0) - _mode_peak_bytes(1000.0)
+    copies = grow / (8 * 1000.0 * FS)
+    assert copies <= 0.1, f"the mode estimate grows by {copies:.2f} float64 copies of the span"

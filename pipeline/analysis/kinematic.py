@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from model.identify.leakage import SUBBINS, window_kernel
-from pipeline.dsp.welch import segment_periodograms
+from pipeline.dsp.welch import block_periodogram_sums
 
 #: Welch segments a span needs: 11, what 60 s hold (10 s segments at 0.1 Hz, half overlapping),
 #: the shortest span :mod:`pipeline.analysis.hunting_margin` and the live watch estimate
@@ -204,21 +204,19 @@ def _fit_span(
     return (again[0], sel) if again is not None else None
 
 
-def _blocks(pg: np.ndarray) -> list[np.ndarray]:
-    """The segment indices of each of :data:`N_BLOCKS` consecutive blocks of segments."""
-    return [idx for idx in np.array_split(np.arange(pg.shape[0]), N_BLOCKS) if idx.size]
+def _jackknife(
+    sums: np.ndarray, counts: np.ndarray, f: np.ndarray, bw: float, theta: np.ndarray
+) -> np.ndarray | None:
+    """Delete-one-block estimates of ``(f_n, log zeta)``; None when a refit fails.
 
-
-def _jackknife(pg: np.ndarray, f: np.ndarray, bw: float, theta: np.ndarray, sel: np.ndarray):
-    """Delete-one-block estimates of ``(f_n, log zeta)``; None when a refit fails."""
-    blocks = _blocks(pg)
-    sums = np.array([pg[idx][:, sel].sum(axis=0) for idx in blocks])
-    counts = np.array([idx.size for idx in blocks])
-    total, n = sums.sum(axis=0), counts.sum()
+    ``sums``: each block's sum of periodograms over the fit band's bins ``f``; ``counts``: its
+    segments.
+    """
+    total, n = sums.sum(axis=0), int(counts.sum())
     out = []
     for s, c in zip(sums, counts, strict=True):
         part = (total - s) / (n - c)
-        got = _fit(f[sel], part, bw, [theta])
+        got = _fit(f, part, bw, [theta])
         if got is None:
             return None
         out.append((got[0][1], got[0][2]))
@@ -256,16 +254,16 @@ def estimate_mode(
     ``search_hz``: where the mode's peak is looked for (Hz). Module docstring:
     model, fit, intervals, statuses.
     """
-    f, pg = segment_periodograms(x, fs=fs, bin_width_hz=bin_width_hz)
-    n = int(pg.shape[0])
+    f, sums, counts = block_periodogram_sums(x, fs=fs, bin_width_hz=bin_width_hz, n_blocks=N_BLOCKS)
+    n = int(counts.sum())
     bw = float(f[1] - f[0])
     if n < MIN_SEGMENTS:
         return ModeEstimate("too_short", f"{n} Welch segments, fewer than {MIN_SEGMENTS}", n)
-    fitted = _fit_span(f, pg.mean(axis=0), bw, search_hz)
+    fitted = _fit_span(f, sums.sum(axis=0) / n, bw, search_hz)
     if fitted is None:
         return ModeEstimate("unresolved", f"no fit in {list(search_hz)} Hz", n)
     theta, sel = fitted
-    power = np.array([pg[idx][:, sel].mean() for idx in _blocks(pg)])
+    power = sums[:, sel].sum(axis=1) / (counts * np.count_nonzero(sel))
     if power.max() > MAX_POWER_RATIO * power.min():
         why = f"block power in the fit band varies {power.max() / power.min():.3g}x"
         return ModeEstimate("non_stationary", why, n)
@@ -273,7 +271,7 @@ def estimate_mode(
     ratio = float(math.exp(theta[0] - theta[3]) / (2 * zeta) ** 2)
     point = {"frequency_hz": fn, "damping_ratio": zeta, "peak_to_background": ratio}
     why = _unresolved(theta, ratio, bw)
-    reps = _jackknife(pg, f, bw, theta, sel) if why is None else None
+    reps = _jackknife(sums[:, sel], counts, f[sel], bw, theta) if why is None else None
     if why is None and reps is None:
         why = "a jackknife refit failed"
     if why is not None or reps is None:

@@ -127,21 +127,29 @@ class WelchAccumulator:
         return freqs, self._sxx * scale, self.n_segments
 
 
-def segment_periodograms(
-    x: np.ndarray, *, fs: float, bin_width_hz: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each Welch segment's one-sided periodogram, in time order (their mean is :func:`welch`'s PSD).
+def block_periodogram_sums(
+    x: np.ndarray, *, fs: float, bin_width_hz: float, n_blocks: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Welch segments' periodograms summed over ``n_blocks`` consecutive blocks of segments.
 
     The segments, window and scaling of :func:`welch` (Hann, 50 % overlap, mean
-    removed, segments inside the finite stretches), kept apart for estimators
-    that resample them (a delete-one-block jackknife over time).
+    removed, segments inside the finite stretches; float32 samples are taken to
+    float64 one batch at a time), in time order, split into
+    blocks as ``numpy.array_split`` splits their indices, for estimators that
+    resample blocks of segments (a delete-one-block jackknife over time): the
+    sums are all such an estimator needs, so the memory is ``n_blocks`` rows
+    and one batch of segments, not one row per segment (a whole-run float64
+    copy of the record: an hour at 500 Hz is 3.6 M bins).
 
     Returns
     -------
     freqs_hz : numpy.ndarray
         ``(n_bins,)`` Hz.
-    periodograms : numpy.ndarray
-        ``(n_segments, n_bins)`` in unit^2/Hz; zero rows when no segment fits.
+    sums : numpy.ndarray
+        ``(n_used, n_bins)`` in unit^2/Hz: each non-empty block's sum of periodograms
+        (their mean over every segment is :func:`welch`'s PSD); no rows without a segment.
+    counts : numpy.ndarray
+        ``(n_used,)`` int: the segments in each of those blocks.
 
     Raises
     ------
@@ -152,12 +160,24 @@ def segment_periodograms(
     nperseg = welch_segment_length(fs, bin_width_hz)
     win = window(nperseg)
     step = nperseg - nperseg // 2
-    data = as_1d("x", x)[None, :]
+    arr = np.asarray(x)
+    if not (arr.dtype == np.float32 and arr.ndim == 1):  # the lane's float32: float64 per batch
+        arr = as_1d("x", x)
+    data = arr[None, :]
     freqs = np.fft.rfftfreq(nperseg, 1.0 / fs)
     scale = density_scale(win, fs, nperseg)
-    parts = [
-        (spec[:, 0].real ** 2 + spec[:, 0].imag ** 2) * scale
-        for spec in spectral.segment_ffts(data, win, step, nperseg)
-    ]
-    rows = np.concatenate(parts) if parts else np.empty((0, freqs.size))
-    return freqs, rows
+    starts = np.empty(0, np.int64)
+    if data.shape[1] >= nperseg:
+        starts, _ = spectral.segment_starts(np.isfinite(data[0]), nperseg, step)
+    counts = np.array([b.size for b in np.array_split(np.arange(starts.size), n_blocks)])
+    first = np.cumsum(counts) - counts  # the index of each block's first segment
+    sums = np.zeros((counts.size, freqs.size))
+    done = 0
+    for spec in spectral.segment_ffts(data, win, step, nperseg, starts=starts):
+        pg = (spec[:, 0].real ** 2 + spec[:, 0].imag ** 2) * scale
+        block = np.searchsorted(first, np.arange(done, done + pg.shape[0]), side="right") - 1
+        for b in np.unique(block):
+            sums[b] += pg[block == b].sum(axis=0)
+        done += pg.shape[0]
+    used = counts > 0
+    return freqs, sums[used], counts[used]
