@@ -144,7 +144,9 @@ def segment_starts(ok: np.ndarray, nseg: int, step: int) -> tuple[np.ndarray, in
         return np.arange(k, dtype=np.int64) * step, k * step
     parts = []
     next_start = n
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], ok.view(np.int8), [0]))))
+    # int8 throughout: ``[0]`` would make the padded mask and its diff int64 (16 B a sample)
+    pad = np.zeros(1, np.int8)
+    edges = np.flatnonzero(np.diff(np.concatenate((pad, ok.view(np.int8), pad))))
     for a, b in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
         k = (b - a - nseg) // step + 1 if b - a >= nseg else 0
         parts.append(a + np.arange(k, dtype=np.int64) * step)

@@ -128,8 +128,11 @@ class Channel:
 
     @property
     def times_s(self) -> np.ndarray:
-        """Sample times, s since the start of the run."""
-        return self.t0_s + np.arange(self.n_samples) / self.rate_hz
+        """Sample times, s since the start of the run (one float64 array: built in place)."""
+        t = np.arange(self.n_samples, dtype=np.float64)
+        t /= self.rate_hz
+        t += self.t0_s
+        return t
 
     def evolve(self, step: str, **changes: object) -> Channel:
         """A new channel with ``changes`` applied and ``step`` appended to the provenance."""

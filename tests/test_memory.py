@@ -165,3 +165,59 @@ def test_kinematic_mode_memory_does_not_grow_with_the_span():
     grow = _mode_peak_bytes(2000.0) - _mode_peak_bytes(1000.0)
     copies = grow / (8 * 1000.0 * FS)
     assert copies <= 0.1, f"the mode estimate grows by {copies:.2f} float64 copies of the span"
+
+
+def _peak_copies(func, n: int) -> float:
+    """tracemalloc peak of ``func()`` in float64 copies of ``n`` samples."""
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        func()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return (peak - base) / (8 * n)
+
+
+def test_whole_record_helpers_hold_one_copy_at_most():
+    """Sample times, segment starts in a gappy record and half-cycle peaks, in few copies.
+
+    Measured on the parent: ``t0 + arange(n) / fs`` held two float64 arrays at once (the
+    integers and the quotient); the gap edges of the Welch segment starts were int64 (2.0
+    copies: ``[0]`` promoted the int8 mask), now 0.25; the half-cycle peaks held an int64
+    index of every definite sample and the repeated maxima of every half-cycle beside the
+    magnitudes (2.3 copies), now 1.1.
+    """
+    from model.spectral import segment_starts
+    from pipeline.analysis.hunting import half_cycle_peaks
+
+    n = 2_000_000
+    ch = Channel("x", "car_body", np.zeros(n, np.float32), FS)
+    assert _peak_copies(lambda: ch.times_s, n) <= 1.05
+    np.testing.assert_array_equal(ch.times_s, np.arange(n) / FS)
+    ok = np.ones(n, bool)
+    ok[:7] = ok[n // 2 : n // 2 + 100] = False
+    assert _peak_copies(lambda: segment_starts(ok, 5000, 2500), n) <= 0.4
+    t = np.arange(n) / FS
+    x = np.sin(2 * np.pi * 7.0 * t) + 0.1 * np.random.default_rng(3).standard_normal(n)
+    x[n // 3 : n // 3 + 50] = np.nan
+    assert _peak_copies(lambda: half_cycle_peaks(x, 0.1), n) <= 1.5
+
+
+def test_carbody_percentiles_hold_a_bounded_number_of_values():
+    """EN 14363's 0.15 / 99.85 % points from the m extreme values so far, merged per chunk.
+
+    Kept per chunk, the candidates were ``m`` a chunk: ``0.0015 n^2 / chunk`` values (on the
+    parent the peak grew from 2.28 to 2.55 copies between 4 M and 8 M samples); merged,
+    ``2 m`` plus one chunk.
+    """
+    from pipeline.analysis.carbody_en14363 import EN14363_PERCENTILES, section_stats
+
+    x = np.random.default_rng(8).standard_normal(8_000_000)
+    short = _peak_copies(lambda: section_stats(x[:4_000_000]), 4_000_000)
+    long = _peak_copies(lambda: section_stats(x), 8_000_000)
+    assert long <= short + 0.01, (short, long)
+    st = section_stats(x[:1_000_000], chunk=1000)
+    np.testing.assert_allclose(
+        (st.p_lo, st.p_hi), np.percentile(x[:1_000_000], EN14363_PERCENTILES), rtol=1e-12
+    )

@@ -57,26 +57,29 @@ def _interp_sorted(part: np.ndarray, offset: int, pos: float) -> float:
 def section_stats(x: np.ndarray, chunk: int = STATS_CHUNK) -> SectionStats | None:
     """:class:`SectionStats` of the finite samples of ``x``, in memory of a chunk, not of ``x``.
 
-    The sum of squares and, per chunk, its ``m`` smallest and ``m`` largest
-    values (``m`` more than 0.15 % of ``x``) are kept: the exact percentiles
+    The sum of squares and the ``m`` smallest and ``m`` largest values so far
+    (``m`` more than 0.15 % of ``x``), merged chunk by chunk, are kept: the exact percentiles
     (``np.percentile``'s linear interpolation) lie among them. None without a
     finite sample.
     """
     m = int(np.ceil(x.size * EN14363_PERCENTILES[0] / 100.0)) + 2
-    n, ss, lows, highs = 0, 0.0, [], []
+    n, ss = 0, 0.0
+    lo = hi = np.empty(0)
     for s in range(0, x.size, chunk):
         c = x[s : s + chunk]
         c = np.asarray(c[np.isfinite(c)], dtype=np.float64)
         if c.size == 0:
             continue
         n, ss = n + c.size, ss + float(np.dot(c, c))
-        k = min(m, c.size)
-        lows.append(np.partition(c, k - 1)[:k])
-        highs.append(np.partition(c, c.size - k)[c.size - k :])
+        # the m smallest and largest so far, merged chunk by chunk: m values each (kept per
+        # chunk they were m a chunk, a number growing with the square of the section's length)
+        lo, hi = np.concatenate((lo, c)), np.concatenate((hi, c))
+        k = min(m, lo.size)
+        lo = np.partition(lo, k - 1)[:k]
+        hi = np.partition(hi, hi.size - k)[hi.size - k :]
     if n == 0:
         return None
-    lo = np.sort(np.concatenate(lows))[:m]
-    hi = np.sort(np.concatenate(highs))[-m:]
+    lo, hi = np.sort(lo), np.sort(hi)
     pos_lo, pos_hi = ((n - 1) * p / 100.0 for p in EN14363_PERCENTILES)
     return SectionStats(
         math.sqrt(ss / n), _interp_sorted(lo, 0, pos_lo), _interp_sorted(hi, n - hi.size, pos_hi)

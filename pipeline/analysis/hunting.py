@@ -62,6 +62,8 @@ from pipeline.types import Channel, Run
 HYSTERESIS_FRACTION = 0.1
 #: the peak-count criteria (one algorithm; the name says which standard the events follow)
 PEAK_COUNT_CRITERIA = ("uic515", "gbt5599")
+#: half-cycles :func:`segment_argmax` compares at a time (their samples' maxima repeated)
+ARGMAX_CHUNK = 1 << 14
 #: lateral channels the criteria run on, in the order their events are numbered
 HUNTING_ROLES = ("bogie_frame", "axle_box")
 
@@ -165,8 +167,8 @@ def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.n
         seg = x[a:b]
         # small integer types: these temporaries span the whole record (an hour at 500 Hz)
         state = (seg > hysteresis).view(np.int8) - (seg < -hysteresis).view(np.int8)
-        nz = np.flatnonzero(state)
-        if nz.size == 0:
+        first = int(np.argmax(state != 0))  # the first definite side (not an index per sample)
+        if state[first] == 0:
             continue
         # forward fill the last definite side; before the first, the first side
         itype = np.int32 if seg.size < 2**31 else np.int64
@@ -175,13 +177,17 @@ def half_cycle_peaks(x: np.ndarray, hysteresis: float) -> tuple[np.ndarray, np.n
         np.maximum.accumulate(fill, out=fill)
         side = state[fill]
         del fill
-        side[: nz[0]] = state[nz[0]]
+        side[:first] = state[first]
+        del state
         edges = np.flatnonzero(np.diff(side)) + 1
         if edges.size < 2:
             continue
         starts, stops = edges[:-1], edges[1:]
         mag = np.abs(seg)
-        mag[(seg > 0).view(np.int8) - (seg < 0).view(np.int8) != side] = 0.0
+        sign = (seg > 0).view(np.int8)
+        sign -= (seg < 0).view(np.int8)  # in place: one int8 temporary, not three
+        mag[sign != side] = 0.0
+        del sign, side
         peak_at = segment_argmax(mag, starts, stops[-1])
         idx_all.append(a + peak_at)
         val_all.append(seg[peak_at])
@@ -194,19 +200,26 @@ def segment_argmax(x: np.ndarray, starts: np.ndarray, stop: int) -> np.ndarray:
     """Index of the first maximum of ``x`` in each of the adjoining ranges ``[starts[i], starts[i + 1])``.
 
     The last range ends at ``stop``; ``x`` is finite there. The same indices as
-    ``s + argmax(x[s:e])`` range by range, in a few whole-array passes (an
-    hour's record holds ~10^5 half-cycles).
+    ``s + argmax(x[s:e])`` range by range, in a few array passes over
+    :data:`ARGMAX_CHUNK` ranges at a time (an hour's record holds ~10^5 half-cycles).
     """
     s0 = int(starts[0])
     part = x[s0:stop]
     rel = (starts - s0).astype(np.intp)
     best = np.maximum.reduceat(part, rel)
-    lengths = np.diff(np.append(rel, part.size))
-    hit = np.flatnonzero(part == np.repeat(best, lengths))
-    # the first hit of each range: where the range number of successive hits changes
-    which = np.searchsorted(rel, hit, side="right") - 1
-    first = np.flatnonzero(np.diff(which, prepend=-1))
-    return s0 + hit[first]
+    bounds = np.append(rel, part.size)
+    out = np.empty(rel.size, dtype=np.intp)
+    # a chunk of ranges at a time: the comparison's repeated maxima are a float64 per sample
+    for c in range(0, rel.size, ARGMAX_CHUNK):
+        d = min(c + ARGMAX_CHUNK, rel.size)
+        lo = bounds[c]
+        hit = np.flatnonzero(
+            part[lo : bounds[d]] == np.repeat(best[c:d], np.diff(bounds[c : d + 1]))
+        )
+        # the first hit of each range: where the range number of successive hits changes
+        which = np.searchsorted(rel[c:d] - lo, hit, side="right") - 1
+        out[c:d] = lo + hit[np.flatnonzero(np.diff(which, prepend=-1))]
+    return s0 + out
 
 
 def peak_count_spans(x_bp: np.ndarray, threshold: float, n_peaks: int) -> list[_Span]:
