@@ -165,4 +165,5 @@ def carbody_rows(run: Run, cfg: Config, problems: list[str]) -> list[dict[str, o
                     "section": number,
                 }
             )
+        del bp  # not held while the next channel's band-pass is made
     return rows
