@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from railvib_testkit import channel_toml, write_config
 
 from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
@@ -191,3 +192,34 @@ def test_a_pool_forks_with_the_report_template_compiled_only_when_reports_are_wr
         builder._environment.cache_clear()
         process._execute([("a.mcap", "c.toml", "o", "a", opts)], 2, None, lambda o: None)
     assert seen == [False, True]
+
+
+#: in a child interpreter: the minor page faults of four 2-MiB numpy arrays in turn, each
+#: filled and freed (under numpy's 4-MiB huge-page advice, so one fault a 4-KiB page)
+FAULTS = (
+    "import json, resource, sys\nimport numpy as np\n"
+    "def faults():\n"
+    "    r = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+    "    a = np.ones(1 << 18)\n    a += 1.0\n"
+    "    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r\n"
+    "print(json.dumps([faults() for _ in range(4)]))"
+)
+PAGES_2MIB = 512
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_the_cli_sets_malloc_so_a_freed_large_array_is_reused_at_once():
+    """After ``main``, the second 2-MiB array reuses the first one's pages: no new faults.
+
+    With glibc's own start (mmap threshold 128 KiB), the first array is a mapping returned
+    at ``free`` and the second one is faulted in again on the heap (512 pages each); a
+    user's own malloc settings are left as they are.
+    """
+    pre = "from pipeline.commands.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+    steady = _child(pre + FAULTS)
+    plain = _child(FAULTS)
+    assert steady[0] >= PAGES_2MIB - 16 and max(steady[1:]) < 16
+    assert min(plain[:2]) >= PAGES_2MIB - 16  # glibc's dynamic threshold: paid twice
+    code = "import os\nos.environ['MALLOC_TRIM_THRESHOLD_'] = '131072'\n"
+    code += "from pipeline.commands.cli import steady_malloc\nassert not steady_malloc()\n"
+    assert _child(code + FAULTS)[1] >= PAGES_2MIB - 16
