@@ -246,15 +246,47 @@ def campaign(root: Path, minutes: float, repeat: int) -> dict:
     )
     res = {"runs": {str(k): v for k, v in got.items()}, "speedup": one / two, "cpu_model": model}
     res |= {"phases": serial_phases(runs, cfg, root / "c2", repeat)}
+    res |= {"per_run": per_run(got, res["phases"], len(runs))}
     return res | {"serial_share": serial, "amdahl_bound": amdahl}
+
+
+def per_run(got: dict[int, list[dict]], phases: dict, n: int) -> dict:
+    """Where the 2-worker time goes: a run's seconds on 1 worker and on each of 2, faults, threads.
+
+    The serial part is the 2-worker parent's (in process: before the pool and after it, wall;
+    its own CPU); a run's wall is what is left of the call's over the runs one worker does
+    (``n`` on 1, ``n / 2`` on 2), its CPU the workers' over ``n`` (1 worker: the call's CPU
+    less the serial CPU). With 2 workers as fast a run as with 1, the speed-up is
+    ``(serial + n run) / (serial + n/2 run)``: printed as the bound beside.
+    """
+    serial_wall = phases["before_pool_s"] + phases["after_pool_s"]
+    wall = {w: (_median(got[w], "wall_s") - serial_wall) / (n if w == 1 else n / 2) for w in got}
+    cpu1 = (_median(got[1], "cpu_s") - _median(got[2], "parent_cpu_s")) / n
+    cpu2 = _median(got[2], "workers_cpu_s") / n
+    bound = (serial_wall + n * wall[1]) / (serial_wall + n / 2 * wall[1])
+    res = {"serial_wall_s": serial_wall, "run_wall_s": wall, "run_cpu_s": {1: cpu1, 2: cpu2}}
+    res |= {"bound_same_run": bound, "minflt": {w: _median(got[w], "minflt") for w in got}}
+    res |= {"threads": {w: got[w][-1]["threads"] for w in got}}
+    print(
+        f"campaign       a run: 1 worker {wall[1]:.2f} s wall, {cpu1:.2f} s CPU; 2 workers "
+        f"{wall[2]:.2f} s wall ({wall[2] / wall[1] - 1:+.0%}), {cpu2:.2f} s CPU "
+        f"({cpu2 / cpu1 - 1:+.0%}); serial {serial_wall:.2f} s wall: with a run as fast on 2 "
+        f"workers as on 1 the bound is {bound:.2f}x; minor faults of the tree 1 worker "
+        f"{res['minflt'][1] / 1e3:.0f}k, 2 workers {res['minflt'][2] / 1e3:.0f}k; most "
+        f"threads a process (parent, workers) {res['threads']} [load {_load()}]",
+        flush=True,
+    )
+    return res
 
 
 def cpu_tree(cmd: list[str]) -> dict:
     """Wall and CPU times (user + system, s) of ``cmd``'s process tree, sampled every 20 ms.
 
     ``cpu_s`` is the whole tree's (the kernel's count, at exit), ``parent_cpu_s`` the
-    first process's own, ``worker_cpu_s`` its busiest descendant's (last sample) and
-    ``critical_cpu_s`` their sum.
+    first process's own, ``worker_cpu_s`` its busiest descendant's (last sample),
+    ``workers_cpu_s`` all descendants' and ``critical_cpu_s`` parent plus busiest worker;
+    ``minflt`` the tree's minor page faults (the kernel's count) and ``threads`` the most
+    threads each process had (the parent first).
     """
     import resource
 
@@ -263,12 +295,13 @@ def cpu_tree(cmd: list[str]) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
-    root, last = psutil.Process(proc.pid), {}
+    root, last, threads = psutil.Process(proc.pid), {}, {}
     while proc.poll() is None:
         try:
             for p in [root, *root.children(recursive=True)]:
                 c = p.cpu_times()
                 last[p.pid] = c.user + c.system
+                threads[p.pid] = max(threads.get(p.pid, 0), p.num_threads())
         except psutil.Error:
             pass
         time.sleep(0.02)
@@ -284,7 +317,10 @@ def cpu_tree(cmd: list[str]) -> dict:
         "cpu_s": total,
         "parent_cpu_s": parent,
         "worker_cpu_s": worker,
+        "workers_cpu_s": sum(v for k, v in last.items() if k != proc.pid),
         "critical_cpu_s": parent + worker,
+        "minflt": after.ru_minflt - before.ru_minflt,
+        "threads": [threads.get(proc.pid, 0)] + [v for k, v in threads.items() if k != proc.pid],
     }
 
 

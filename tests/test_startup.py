@@ -202,24 +202,26 @@ FAULTS = (
     "    r = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
     "    a = np.ones(1 << 18)\n    a += 1.0\n"
     "    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r\n"
-    "print(json.dumps([faults() for _ in range(4)]))"
+    "def four():\n    return [faults() for _ in range(4)]\n"
 )
 PAGES_2MIB = 512
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-def test_the_cli_sets_malloc_so_a_freed_large_array_is_reused_at_once():
-    """After ``main``, the second 2-MiB array reuses the first one's pages: no new faults.
+def test_a_pool_worker_reuses_a_freed_large_array_at_once_a_single_process_as_before():
+    """In a pool worker the second 2-MiB array reuses the first one's pages: no new faults.
 
-    With glibc's own start (mmap threshold 128 KiB), the first array is a mapping returned
-    at ``free`` and the second one is faulted in again on the heap (512 pages each); a
-    user's own malloc settings are left as they are.
+    With glibc's own start (mmap threshold 128 KiB), as in the process that forks the
+    pool, the first array is a mapping returned at ``free`` and the second one is faulted
+    in again on the heap (512 pages each); a user's own malloc settings are left alone.
     """
-    pre = "from pipeline.commands.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
-    steady = _child(pre + FAULTS)
-    plain = _child(FAULTS)
-    assert steady[0] >= PAGES_2MIB - 16 and max(steady[1:]) < 16
+    pool = "from pipeline.commands.orchestrate import run_jobs\n"
+    pool += "print(json.dumps(run_jobs(four, [(), ()], workers=2)))"
+    workers = _child(FAULTS + pool)
+    plain = _child(FAULTS + "print(json.dumps(four()))")
+    for got in workers:
+        assert got[0] >= PAGES_2MIB - 16 and max(got[1:]) < 16
     assert min(plain[:2]) >= PAGES_2MIB - 16  # glibc's dynamic threshold: paid twice
     code = "import os\nos.environ['MALLOC_TRIM_THRESHOLD_'] = '131072'\n"
-    code += "from pipeline.commands.cli import steady_malloc\nassert not steady_malloc()\n"
-    assert _child(code + FAULTS)[1] >= PAGES_2MIB - 16
+    code += "from pipeline.commands.orchestrate import steady_malloc\nassert not steady_malloc()\n"
+    assert _child(code + FAULTS + "print(json.dumps(four()))")[1] >= PAGES_2MIB - 16

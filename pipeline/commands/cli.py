@@ -216,51 +216,12 @@ def one_blas_thread() -> None:
         os.environ.setdefault(var, "1")
 
 
-#: glibc ``mallopt`` parameters
-M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
-#: glibc's ceiling on its own dynamic mmap threshold (64-bit), bytes; the trim threshold
-#: it sets beside it is twice that
-MMAP_THRESHOLD_B = 32 * 2**20
-#: environment variables through which a user sets glibc malloc's thresholds himself
-MALLOC_VARS = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES")
-
-
-def steady_malloc() -> bool:
-    """glibc malloc's thresholds set at once where its first large ``free`` would take them.
-
-    glibc serves a block over its mmap threshold (128 KiB at start) with a
-    fresh mapping and returns it at ``free``; each free of such a block raises
-    the threshold to the block's size (up to :data:`MMAP_THRESHOLD_B`) and
-    the trim threshold to twice that. Until then every large numpy array is
-    paid again in page faults: a process's first run of a campaign (6 min,
-    7 channels) took 88-98 thousand minor faults against 26-29 thousand for
-    its later runs, ~0.2 s of system time. Set from the start (32 MiB and
-    64 MiB), the first run reuses its freed arrays as the later ones do (47
-    thousand faults); pool workers, forked, inherit the setting. Left alone
-    when the environment sets malloc's thresholds (:data:`MALLOC_VARS`) or
-    the C library is not glibc. Returns whether both were set.
-    """
-    if not sys.platform.startswith("linux") or any(v in os.environ for v in MALLOC_VARS):
-        return False
-    import ctypes
-
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-        gnu = ctypes.CDLL(None).gnu_get_libc_version  # glibc's own: musl has no such symbol
-    except (OSError, AttributeError):
-        return False
-    del gnu
-    mmap_ok = mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_B) == 1
-    return mmap_ok and mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD_B) == 1
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     from pipeline import scipy_docs
 
     scipy_docs.install()  # scipy.signal's import without its docstring rewriting (-0.6 s)
     one_blas_thread()
-    steady_malloc()
     args: argparse.Namespace | None = None
     try:
         args = build_parser().parse_args(argv)
