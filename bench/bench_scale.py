@@ -104,7 +104,7 @@ IN_PROCESS = r"""
 import sys, time
 from pipeline.commands.process_run import RunOptions, process_run
 import pipeline.commands.process_run as pr
-for m in pr.PRELOAD:
+for m in pr.preload_for(sys.argv[1:2]):
     __import__(m)
 import pipeline.context, pipeline.campaign  # noqa: F401
 t0 = time.perf_counter()

@@ -33,12 +33,12 @@ def _child(code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _hunting_run(tmp_path):
+def _hunting_run(tmp_path, encoding="json"):
     """A 3-s MCAP run of one lateral frame channel hunting at 7.6 Hz, and its config."""
     t = np.arange(6000) / 2000
     series = ArraySeries("/bogie1/frame/accel", {"y": 0.3 * np.sin(2 * np.pi * 7.6 * t)}, 2000.0, 0)
     run = tmp_path / "a.mcap"
-    write_mcap_run(run, [series])
+    write_mcap_run(run, [series], encoding=encoding)
     ch = channel_toml(
         "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
     )
@@ -104,7 +104,8 @@ def test_a_pool_preloads_rerun_and_the_report_only_when_they_are_written(monkeyp
     seen: list[tuple[str, ...]] = []
     monkeypatch.setattr(orchestrate, "run_jobs", lambda *a, **k: seen.append(k["preload"]) or [])
     for opts in (RunOptions(), RunOptions(report=False, rerun=False), RunOptions(rerun=False)):
-        process._execute([("a.mcap", "c.toml", "o", "a", opts)], 2, None, lambda o: None)
+        jobs = [(f"{n}.mcap", "c.toml", "o", n, opts) for n in "ab"]
+        process._execute(jobs, 2, None, lambda o: None)
     default, bare, report_only = (set(p) for p in seen)
     assert {"rerun", "pipeline.outputs.recording", "pipeline.outputs.run_report"} <= default
     assert "pipeline.wide.lane" in bare and not bare & {"rerun", "pipeline.outputs.run_report"}
@@ -115,21 +116,22 @@ def test_a_pool_preloads_rerun_and_the_report_only_when_they_are_written(monkeyp
 PRELOADED_PACKAGES = ("pipeline", "model", "numpy", "scipy", "pyarrow", "rerun", "mcap", "orjson")
 
 
-def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_path):
+@pytest.mark.parametrize("encoding", ["json", "protobuf"])
+def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_path, encoding):
     """What a worker imports after the fork it pays once a worker: nothing of the run's own.
 
     The run (default outputs: report and recording) is processed in a child interpreter that
-    first did what the parent does before a pool forks (:data:`PRELOAD` and the rest, the
+    first did what the parent does before a pool forks (:func:`preload_for` and the rest, the
     package versions); the modules the run imports after that belong to none of the packages
     its stages use (a lazy ``import`` in a stage, e.g. ``pyarrow.compute`` under rerun's bar
     charts, would be paid by every worker).
     """
-    run, cfg = _hunting_run(tmp_path)
+    run, cfg = _hunting_run(tmp_path, encoding)
     code = (
         "import sys, json, importlib\nfrom pipeline import scipy_docs\nscipy_docs.install()\n"
         "from pipeline.commands import process_run as pr\n"
         "from pipeline.versions import package_versions\n"
-        "for m in pr.PRELOAD + pr.PRELOAD_REPORT + pr.PRELOAD_RERUN:\n"
+        f"for m in pr.preload_for([{str(run)!r}]) + pr.PRELOAD_REPORT + pr.PRELOAD_RERUN:\n"
         "    importlib.import_module(m)\n"
         "package_versions()\nbefore = set(sys.modules)\n"
         f"o = pr.process_run({str(run)!r}, {str(cfg)!r}, {str(tmp_path / 'o')!r}, 'a')\n"
@@ -138,6 +140,32 @@ def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_pat
     )
     late = [m for m in _child(code) if m.split(".")[0] in PRELOADED_PACKAGES]
     assert late == []
+
+
+def test_a_pool_preloads_the_readers_and_decoders_of_its_runs_kinds_only(tmp_path):
+    """JSON MCAP runs: no decoder, no CSV reader; a protobuf one adds its decoder; a CSV
+    directory the CSV reader and no MCAP; an MCAP file without a readable summary every
+    decoder (its worker may need any)."""
+    from pipeline.commands.process_run import preload_for
+
+    for d in ("j", "p"):
+        (tmp_path / d).mkdir()
+    js, _ = _hunting_run(tmp_path / "j")
+    pb, _ = _hunting_run(tmp_path / "p", "protobuf")
+    csv = tmp_path / "csvrun"
+    csv.mkdir()
+    (csv / "a.csv").write_text("time_s,x\n0.0,1.0\n")
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(js.read_bytes()[:200])
+    decoders = {"mcap_protobuf.decoder", "mcap_ros2.decoder"}
+    got = {k: set(preload_for(v)) for k, v in {"js": [js, js], "pb": [js, pb]}.items()}
+    got |= {"csv": set(preload_for([csv])), "broken": set(preload_for([broken]))}
+    assert "pipeline.io.mcap.reader" in got["js"] and not got["js"] & decoders
+    assert not got["js"] & {"pyarrow.csv", "pipeline.io.csv.reader"}
+    assert got["pb"] & decoders == {"mcap_protobuf.decoder"}
+    assert "pyarrow.csv" in got["csv"] and not any(m.startswith("mcap") for m in got["csv"])
+    assert decoders <= got["broken"]
+    assert all("pipeline.analysis.stage" in g for g in got.values())
 
 
 def _imported(module: str) -> bool:

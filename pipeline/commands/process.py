@@ -199,7 +199,10 @@ def _execute(
     from pipeline.versions import package_versions, railvib_version
 
     opts = jobs[0][-1] if jobs else pr.RunOptions()
-    preload = pr.PRELOAD + pr.PRELOAD_REPORT * opts.report + pr.PRELOAD_RERUN * opts.rerun
+    preload: tuple[str, ...] = ()
+    if workers > 1 and len(jobs) > 1 and not scheduler:  # a local pool: its workers share these
+        preload = pr.preload_for([job[0] for job in jobs])
+        preload += pr.PRELOAD_REPORT * opts.report + pr.PRELOAD_RERUN * opts.rerun
     # what every run's manifest and report and the campaign report ask for (the package
     # versions from importlib.metadata, the compiled page template), cached once a process:
     # done here, before a pool forks, not once a worker

@@ -38,7 +38,7 @@ from pipeline.commands.runfolder import file_list, output_error, swap_into_place
 from pipeline.config import Config, load_config
 from pipeline.errors import InputError, one_line_message
 from pipeline.io.base import run_files, with_reader_steps
-from pipeline.io.registry import open_run
+from pipeline.io.registry import open_run, reader_module
 from pipeline.tables import MANIFEST
 from pipeline.types import Run
 from pipeline.versions import railvib_version
@@ -46,27 +46,66 @@ from pipeline.versions import railvib_version
 if TYPE_CHECKING:
     from pipeline.context import RunContext
 
-#: imported before a local pool forks its workers (they share them)
+#: imported before a local pool forks its workers (they share them), whatever the runs' kind
 PRELOAD = (
     "pipeline.wide.lane",
-    "pipeline.io.mcap.reader",
-    "pipeline.io.csv.reader",
     "pipeline.analysis.stage",
     "pipeline.fit.stage",
-    "mcap.reader",
-    "mcap_protobuf.decoder",
-    "mcap_ros2.decoder",
     "pyarrow.parquet",
-    "pyarrow.csv",
     "pipeline.dsp.decimate",  # the wide lane's first block
-    "orjson",  # a JSON message the typed decoder does not cover
 )
+#: imported before the pool for runs of a kind (by its reader's module, :data:`READERS`)
+READER_PRELOAD = {
+    # orjson: a JSON message the typed decoder does not cover
+    "pipeline.io.mcap.reader": ("pipeline.io.mcap.reader", "mcap.reader", "orjson"),
+    "pipeline.io.csv.reader": ("pipeline.io.csv.reader", "pyarrow.csv"),
+}
+#: an MCAP channel's message encoding -> the decoder its runs import (the rest decode alone)
+DECODER_PRELOAD = {
+    "protobuf": ("mcap_protobuf.decoder", "pipeline.io.mcap.protowire"),
+    "cdr": ("mcap_ros2.decoder",),
+}
 #: imported before the pool too when the run's report (or recording) is asked for: rerun's
 #: import alone is 1.4 s a worker on a quiet machine; its bar charts go through
 #: pyarrow.compute (0.13-0.16 s a worker at load 3)
 PRELOAD_REPORT = ("pipeline.outputs.run_report", "pipeline.tune.document")  # + its tuning section
 PRELOAD_RERUN = ("pipeline.outputs.recording", "rerun", "pyarrow.compute")
 HASH_VERSION = "1"
+
+
+def preload_for(paths: Sequence[str | Path]) -> tuple[str, ...]:
+    """What a pool's parent imports before its workers fork to read runs ``paths``.
+
+    :data:`PRELOAD`, the readers of the runs' kinds (:data:`READER_PRELOAD`; a kind
+    without an entry is imported by the worker that reads it) and, for MCAP runs,
+    the decoders of the message encodings in their summaries (:data:`DECODER_PRELOAD`;
+    all of them for a file whose summary cannot be read). The decoders and the CSV
+    reader a 6-min JSON-batch campaign does not use cost the parent 0.03-0.05 s of
+    its serial start.
+    """
+    out = list(PRELOAD)
+    encodings: set[str] = set()
+    for path in paths:
+        module = reader_module(path)
+        out += READER_PRELOAD.get(module or "", ())
+        if module == "pipeline.io.mcap.reader":
+            found = _mcap_encodings(Path(path))
+            encodings |= set(DECODER_PRELOAD) if found is None else found
+    for e in sorted(encodings):
+        out += DECODER_PRELOAD.get(e, ())
+    return tuple(dict.fromkeys(out))
+
+
+def _mcap_encodings(path: Path) -> set[str] | None:
+    """The message encodings of ``path``'s channels from its summary; None without one."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - a damaged file: its own reading says what is wrong
+        return None
+    return None if summary is None else {c.message_encoding for c in summary.channels.values()}
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,15 @@ def refuse_special(path: Path) -> None:
     )
 
 
+def reader_module(path: str | Path) -> str | None:
+    """The module of the reader that opens ``path`` (:data:`READERS`); None for an unknown kind."""
+    p = Path(path)
+    if p.is_dir():
+        return DIRECTORY_READER[0]
+    entry = READERS.get(p.suffix.lower())
+    return entry[0] if entry is not None else None
+
+
 def _reader(module: str, cls: str) -> Callable[[Path, Config], RunSource]:
     return getattr(importlib.import_module(module), cls)
 
