@@ -183,6 +183,49 @@ def test_a_pool_imports_the_parents_later_modules_after_its_workers_fork():
     assert module in sys.modules
 
 
+def _sleep(seconds: float) -> float:
+    import time
+
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_pool_on_busy_cores_imports_the_parents_later_modules_once_a_worker_is_idle(
+    monkeypatch,
+):
+    """3 jobs on 2 workers and 2 cores: not while both run, right after the second ends.
+
+    The first job to end (0.1 s) hands its worker the third (0.6 s), so both cores stay
+    busy until the second (0.3 s) ends; ``on_done`` is called in the parent, before the
+    import that follows its job.
+    """
+    from pipeline.commands import orchestrate
+
+    monkeypatch.setattr(orchestrate.os, "cpu_count", lambda: 2)
+    module = "tabnanny"
+    sys.modules.pop(module, None)
+    seen: list[bool] = []
+    got = orchestrate.run_jobs(
+        _sleep,
+        [(0.1,), (0.3,), (0.6,)],
+        workers=2,
+        overlap=(module,),
+        on_done=lambda o: seen.append(module in sys.modules),
+    )
+    assert got == [0.1, 0.3, 0.6] and seen == [False, False, True]
+    monkeypatch.setattr(orchestrate.os, "cpu_count", lambda: 4)  # a free core: at once
+    sys.modules.pop(module, None)
+    seen.clear()
+    orchestrate.run_jobs(
+        _sleep,
+        [(0.2,), (0.2,)],
+        workers=2,
+        overlap=(module,),
+        on_done=lambda o: seen.append(module in sys.modules),
+    )
+    assert seen == [True, True]
+
+
 def _frozen() -> int:
     import gc
 

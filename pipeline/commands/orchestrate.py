@@ -152,7 +152,8 @@ def run_jobs(
     overlap : sequence of str
         Modules the caller needs after the jobs (its own later work), imported
         here while a local pool's workers run instead of after them, so the
-        import is not added to the pool's time.
+        import is not added to the pool's time: as soon as a core is free
+        (:func:`_core_free_after`), at the end if none comes free.
     """
     note = on_done or (lambda o: None)
     if scheduler:
@@ -198,22 +199,46 @@ def _run_pool(
                 futs = {pool.submit(func, *jobs[i]): i for i in pending}
             finally:
                 gc.unfreeze()  # this process (a notebook's, maybe) collects as before
-            for module in overlap:  # the workers are forked: they do not wait for this
-                importlib.import_module(module)
-            for fut in as_completed(futs):
+            # the workers are forked: they do not wait for the overlap imports
+            free_after = _core_free_after(len(futs), min(workers, len(futs)))
+            if free_after == 0:
+                _import_all(overlap)
+            for done, fut in enumerate(as_completed(futs), 1):
                 i = futs[fut]
                 try:
                     results[i] = fut.result()
                     note(results[i])
                 except BrokenProcessPool:
                     lost.append(i)
+                if done == free_after:
+                    _import_all(overlap)
         pending = sorted(lost)
         if not pending:
             break
+    _import_all(overlap)  # when no core came free (or the pool broke first)
     for i in pending:
         results[i] = crashed(jobs[i], "worker process died (killed or out of memory)")
         note(results[i])
     return [results[i] for i in range(len(jobs))]
+
+
+def _core_free_after(jobs: int, workers: int) -> int:
+    """After how many of ``jobs`` completions a core is free for the caller's own work.
+
+    0 (at once) when the machine has more cores than ``workers``; else the
+    completion that leaves a worker without a job, ``jobs - workers + 1``.
+    Before it, the caller's ``overlap`` imports take CPU from a worker that
+    runs: with every worker busy on 2 cores, they lengthen the pool by half
+    their time.
+    """
+    if (os.cpu_count() or 1) > workers:
+        return 0
+    return jobs - workers + 1
+
+
+def _import_all(modules: Sequence[str]) -> None:
+    for module in modules:
+        importlib.import_module(module)
 
 
 def _run_dask(
