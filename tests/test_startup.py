@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from railvib_testkit import channel_toml, write_config
 
 from pipeline.io.mcap.writer import ArraySeries, write_mcap_run
@@ -40,12 +41,12 @@ def _child(code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _hunting_run(tmp_path):
+def _hunting_run(tmp_path, encoding="json"):
     """A 3-s MCAP run of one lateral frame channel hunting at 7.6 Hz, and its config."""
     t = np.arange(6000) / 2000
     series = ArraySeries("/bogie1/frame/accel", {"y": 0.3 * np.sin(2 * np.pi * 7.6 * t)}, 2000.0, 0)
     run = tmp_path / "a.mcap"
-    write_mcap_run(run, [series])
+    write_mcap_run(run, [series], encoding=encoding)
     ch = channel_toml(
         "bf1_lat", "/bogie1/frame/accel:y", "bogie_frame", "g", direction="lateral", bogie=1
     )
@@ -130,7 +131,8 @@ def test_a_pool_preloads_rerun_and_the_report_only_when_they_are_written(monkeyp
     seen: list[tuple[str, ...]] = []
     monkeypatch.setattr(orchestrate, "run_jobs", lambda *a, **k: seen.append(k["preload"]) or [])
     for opts in (RunOptions(), RunOptions(report=False, rerun=False), RunOptions(rerun=False)):
-        process._execute([("a.mcap", "c.toml", "o", "a", opts)], 2, None, lambda o: None)
+        jobs = [(f"{n}.mcap", "c.toml", "o", n, opts) for n in "ab"]
+        process._execute(jobs, 2, None, lambda o: None)
     default, bare, report_only = (set(p) for p in seen)
     assert {"rerun", "pipeline.outputs.recording", "pipeline.outputs.run_report"} <= default
     assert "pipeline.wide.lane" in bare and not bare & {"rerun", "pipeline.outputs.run_report"}
@@ -141,21 +143,22 @@ def test_a_pool_preloads_rerun_and_the_report_only_when_they_are_written(monkeyp
 PRELOADED_PACKAGES = ("pipeline", "model", "numpy", "scipy", "pyarrow", "rerun", "mcap", "orjson")
 
 
-def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_path):
+@pytest.mark.parametrize("encoding", ["json", "protobuf"])
+def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_path, encoding):
     """What a worker imports after the fork it pays once a worker: nothing of the run's own.
 
     The run (default outputs: report and recording) is processed in a child interpreter that
-    first did what the parent does before a pool forks (:data:`PRELOAD` and the rest, the
+    first did what the parent does before a pool forks (:func:`preload_for` and the rest, the
     package versions); the modules the run imports after that belong to none of the packages
     its stages use (a lazy ``import`` in a stage, e.g. ``pyarrow.compute`` under rerun's bar
     charts, would be paid by every worker).
     """
-    run, cfg = _hunting_run(tmp_path)
+    run, cfg = _hunting_run(tmp_path, encoding)
     code = (
         "import sys, json, importlib\nfrom pipeline import scipy_docs\nscipy_docs.install()\n"
         "from pipeline.commands import process_run as pr\n"
         "from pipeline.versions import package_versions\n"
-        "for m in pr.PRELOAD + pr.PRELOAD_REPORT + pr.PRELOAD_RERUN:\n"
+        f"for m in pr.preload_for([{str(run)!r}]) + pr.PRELOAD_REPORT + pr.PRELOAD_RERUN:\n"
         "    importlib.import_module(m)\n"
         "package_versions()\nbefore = set(sys.modules)\n"
         f"o = pr.process_run({str(run)!r}, {str(cfg)!r}, {str(tmp_path / 'o')!r}, 'a')\n"
@@ -164,6 +167,32 @@ def test_a_run_after_the_pools_preload_imports_none_of_railvibs_packages(tmp_pat
     )
     late = [m for m in _child(code) if m.split(".")[0] in PRELOADED_PACKAGES]
     assert late == []
+
+
+def test_a_pool_preloads_the_readers_and_decoders_of_its_runs_kinds_only(tmp_path):
+    """JSON MCAP runs: no decoder, no CSV reader; a protobuf one adds its decoder; a CSV
+    directory the CSV reader and no MCAP; an MCAP file without a readable summary every
+    decoder (its worker may need any)."""
+    from pipeline.commands.process_run import preload_for
+
+    for d in ("j", "p"):
+        (tmp_path / d).mkdir()
+    js, _ = _hunting_run(tmp_path / "j")
+    pb, _ = _hunting_run(tmp_path / "p", "protobuf")
+    csv = tmp_path / "csvrun"
+    csv.mkdir()
+    (csv / "a.csv").write_text("time_s,x\n0.0,1.0\n")
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(js.read_bytes()[:200])
+    decoders = {"mcap_protobuf.decoder", "mcap_ros2.decoder"}
+    got = {k: set(preload_for(v)) for k, v in {"js": [js, js], "pb": [js, pb]}.items()}
+    got |= {"csv": set(preload_for([csv])), "broken": set(preload_for([broken]))}
+    assert "pipeline.io.mcap.reader" in got["js"] and not got["js"] & decoders
+    assert not got["js"] & {"pyarrow.csv", "pipeline.io.csv.reader"}
+    assert got["pb"] & decoders == {"mcap_protobuf.decoder"}
+    assert "pyarrow.csv" in got["csv"] and not any(m.startswith("mcap") for m in got["csv"])
+    assert decoders <= got["broken"]
+    assert all("pipeline.analysis.stage" in g for g in got.values())
 
 
 def _imported(module: str) -> bool:
@@ -179,6 +208,49 @@ def test_a_pool_imports_the_parents_later_modules_after_its_workers_fork():
     got = run_jobs(_imported, [(module,), (module,)], workers=2, overlap=(module,))
     assert got == [False, False]  # the workers were forked before the parent imported it
     assert module in sys.modules
+
+
+def _sleep(seconds: float) -> float:
+    import time
+
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_pool_on_busy_cores_imports_the_parents_later_modules_once_a_worker_is_idle(
+    monkeypatch,
+):
+    """3 jobs on 2 workers and 2 cores: not while both run, right after the second ends.
+
+    The first job to end (0.1 s) hands its worker the third (0.6 s), so both cores stay
+    busy until the second (0.3 s) ends; ``on_done`` is called in the parent, before the
+    import that follows its job.
+    """
+    from pipeline.commands import orchestrate
+
+    monkeypatch.setattr(orchestrate.os, "cpu_count", lambda: 2)
+    module = "tabnanny"
+    sys.modules.pop(module, None)
+    seen: list[bool] = []
+    got = orchestrate.run_jobs(
+        _sleep,
+        [(0.1,), (0.3,), (0.6,)],
+        workers=2,
+        overlap=(module,),
+        on_done=lambda o: seen.append(module in sys.modules),
+    )
+    assert got == [0.1, 0.3, 0.6] and seen == [False, False, True]
+    monkeypatch.setattr(orchestrate.os, "cpu_count", lambda: 4)  # a free core: at once
+    sys.modules.pop(module, None)
+    seen.clear()
+    orchestrate.run_jobs(
+        _sleep,
+        [(0.2,), (0.2,)],
+        workers=2,
+        overlap=(module,),
+        on_done=lambda o: seen.append(module in sys.modules),
+    )
+    assert seen == [True, True]
 
 
 def _frozen() -> int:
@@ -218,3 +290,36 @@ def test_a_pool_forks_with_the_report_template_compiled_only_when_reports_are_wr
         builder._environment.cache_clear()
         process._execute([("a.mcap", "c.toml", "o", "a", opts)], 2, None, lambda o: None)
     assert seen == [False, True]
+
+
+#: in a child interpreter: the minor page faults of four 2-MiB numpy arrays in turn, each
+#: filled and freed (under numpy's 4-MiB huge-page advice, so one fault a 4-KiB page)
+FAULTS = (
+    "import json, resource, sys\nimport numpy as np\n"
+    "def faults():\n"
+    "    r = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+    "    a = np.ones(1 << 18)\n    a += 1.0\n"
+    "    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r\n"
+    "def four():\n    return [faults() for _ in range(4)]\n"
+)
+PAGES_2MIB = 512
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_a_pool_worker_reuses_a_freed_large_array_at_once_a_single_process_as_before():
+    """In a pool worker the second 2-MiB array reuses the first one's pages: no new faults.
+
+    With glibc's own start (mmap threshold 128 KiB), as in the process that forks the
+    pool, the first array is a mapping returned at ``free`` and the second one is faulted
+    in again on the heap (512 pages each); a user's own malloc settings are left alone.
+    """
+    pool = "from pipeline.commands.orchestrate import run_jobs\n"
+    pool += "print(json.dumps(run_jobs(four, [(), ()], workers=2)))"
+    workers = _child(FAULTS + pool)
+    plain = _child(FAULTS + "print(json.dumps(four()))")
+    for got in workers:
+        assert got[0] >= PAGES_2MIB - 16 and max(got[1:]) < 16
+    assert min(plain[:2]) >= PAGES_2MIB - 16  # glibc's dynamic threshold: paid twice
+    code = "import os\nos.environ['MALLOC_TRIM_THRESHOLD_'] = '131072'\n"
+    code += "from pipeline.commands.orchestrate import steady_malloc\nassert not steady_malloc()\n"
+    assert _child(code + FAULTS + "print(json.dumps(four()))")[1] >= PAGES_2MIB - 16
