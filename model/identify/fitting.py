@@ -69,6 +69,9 @@ class FitResult:
         ``"sdof"``, ``"mount_lines"`` (:mod:`~model.identify.mounts`) or ``"carbody_modal"`` (modes).
     mount_law : mapping of str to float
         The weight of each mount law the result averages (suspensions; empty for modes).
+    form_weights : mapping of str to float
+        The weight of each model form (``model_form``) the result averages
+        (suspensions; empty for modes and single fits).
     cost : float
         Half the sum of squared whitened residuals at the solution.
     nuisance : numpy.ndarray
@@ -96,6 +99,7 @@ class FitResult:
     components: Mapping[str, np.ndarray] = field(repr=False, default_factory=dict)
     model_form: str = "sdof"
     mount_law: Mapping[str, float] = field(default_factory=dict)
+    form_weights: Mapping[str, float] = field(default_factory=dict)
     cost: float = math.nan
     nuisance: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
 

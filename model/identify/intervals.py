@@ -288,33 +288,39 @@ AVERAGED_STATUSES = ("ok", "resolution_limited", "damping_at_bound", "low_cohere
 
 
 def form_weights(fits: Mapping[str, FitResult]) -> dict[str, float]:
-    """Evidence weights of fits of one estimate under different model forms (equal parameter counts).
+    """Evidence (Akaike) weights of fits of one estimate under different model forms.
 
-    ``w_i ~ exp(-(chi2_i - chi2_min) / (2 s2_min))`` with ``chi2 = 2 cost``
-    the whitened residuals' sum of squares and ``s2_min`` the best fit's
-    residual variance, floored at 1 (never sharper than the noise model; the likelihood ratio, Akaike weights for equal numbers
-    of parameters, with the error scale the data show; Burnham and Anderson,
-    *Model Selection and Multimodel Inference*, 2002, sec. 2.9).
+    ``w_i ~ exp(-AIC_i / 2)``, ``AIC = chi2 / s2_min + 2 k``, with ``chi2 = 2 cost``
+    the whitened residuals' sum of squares, ``k`` the fitted parameters
+    (``(ln f, ln zeta)`` and the nuisances) and ``s2_min`` the best fit's
+    residual variance, floored at 1 (never sharper than the noise model; the
+    error scale the data show; Burnham and Anderson, *Model Selection and
+    Multimodel Inference*, 2002, sec. 2.9).
     """
     usable = {k: f for k, f in fits.items() if math.isfinite(f.cost)}
     if not usable:
         return {}
     best = min(usable.values(), key=lambda f: f.cost)
     scale = max(best.chi2_reduced, 1.0) if math.isfinite(best.chi2_reduced) else 1.0
-    raw = {k: math.exp(-(f.cost - best.cost) / scale) for k, f in usable.items()}
+    raw = {
+        k: math.exp(-(f.cost - best.cost) / scale - (f.nuisance.size - best.nuisance.size))
+        for k, f in usable.items()
+    }
     total = sum(raw.values())
     return {k: v / total for k, v in raw.items()}
 
 
 def average_forms(fits: Mapping[str, FitResult]) -> FitResult:
-    """One result from fits under several model forms (mount laws): Bayesian model averaging.
+    """One result from fits under several model forms (mount laws, node shift): Bayesian model averaging.
 
     ``theta = sum w_i theta_i`` in ``(ln f, ln zeta)``; the half-width is
     ``sqrt(within^2 + between^2)``, ``within = sum w_i half_i`` and ``between =
     1.96 sqrt(sum w_i (theta_i - theta)^2)`` (the spread between the forms,
     component ``model_form``; Hoeting et al., "Bayesian model averaging",
-    *Statist. Sci.* 14, 1999). Weights: :func:`form_weights`. The curves and the
-    status are the heaviest form's; a form whose fit failed is left out.
+    *Statist. Sci.* 14, 1999). Weights: :func:`form_weights`, recorded summed per
+    mount law (``mount_law``) and per model form (``form_weights``). The curves,
+    the status and the nuisances are the heaviest form's; a form whose fit
+    failed is left out.
     """
     ok = {k: f for k, f in fits.items() if f.status in AVERAGED_STATUSES}
     if len(ok) < 2:
@@ -342,10 +348,22 @@ def average_forms(fits: Mapping[str, FitResult]) -> FitResult:
         frequency_ci95_hz=_bounds(lo[0], hi[0], open_[0]),
         damping_ratio_ci95=_bounds(lo[1], hi[1], open_[1]),
         components=parts,
-        mount_law=w,
+        mount_law=_marginal(w, {k: f.mount_law or {k: 1.0} for k, f in ok.items()}),
+        form_weights=_marginal(w, {k: {f.model_form: 1.0} for k, f in ok.items()}),
         cov_log=cov_log,
-        ci_basis=best.ci_basis + f" + spread between mount laws ({', '.join(w)})",
+        ci_basis=best.ci_basis + f" + spread between model forms ({'; '.join(w)})",
     )
+
+
+def _marginal(
+    w: Mapping[str, float], labels: Mapping[str, Mapping[str, float]]
+) -> dict[str, float]:
+    """The weights ``w`` summed by label (each fit's labels weighted, e.g. its mount law)."""
+    out: dict[str, float] = {}
+    for k, wk in w.items():
+        for label, share in labels[k].items():
+            out[label] = out.get(label, 0.0) + wk * share
+    return out
 
 
 def _half_of(fit: FitResult) -> np.ndarray:

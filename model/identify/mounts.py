@@ -32,13 +32,23 @@ estimated response is ``T B_mean + d T_r B_diff`` with ``B`` the ratios of the
 lines' motion to the sensor's that the identified car-body model (rigid
 motion and flexible modes on the measured bogie frames) gives
 (:func:`model.identify.base_motion_ratio`).
+
+**The mode shape's node shift.** The identified model's flexible modes have
+the uniform free-free beam's shapes; a real car body's (end masses, door
+cut-outs) has its nodes elsewhere, by ~0.1-0.2 m, and with the box near a
+node that changes the mode's share of the sensor's and the lines' motion by
+tens of % while leaving no residual a fixed ratio could take up. When the
+form carries ``shifted`` (the ratios with the modes' shapes read ``delta``
+further along the car body at the sensor and the lines), ``delta`` is a
+third fitted parameter (metres, within :data:`NODE_SHIFT_BOUND_M`): its
+uncertainty and its correlation with ``f_n`` enter every interval term.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -47,6 +57,11 @@ MOUNT_LAWS = ("viscous", "hysteretic")
 
 #: ``ratio(freqs_hz) -> (nf,)`` complex: a base-motion ratio on any frequencies.
 Ratio = Callable[[np.ndarray], np.ndarray]
+#: ``shifted(freqs_hz) -> (delta_m -> (B_mean, B_diff))``: the lines' ratios on ``freqs_hz`` with
+#: the modes' shapes shifted by ``delta_m`` (the model evaluated once per grid, cheap per shift).
+Shifted = Callable[[np.ndarray], Callable[[float], tuple[np.ndarray, np.ndarray]]]
+#: Largest node shift a fit may find, m (the shift is a nuisance parameter, bounded).
+NODE_SHIFT_BOUND_M = 1.0
 
 
 def stiffness_ratio(r: np.ndarray, damping_ratio: float, law: str = "viscous") -> np.ndarray:
@@ -86,6 +101,10 @@ class MountForm:
         The equipment sensor's distance from the centre of gravity along the car body, m.
     rotation_ratio : float
         ``f_r / f_n = a sqrt(m / I)`` of the rotation on the two lines.
+    shifted : callable or None
+        The ratios as functions of the modes' node shift (module docstring,
+        :data:`Shifted`); with it the fit has the shift as a third parameter and
+        ``mean_ratio``, ``diff_ratio`` are its values at no shift.
     """
 
     law: str = "viscous"
@@ -93,31 +112,50 @@ class MountForm:
     diff_ratio: Ratio | None = None
     arm_m: float = 0.0
     rotation_ratio: float = math.sqrt(3.0)
+    shifted: Shifted | None = None
 
     @property
     def name(self) -> str:
-        """``fit.json``'s ``model_form``: ``"mount_lines"`` with the lines' motion, else ``"sdof"``."""
-        return "sdof" if self.mean_ratio is None else "mount_lines"
+        """``fit.json``'s ``model_form``: ``"sdof"``, ``"mount_lines"`` (the lines' motion) or
+        ``"mount_lines_shifted"`` (with the node shift fitted)."""
+        if self.mean_ratio is None:
+            return "sdof"
+        return "mount_lines" if self.shifted is None else "mount_lines_shifted"
+
+    @property
+    def n_nuisance(self) -> int:
+        """Parameters the fit has beyond ``(ln f_n, ln zeta)``: the node shift, when ``shifted``."""
+        return 0 if self.shifted is None else 1
 
     def with_law(self, law: str) -> MountForm:
-        return MountForm(law, self.mean_ratio, self.diff_ratio, self.arm_m, self.rotation_ratio)
+        return replace(self, law=law)
 
-    def response(self, fine_hz: np.ndarray) -> Callable[[float, float], np.ndarray]:
-        """``(f_n, zeta) -> (nf,)`` the estimated response on ``fine_hz`` (ratios evaluated once)."""
-        mean = (
-            np.ones(fine_hz.size, complex) if self.mean_ratio is None else self.mean_ratio(fine_hz)
-        )
-        rot = self.diff_ratio is not None and self.arm_m != 0.0
-        diff = self.diff_ratio(fine_hz) * self.arm_m if rot else None
+    def response(self, fine_hz: np.ndarray) -> Callable[..., np.ndarray]:
+        """``(f_n, zeta[, delta_m]) -> (nf,)`` the estimated response on ``fine_hz``.
 
-        def h(frequency_hz: float, damping_ratio: float) -> np.ndarray:
+        The ratios are evaluated once (per shift asked for, with ``shifted``).
+        """
+        by_shift = self.shifted(fine_hz) if self.shifted is not None else None
+        fixed = self._fixed_ratios(fine_hz) if by_shift is None else None
+        rot = self.arm_m != 0.0 and (self.diff_ratio is not None or by_shift is not None)
+
+        def h(frequency_hz: float, damping_ratio: float, delta_m: float = 0.0) -> np.ndarray:
+            mean, diff = fixed if by_shift is None else by_shift(delta_m)
             out = transmissibility(fine_hz, frequency_hz, damping_ratio, self.law) * mean
-            if diff is not None:
+            if rot and diff is not None:
                 fr = frequency_hz * self.rotation_ratio
-                out = out + transmissibility(fine_hz, fr, damping_ratio, self.law) * diff
+                t_r = transmissibility(fine_hz, fr, damping_ratio, self.law)
+                out = out + t_r * diff * self.arm_m
             return out
 
         return h
+
+    def _fixed_ratios(self, fine_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        mean = (
+            np.ones(fine_hz.size, complex) if self.mean_ratio is None else self.mean_ratio(fine_hz)
+        )
+        diff = None if self.diff_ratio is None else self.diff_ratio(fine_hz)
+        return mean, diff
 
 
 def rotation_ratio(mass_kg: float, inertia_kg_m2: float, half_length_m: float) -> float:

@@ -5,6 +5,7 @@ Part of :mod:`model.identify` (its docstring states the conventions).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from functools import lru_cache
@@ -12,7 +13,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..assembly import LinearModel, Point
-from ..carbody import carbody_point
+from ..carbody import carbody_beam, carbody_point
 from ..params import Direction, EquipmentParams, VehicleParams
 from .estimate import LOW_COHERENCE, FrfEstimate, reference_frf, usable_bins, welch_frf
 from .fitting import (
@@ -30,7 +31,7 @@ from .fitting import (
 from .intervals import average_forms, half_widths, resolved
 from .leakage import window_smoothers
 from .modes import frame_responses
-from .mounts import MountForm, transmissibility
+from .mounts import NODE_SHIFT_BOUND_M, MountForm, Shifted, transmissibility
 
 #: |H1| must exceed this somewhere in the band for a suspension resonance to be sought there.
 MIN_AMPLIFICATION = 1.3
@@ -101,10 +102,13 @@ def fit_transmissibility(
     sub = est.select(sel)
     fine_hz, (smooth,) = window_smoothers([est], [sub])
     response = form.response(fine_hz)
-    prob = make_problem([sub], lambda th: smooth(response(*np.exp(th))[:, None]))
-    lower = np.log([0.25 * float(sub.freqs_hz.min()), ZETA_BOUNDS[0]])
-    upper = np.log([f_max, ZETA_BOUNDS[1]])
+    prob = make_problem([sub], lambda th: smooth(response(*np.exp(th[:2]), *th[2:])[:, None]))
+    extra = form.n_nuisance  # the node shift (m), when the form has one
+    lower = np.concatenate([np.log([0.25 * float(sub.freqs_hz.min()), ZETA_BOUNDS[0]]),
+                            np.full(extra, -NODE_SHIFT_BOUND_M)])  # fmt: skip
+    upper = np.concatenate([np.log([f_max, ZETA_BOUNDS[1]]), np.full(extra, NODE_SHIFT_BOUND_M)])
     starts = [np.log([f0, z]) for z in (0.03, 0.1, 0.3)] if start is None else [start]
+    starts = [np.concatenate([x0[:2], np.zeros(extra)]) for x0 in starts]
     theta, cov, s2, dof = solve(prob, starts, lower, upper)
     status = _status(theta, lower, upper, sub, f_top)
     half, basis, parts = half_widths(prob, theta, cov, dof) if intervals else (None, "Jacobian", {})
@@ -120,7 +124,7 @@ def fit_transmissibility(
 def _status(
     theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, sub: FrfEstimate, f_top: float
 ) -> str:
-    f, zeta = np.exp(theta)
+    f, zeta = np.exp(theta[:2])
     if f > f_top:
         return "above_band"
     if f < float(sub.freqs_hz.min()):
@@ -174,6 +178,8 @@ def identify_suspension(
         ``(theta, bin_width_hz)`` of an earlier fit of the same pair: start there.
     form : MountForm, optional
         The model form (:mod:`~model.identify.mounts`); default ``"sdof"`` with ``correction``.
+        A form with a node shift (``shifted``) is fitted with it and, at the
+        same resolution, without it (:func:`_without_shift`); both enter the average.
     laws : sequence of str
         Mount laws fitted (each of :data:`~model.identify.mounts.MOUNT_LAWS`); with
         several, the result is their average weighted by the evidence
@@ -218,7 +224,28 @@ def identify_suspension(
         first = fits[law]
         if first.status in ("ok", "resolution_limited", "damping_at_bound"):
             start_bw, start = first.bin_width_hz, np.log([first.frequency_hz, first.damping_ratio])
+        if form.shifted is not None and math.isfinite(first.frequency_hz):
+            fits[f"{law}, no node shift"] = _without_shift(estimate, first, form.with_law(law))
     return average_forms(fits)
+
+
+def _without_shift(
+    estimate: Callable[[float], FrfEstimate], shifted: FitResult, form: MountForm
+) -> FitResult:
+    """``form`` without its node shift, fitted where the shifted fit ended (its estimate and status).
+
+    The two enter the average over model forms
+    (:func:`~model.identify.intervals.average_forms`): the shift costs a
+    parameter (its correlation with ``f_n`` widens the interval), and its weight
+    says how much the data show the model's node is wrong.
+    """
+    warm = np.log([shifted.frequency_hz, shifted.damping_ratio])
+    plain = fit_transmissibility(
+        estimate(shifted.bin_width_hz), None, warm, True, replace(form, shifted=None)
+    )
+    if plain.status == "ok" and shifted.status == "resolution_limited":
+        plain = replace(plain, status="resolution_limited")
+    return plain
 
 
 def mount_line_point(vehicle: VehicleParams, eq: EquipmentParams, direction: Direction) -> Point:
@@ -259,6 +286,57 @@ def base_motion_ratio(
     """
     c = frame_responses(model, freqs_hz, inputs, [sensor])[:, 0, :]
     g = frame_responses(model, freqs_hz, inputs, [mounts])[:, 0, :]
+    return _weighted_ratio(c, g, s_in)
+
+
+def _weighted_ratio(c: np.ndarray, g: np.ndarray, s_in: np.ndarray) -> np.ndarray:
+    """``sum conj(c_a) g_b S_ab / sum conj(c_a) c_b S_ab`` per frequency (1 where it is 0/0)."""
     num = np.einsum("fa,fb,fab->f", np.conj(c), g, s_in)
     den = np.einsum("fa,fb,fab->f", np.conj(c), c, s_in)
     return np.where(np.abs(den) > 0, num / np.where(den == 0, 1, den), 1.0)
+
+
+def shifted_line_ratios(
+    model: LinearModel,
+    vehicle: VehicleParams,
+    eq: EquipmentParams,
+    direction: Direction,
+    inputs: Sequence[str],
+    sensor_m: float,
+    s_in: Callable[[np.ndarray], np.ndarray],
+) -> Shifted:
+    """The ``"mount_lines"`` ratios as functions of the modes' node shift (:mod:`.mounts`).
+
+    ``B_mean`` and ``B_diff`` (:func:`base_motion_ratio` of the lines' mean and of
+    their difference over ``2a``, to the car-body sensor at ``sensor_m``) with
+    the car body's flexible mode shapes at the sensor and at the lines read at
+    ``x - delta`` (the rigid motion at ``x``): the model's response of each
+    car-body coordinate to each frame is computed once per frequency grid,
+    the ratios per shift from it. ``s_in(freqs_hz)`` gives the frames'
+    cross-spectral matrix ``(nf, q, q)``.
+    """
+    beam = carbody_beam(vehicle, direction)
+    modal = {beam.mode_coordinate(m) for m in beam.modes}
+    keys = list(beam.point(eq.position_m).terms)
+    x_lines = (eq.position_m - eq.length_m / 2, eq.position_m + eq.length_m / 2)
+
+    def on(freqs_hz: np.ndarray) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
+        s = s_in(freqs_hz)
+        resp = frame_responses(model, freqs_hz, inputs, [Point({k: 1.0}) for k in keys])
+
+        def at(x_m: float, delta_m: float) -> np.ndarray:
+            rigid, shifted = beam.point(x_m).terms, beam.point(x_m - delta_m).terms
+            coef = np.array([shifted[k] if k in modal else rigid[k] for k in keys])
+            return np.einsum("k,fkq->fq", coef, resp)
+
+        def ratios(delta_m: float) -> tuple[np.ndarray, np.ndarray]:
+            c = at(sensor_m, delta_m)
+            w1, w2 = at(x_lines[0], delta_m), at(x_lines[1], delta_m)
+            return (
+                _weighted_ratio(c, 0.5 * (w1 + w2), s),
+                _weighted_ratio(c, (w2 - w1) / eq.length_m, s),
+            )
+
+        return ratios
+
+    return on

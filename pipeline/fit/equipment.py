@@ -23,7 +23,6 @@ nominal (mounts) in %, and the seed's advice for the identified frequency.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -55,9 +54,6 @@ USABLE_STATUSES = ("ok", "resolution_limited", "damping_at_bound")
 
 #: Fits by (equipment name, direction).
 Fits = dict[tuple[str, str], FitResult]
-#: ``factor(freqs_hz)``: true base motion over the car-body sensor, complex (see
-#: :func:`model.identify.base_motion_ratio`).
-BaseMotionFactor = Callable[[np.ndarray], np.ndarray]
 
 
 def suspension_pairs(run: Run, name: str) -> tuple[list[EquipmentPair], list[dict]]:
@@ -144,9 +140,12 @@ def equipment_fits(
             row = _equipment_row(vehicle, eq, d, fit, hunting_hz)
             row.update(channel=ch.name, carbody_channel=cb.name)
             row["base_motion"] = (
-                "mount-line motion (identified model)"
-                if form.name == "mount_lines"
-                else "car-body sensor"
+                "mount-line motion (identified model)" if form.name != "sdof" else "car-body sensor"
+            )
+            row["node_shift_m"] = (
+                float(fit.nuisance[0])
+                if fit.model_form == "mount_lines_shifted" and fit.nuisance.size
+                else None
             )
             row["events"], row["events_skipped"] = _event_fits(
                 [x, y, *refs], fs, t0, band, events, form
@@ -263,6 +262,7 @@ def _suspension_values(fit: FitResult) -> dict:
         "ci_basis": fit.ci_basis,
         "model_form": fit.model_form,
         "mount_law": dict(fit.mount_law),
+        "model_forms": dict(fit.form_weights),
         "ci_components": ci_components(fit),
     }
     if fit.status == "above_band":

@@ -1,4 +1,4 @@
-"""Car-body mode fits, and the flexible car body's motion at the equipment's mount lines.
+"""Car-body mode fits.
 
 **Car-body modes**, per ``[[vehicle.modes]]`` entry with bogie-frame and
 car-body channels in its direction: the coupled model's response from the
@@ -10,43 +10,28 @@ input matrix per bin); prior, start and bounds from the mode's config entry.
 ``frequency_hz`` is the bare car body's mode, the ``[[vehicle.modes]]``
 parameter, not the coupled peak.
 
-**Base-motion factors**: with the modes and suspensions of a first pass, the
-identified model gives the mean car-body motion over an equipment's mount
-lines against the car-body sensor at the equipment; the suspension fits are
-then repeated with that factor on the model
-(:func:`model.identify.base_motion_ratio`).
+The flexible car body's motion at the equipment's mount lines, for the
+second suspension pass, is :mod:`pipeline.fit.mount_lines`'.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from model.assembly import LinearModel, Point
 from model.identify import (
     FitResult,
-    base_motion_ratio,
-    csd_matrix,
-    finest_bin_width,
-    frame_input_model,
     identify_mode,
     with_mode,
 )
 from model.identify.intervals import ci_components
 from model.identify.modes import EQUIPMENT_SCALES, with_rotation
-from model.identify.mounts import MountForm, rotation_ratio
-from model.identify.suspension import mount_line_points
 from model.params import EquipmentParams, ModeParams, VehicleParams
-from pipeline.config import Config
 from pipeline.fit.equipment import (
-    DIRECTIONS,
     USABLE_STATUSES,
-    BaseMotionFactor,
     Fits,
     identified_equipment,
-    suspension_pairs,
 )
 from pipeline.fit.frames import (
-    MIN_CSD_SEGMENTS,
     FrameInputs,
     frame_inputs,
     output_point,
@@ -158,89 +143,3 @@ def _mode_row(mode: ModeParams, fit: FitResult, setup: FrameInputs, cbs: list[Ch
     if len(setup.input_names) == 1:
         row["note"] = "one bogie measured: the other bogie's contribution counts as noise"
     return row
-
-
-#: First-pass suspension statuses refitted with the ``"mount_lines"`` form: the usable ones and
-#: those the ``"sdof"`` form could not resolve (its base may be what was wrong; the identified
-#: model then holds that equipment at its nominal suspension).
-REFIT_STATUSES = (*USABLE_STATUSES, "low_coherence", "unresolved", "band_too_narrow")
-
-
-def base_motion_corrections(
-    run: Run,
-    cfg: Config,
-    vehicle: VehicleParams,
-    equipment: tuple[EquipmentParams, ...],
-    fits: Fits,
-) -> dict[tuple[str, str], MountForm]:
-    """The ``"mount_lines"`` model form per identified (equipment, direction) with bogie-frame inputs.
-
-    Refitted: the first pass's fits of :data:`REFIT_STATUSES`. The identified
-    model (modes and equipment of the first pass) gives each
-    mount line's car-body motion against the car-body sensor (at its
-    ``position_m``, else at the equipment's centre of gravity), weighted by the
-    measured bogie-frame cross-spectral matrix (whole run): the ratios of the
-    lines' mean and difference to the sensor
-    (:class:`model.identify.mounts.MountForm`). Directions without a mode in
-    ``vehicle`` or without bogie frames get none (the ``"sdof"`` form stays).
-    """
-    out: dict[tuple[str, str], MountForm] = {}
-    by_name = {e.name: e for e in equipment}
-    for d in DIRECTIONS:
-        keys = [k for k, f in fits.items() if k[1] == d and f.status in REFIT_STATUSES]
-        if not keys or not vehicle.modes_in(d):
-            continue
-        setup = frame_inputs(run, d, [])
-        if isinstance(setup, str):
-            continue
-        n = setup.inputs[0].size
-        bw = max(0.05, finest_bin_width(n, setup.fs, MIN_CSD_SEGMENTS))
-        freqs, s_in, _ = csd_matrix(setup.inputs, setup.fs, bw, tuple(cfg.analysis.band_hz))
-        model = frame_input_model(vehicle, identified_equipment(equipment, fits, d), d)
-        for name, _ in keys:
-            eq = by_name[name]
-            pair = next(p for p in suspension_pairs(run, name)[0] if p.direction == d)
-            sensor = output_point(vehicle, pair.car_body, d)
-            lines = mount_line_points(vehicle, eq, d)
-            ratio = _ratio_fn(model, freqs, s_in, setup.input_names, sensor)
-            arm = (
-                0.0
-                if pair.equipment.position_m is None
-                else pair.equipment.position_m - eq.position_m
-            )
-            inertia = eq.yaw_inertia if d == "lateral" else eq.pitch_inertia
-            out[(name, d)] = MountForm(
-                mean_ratio=ratio(lines[0]),
-                diff_ratio=ratio(lines[1]),
-                arm_m=arm,
-                rotation_ratio=rotation_ratio(eq.total_mass_kg, inertia, eq.length_m / 2),
-            )
-    return out
-
-
-def _ratio_fn(
-    model: LinearModel,
-    freqs: np.ndarray,
-    s_in: np.ndarray,
-    inputs: list[str],
-    sensor: str | Point,
-):
-    """``point -> ratio(f)``: the base-motion ratio of a car-body point to ``sensor`` at any f (Hz).
-
-    ``s_in`` (``(nf, q, q)`` at ``freqs``) is interpolated linearly, real and
-    imaginary parts apart, onto the frequencies asked for.
-    """
-
-    def for_point(point: Point) -> BaseMotionFactor:
-        def ratio(f: np.ndarray) -> np.ndarray:
-            s = np.empty((f.size, *s_in.shape[1:]), dtype=complex)
-            for a in range(s_in.shape[1]):
-                for b in range(s_in.shape[2]):
-                    s[:, a, b] = np.interp(f, freqs, s_in[:, a, b].real) + 1j * np.interp(
-                        f, freqs, s_in[:, a, b].imag
-                    )
-            return base_motion_ratio(model, f, s, inputs, sensor, point)
-
-        return ratio
-
-    return for_point

@@ -10,7 +10,7 @@ cross-spectral matrix ``railvib tune`` needs.
    (:mod:`pipeline.fit.modes`);
 2. when a direction has both identified modes and bogie-frame inputs, the
    suspensions again with the flexible car body's motion at the mount lines
-   (:func:`pipeline.fit.modes.base_motion_corrections`), and the modes with them;
+   (:func:`pipeline.fit.mount_lines.base_motion_corrections`), and the modes with them;
 
 then compares the identified model, driven by the measured bogie frames,
 with every channel (:mod:`pipeline.fit.validation`). The array-level
@@ -37,7 +37,8 @@ from pipeline.config import Config
 from pipeline.context import RunContext
 from pipeline.fit.equipment import MIN_EVENT_S, equipment_fits
 from pipeline.fit.frame_csd import write_frame_csd
-from pipeline.fit.modes import base_motion_corrections, mode_fits
+from pipeline.fit.modes import mode_fits
+from pipeline.fit.mount_lines import base_motion_corrections
 from pipeline.fit.polarity import polarity_issues
 from pipeline.fit.validation import model_vs_measurement
 from pipeline.params import model_params

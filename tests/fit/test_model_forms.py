@@ -7,9 +7,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fit_synth import FS, apply_response, broadband
+from fit_synth import FS, apply_response, broadband, vehicle_with_mode
 
-from model.identify import identify_suspension
+from model.assembly import Point
+from model.beam import mode_shape
+from model.carbody import carbody_point
+from model.identify import base_motion_ratio, frame_input_model, identify_suspension
 from model.identify.fitting import data_half, failed_fit
 from model.identify.intervals import (
     average_forms,
@@ -18,6 +21,8 @@ from model.identify.intervals import (
     resolved,
 )
 from model.identify.mounts import MountForm, stiffness_ratio, transmissibility
+from model.identify.suspension import shifted_line_ratios
+from model.seed import example_converter
 
 
 @pytest.mark.parametrize("zeta", [0.05, 0.15])
@@ -106,3 +111,102 @@ def test_model_form_terms_widen_but_do_not_open() -> None:
     assert status == "ok" and np.all(np.isfinite(out)) and out[1] == pytest.approx(0.9)
     status, out = resolved("ok", theta, half, (5.0, 11.0))  # judged on everything: open
     assert status == "unresolved" and np.all(np.isinf(out))
+
+
+# --------------------------------------------------------------------------- node shift
+
+
+def _near_node(delta_true: float = 0.0):
+    """A 1.8 t box 0.35 m from the diamond mode's node, its sensor 1.2 m away across the node."""
+    vehicle = vehicle_with_mode(8.0, 0.03)
+    node = 0.2242 * vehicle.carbody_length_m  # the free-free beam's first node, 0.2242 L
+    eq = example_converter(6.5, mass_kg=1800.0, position_m=node + 0.35, length_m=2.4)
+    model = frame_input_model(vehicle, [eq], "lateral")
+    inputs = ["bogie1.y", "bogie2.y"]
+
+    def s_in(f: np.ndarray) -> np.ndarray:  # the bogies partly coherent (a delayed common part)
+        s = np.empty((f.size, 2, 2), complex)
+        s[:, 0, 0] = s[:, 1, 1] = 1.0
+        s[:, 0, 1] = 0.6 * np.exp(-2j * np.pi * f * 0.08)
+        s[:, 1, 0] = np.conj(s[:, 0, 1])
+        return s
+
+    sensor = node - 0.85
+    shifted = shifted_line_ratios(model, vehicle, eq, "lateral", inputs, sensor, s_in)
+    return vehicle, eq, model, inputs, s_in, sensor, shifted
+
+
+def test_shifted_ratios_are_the_base_motion_ratio_of_the_shifted_shape() -> None:
+    """At a shift delta the ratios are base_motion_ratio with the mode shape read at x - delta."""
+    vehicle, eq, model, inputs, s_in, sensor, shifted = _near_node()
+    f = np.linspace(3.0, 12.0, 37)
+    length = vehicle.carbody_length_m
+
+    def point(x: float, delta: float) -> Point:
+        rigid = carbody_point(vehicle, x, "lateral").terms
+        terms = {k: v for k, v in rigid.items() if ".q_" not in k}
+        terms["carbody.q_diamond"] = float(mode_shape(1, x - delta, length))  # Eq. 15, by hand
+        return Point(terms)
+
+    a = eq.length_m / 2
+    for delta in (0.0, 0.3, -0.2):
+        mean, diff = shifted(f)(delta)
+        lines = point(eq.position_m - a, delta), point(eq.position_m + a, delta)
+        c = point(sensor, delta)
+        want_mean = base_motion_ratio(model, f, s_in(f), inputs, c, (lines[0] + lines[1]) * 0.5)
+        want_diff = base_motion_ratio(
+            model, f, s_in(f), inputs, c, (lines[1] - lines[0]) * (1 / (2 * a))
+        )
+        np.testing.assert_allclose(mean, want_mean, rtol=1e-9)
+        np.testing.assert_allclose(diff, want_diff, rtol=1e-9)
+    # near the node a shift of 0.3 m changes the lines' motion against the sensor's by over 10 %
+    assert np.max(np.abs(shifted(f)(0.3)[0] / shifted(f)(0.0)[0] - 1)) > 0.1
+
+
+def test_a_fitted_node_shift_recovers_the_suspension_a_fixed_shape_misses() -> None:
+    """Data from a car body whose node is 0.3 m off the model's: the shift is found, f_n with it."""
+    *_, shifted = _near_node()
+    arm = 0.1
+    form = MountForm(
+        mean_ratio=lambda f: shifted(f)(0.0)[0],
+        diff_ratio=lambda f: shifted(f)(0.0)[1],
+        arm_m=arm,
+        rotation_ratio=1.5,
+        shifted=shifted,
+    )
+    truth = form.response  # the data: the same form at the true shift
+
+    def h_true(f: np.ndarray) -> np.ndarray:
+        f = np.where(f > 0, f, 1e-6)
+        return truth(f)(6.5, 0.08, 0.3)
+
+    x, y = _record(h_true, seed=5, duration_s=240.0)
+    fit = identify_suspension(x, y, FS, (0.5, 15.0), form=form, laws=("viscous",))
+    assert fit.frequency_hz == pytest.approx(6.5, rel=0.005)
+    assert fit.nuisance[0] == pytest.approx(0.3, abs=0.1)
+    lo, hi = fit.frequency_ci95_hz
+    assert lo <= 6.5 <= hi
+    fixed = identify_suspension(x, y, FS, (0.5, 15.0), form=replace(form, shifted=None),
+                                laws=("viscous",))  # fmt: skip
+    assert fixed.cost > 1.5 * fit.cost  # the residuals show a wrong node
+    assert abs(fixed.frequency_hz / 6.5 - 1) > 3 * abs(fit.frequency_hz / 6.5 - 1)
+
+
+def test_akaike_weights_charge_the_node_shift_its_parameter() -> None:
+    """Equal fits: the one with an extra parameter weighs e^-1 of the other (AIC = chi2/s2 + 2k);
+    the mount-law and form weights are the sums over the forms averaged."""
+    base = replace(failed_fit("ok"), cost=10.0, chi2_reduced=1.0, cov_log=np.eye(2) * 1e-6,
+                   frequency_hz=6.0, damping_ratio=0.1, frequency_ci95_hz=(5.94, 6.06),
+                   damping_ratio_ci95=(0.09, 0.11), components={"noise": np.array([0.01, 0.1])})  # fmt: skip
+    plain = replace(base, model_form="mount_lines", mount_law={"viscous": 1.0})
+    shifted = replace(plain, model_form="mount_lines_shifted", nuisance=np.array([0.2]))
+    w = form_weights({"a": plain, "b": shifted})
+    assert w["b"] / w["a"] == pytest.approx(math.exp(-1.0))
+    # a shift that lowers chi2 by 2 s2 (cost by s2) pays for itself: equal weights
+    assert form_weights({"a": plain, "b": replace(shifted, cost=9.0)}) == pytest.approx(
+        {"a": 0.5, "b": 0.5}
+    )
+    hyst = replace(shifted, cost=9.0, mount_law={"hysteretic": 1.0})
+    avg = average_forms({"a": plain, "b": hyst})
+    assert avg.mount_law == pytest.approx({"viscous": 0.5, "hysteretic": 0.5})
+    assert avg.form_weights == pytest.approx({"mount_lines": 0.5, "mount_lines_shifted": 0.5})

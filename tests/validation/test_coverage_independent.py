@@ -59,7 +59,10 @@ def rows() -> list[tuple]:
 def test_every_run_is_fitted_with_its_model_form(rows) -> None:
     assert len(rows) == 4 * len(TEST_SEEDS)
     forms = {(r[1], r[6]) for r in rows}
-    assert ("suspension_frequency", "mount_lines") in forms
+    assert {f for p, f in forms if p == "suspension_frequency"} & {
+        "mount_lines",
+        "mount_lines_shifted",
+    }
     assert {f for p, f in forms if p.startswith("mode")} <= {
         "carbody_modal",
         "carbody_modal_scaled",
