@@ -35,9 +35,11 @@ FAST_MAX_S = 90.0
 FULL = os.environ.get("RAILVIB_FULL_VALIDATION") == "1"
 #: Done-when limits not met yet, with what was measured (default suite; full campaign in docs).
 NOT_MET: dict[tuple[str, str], str] = {
-    ("suspension_frequency", "coverage"): "measured 83 %: at the node the mount-line motion the "
-    "model predicts (a uniform beam's mode shape) is off, and no residual shows it (the mode "
-    "fit's measured shape scale in its place did not help on the development seeds)",
+    ("suspension_frequency", "coverage"): "measured 88 % (83 % before the node shift was "
+    "fitted): three misses by 1.03-1.2 half-widths, two boxes at the centre (-0.44 %, "
+    "-1.13 %) and one near the node where the forms with and without the shift agree "
+    "(-1.44 %); with the FE's exact mount-line ratios a development seed's centre miss "
+    "stayed (-0.48 %): the rest of the box's physics, not its base motion",
     ("mode_frequency", "coverage"): "measured 79 %: a -0.4 to -0.9 % bias; on development seeds "
     "the non-uniform car body's higher modes and shape (box at the centre) and the heavy box's "
     "coupling (near the node) make it; a fitted higher-mode background gained nothing here",
