@@ -117,14 +117,19 @@ def mode_model(
 ) -> tuple[Callable[[np.ndarray], np.ndarray], Split, tuple[np.ndarray, ...]]:
     """``theta -> E[H1]`` stacked over the estimates (:mod:`~model.identify.leakage`), split, columns.
 
-    ``theta = (ln f, ln zeta, ln s_1..s_J, b_11..b_Jq, ln rho_1..rho_E, ln c_1..c_E)``:
+    ``theta = (ln f, ln zeta, ln s_1..s_J, b_11..b_Jq, ln sigma, ln rho_1..rho_E, ln c_1..c_E)``:
     ``s_j`` scales the mode's term at output ``j`` (the shape value there times
     the bogies'), so the damping is read from the resonance's width and not
     from its height, which a mode shape that is not the uniform beam's gets
     wrong; ``b_jb`` is the higher modes' quasi-static response at output ``j``
     to input ``b`` (:func:`higher_modes`: the model carries only the
     configured modes, a real car body has more, and their response in the band
-    is smooth but not zero); ``rho_e`` scales equipment ``e``'s rotation
+    is smooth but not zero); ``sigma`` scales the secondary dampers in the
+    mode's direction (:func:`with_secondary_damping`: at the mode their force
+    ``i w c`` is several times the springs', it sets the rigid body's
+    response in the band and adds about as much damping to the coupled mode
+    as the car body's own, so a config's rate 10 % off moved the identified
+    frequency by 0.1-0.6 % and the damping by up to 15 %); ``rho_e`` scales equipment ``e``'s rotation
     frequency on its two mount lines (near a node the mode's slope drives that
     rotation and the two tune against each other), ``c_e`` its coupling
     (:func:`with_rotation`). A ``theta`` of two entries holds the scales at 1
@@ -140,6 +145,7 @@ def mode_model(
     n_shape = n_out if shapes else 0
     bg = higher_modes(vehicle, prior, fine_hz, len(inputs)) if shapes else []
     n_bg = n_out * len(bg)
+    n_sec = 1 if shapes else 0  # the secondary dampers' scale (scaled form)
     cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
     # the output points depend on positions and shapes only, not on the fitted values
     rigid, modal = split_mode_term(
@@ -149,9 +155,13 @@ def mode_model(
     def parts(key: tuple) -> tuple[np.ndarray, np.ndarray]:
         if key not in cache:
             veh = with_mode(vehicle, prior.name, key[0], key[1])
-            n_eq = len(key[2:]) // 2
+            rest = key[2:]
+            if n_sec and rest:
+                veh = with_secondary_damping(veh, prior.direction, rest[0])
+                rest = rest[1:]
+            n_eq = len(rest) // 2
             eqs = (
-                with_rotation(equipment, prior.direction, key[2 : 2 + n_eq], key[2 + n_eq :])
+                with_rotation(equipment, prior.direction, rest[:n_eq], rest[n_eq:])
                 if n_eq
                 else equipment
             )
@@ -186,6 +196,19 @@ def mode_model(
 
     static = tuple(np.concatenate([b[k] for b in bg_smooth]) for k in range(len(bg)))
     return predict, split, static
+
+
+#: Bounds of the secondary dampers' scale in the scaled form (:func:`mode_model`).
+SECONDARY_BOUNDS = (0.7, 1.4)
+
+
+def with_secondary_damping(vehicle: VehicleParams, direction: str, scale: float) -> VehicleParams:
+    """``vehicle`` with its secondary dampers in ``direction`` times ``scale`` (both bogies)."""
+    if direction == "lateral":
+        c = vehicle.secondary_lateral_damping_ns_per_m * scale
+        return replace(vehicle, secondary_lateral_damping_ns_per_m=c)
+    c = vehicle.secondary_vertical_damping_ns_per_m * scale
+    return replace(vehicle, secondary_vertical_damping_ns_per_m=c)
 
 
 def higher_modes(
@@ -260,9 +283,12 @@ def mode_bounds(
     prior: ModeParams, n_out: int, n_eq: int, n_inputs: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of ``theta`` (:func:`mode_model`): log ``(f, zeta, s_1..s_J)``, the higher modes'
-    coefficients ``b`` (``n_out * n_inputs`` of them, unbounded, not logs), log ``(rho, c)``."""
+    coefficients ``b`` (``n_out * n_inputs`` of them, unbounded, not logs), log ``sigma`` (with
+    ``n_out``), log ``(rho, c)``."""
     lower = [0.5 * prior.frequency_hz, ZETA_BOUNDS[0], *[SHAPE_BOUNDS[0]] * n_out]
     upper = [2.0 * prior.frequency_hz, ZETA_BOUNDS[1], *[SHAPE_BOUNDS[1]] * n_out]
+    if n_out:  # the secondary dampers' scale
+        lower, upper = lower + [SECONDARY_BOUNDS[0]], upper + [SECONDARY_BOUNDS[1]]
     lower += [ROTATION_BOUNDS[0]] * n_eq + [COUPLING_BOUNDS[0]] * n_eq
     upper += [ROTATION_BOUNDS[1]] * n_eq + [COUPLING_BOUNDS[1]] * n_eq
     n_b = n_out * n_inputs

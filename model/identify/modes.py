@@ -174,19 +174,23 @@ def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
 
 
 def _select_form(solved: Mapping[bool, tuple]) -> bool:
-    """The form with the lower AIC, ``chi2 / s2 + 2 k`` (``s2`` the richer form's residual variance).
+    """The form with the lower BIC, ``chi2 / s2 + k ln m`` (``s2`` the richer form's residual
+    variance, ``k`` the parameters, ``m`` the residuals).
 
-    The scales cost their parameters' worth of resolution (the damping is then
-    read from the resonance's width alone); they are kept only when the data
-    show the model's shape or coupling is wrong (Akaike, *IEEE Trans. Autom.
-    Control* 19, 1974).
+    The scales and the higher modes' terms cost their parameters' worth of
+    resolution (the damping is then read from the resonance's width alone);
+    they are kept only when the data show the model's shape, coupling or
+    band background is wrong. Schwarz's criterion (*Ann. Statist.* 6, 1978)
+    rather than Akaike's: with Akaike's ``2 k`` the scaled form's 15 or so
+    parameters were taken on runs of railvib's own simulator, whose model is
+    exact, and cost accuracy there (one damping 72 % low).
     """
     s2 = max(float(solved[max(solved)][3]), 1e-12)  # the richer form's residual variance
-    aic = {}
+    bic = {}
     for scaled, (prob, theta, *_rest) in solved.items():
-        chi2 = float(np.sum(prob.residuals(theta) ** 2))
-        aic[scaled] = chi2 / s2 + 2 * theta.size
-    return min(aic, key=aic.get)
+        res = prob.residuals(theta)
+        bic[scaled] = float(np.sum(res**2)) / s2 + theta.size * np.log(res.size)
+    return min(bic, key=bic.get)
 
 
 def _equipment_nuisance(
