@@ -38,12 +38,11 @@ NOT_MET: dict[tuple[str, str], str] = {
     ("suspension_frequency", "coverage"): "measured 83 %: at the node the mount-line motion the "
     "model predicts (a uniform beam's mode shape) is off, and no residual shows it (the mode "
     "fit's measured shape scale in its place did not help on the development seeds)",
-    ("mode_frequency", "coverage"): "measured 79 %: a -0.4 to -0.9 % bias; on development seeds "
-    "the non-uniform car body's higher modes and shape (box at the centre) and the heavy box's "
-    "coupling (near the node) make it; a fitted higher-mode background gained nothing here",
-    ("mode_damping", "half_width"): "measured 34 %: the shape scales leave the damping to the "
-    "resonance's width",
-    ("mode_damping", "error"): "measured 14 %",
+    ("mode_damping", "half_width"): "measured 38 %: the band jackknife (the spread between "
+    "frequency bands of a fit with the shape scales, the higher modes' terms and the secondary "
+    "dampers' scale free) sets it on most runs; 60-90 s resolve the resonance's width poorly",
+    ("mode_damping", "error"): "measured 12 % (development seeds 7 %; 14 % before the higher "
+    "modes' terms and the secondary dampers' scale): what is left is not isolated",
 }
 
 
