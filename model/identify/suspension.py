@@ -256,16 +256,6 @@ def mount_line_point(vehicle: VehicleParams, eq: EquipmentParams, direction: Dir
     return (front + back) * 0.5
 
 
-def mount_line_points(
-    vehicle: VehicleParams, eq: EquipmentParams, direction: Direction
-) -> tuple[Point, Point]:
-    """The car body's mean motion over an equipment's two lines, and their difference over ``2a`` (1/m)."""
-    half = eq.length_m / 2
-    front = carbody_point(vehicle, eq.position_m - half, direction)
-    back = carbody_point(vehicle, eq.position_m + half, direction)
-    return (front + back) * 0.5, (back - front) * (1.0 / eq.length_m)
-
-
 def base_motion_ratio(
     model: LinearModel,
     freqs_hz: np.ndarray,
