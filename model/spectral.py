@@ -162,7 +162,7 @@ def possible_segments(n: int, nseg: int, step: int) -> int:
 
 
 def segment_ffts(
-    data: np.ndarray,
+    data: np.ndarray | Sequence[np.ndarray],
     win: np.ndarray,
     step: int,
     nfft: int,
@@ -174,8 +174,10 @@ def segment_ffts(
 
     Parameters
     ----------
-    data : numpy.ndarray
-        ``(n_channels, n_samples)``; a non-finite sample marks a gap.
+    data : numpy.ndarray or sequence of numpy.ndarray
+        ``(n_channels, n_samples)``, or the channels' equal-length 1-D records (no
+        stacked copy of them is made: a batch's segments are copied record by
+        record); a non-finite sample marks a gap.
     win : numpy.ndarray
         The window; its length is the segment length.
     step : int
@@ -200,29 +202,62 @@ def segment_ffts(
         gap-free segments, in time order.
     """
     nseg = win.size
-    if data.shape[1] < nseg:
+    rows = [np.asarray(r) for r in data]
+    if rows[0].size < nseg:
         return
     if starts is None:
-        starts, _ = segment_starts(np.isfinite(data).all(axis=0), nseg, step)
+        starts, _ = segment_starts(_all_finite(rows), nseg, step)
     rfft = np.fft.rfft if dtype == np.float64 else _fast_rfft()
     w = np.asarray(win, dtype=dtype)
     offsets = np.arange(nseg)
-    # the usual record, one stretch from sample 0: a strided view (no index arrays)
+    # the usual record, one stretch from sample 0: strided views (no index arrays)
     strided = starts.size == 0 or (starts[0] == 0 and starts[-1] == (starts.size - 1) * step)
-    view = sliding_window_view(data, nseg, axis=1)[:, ::step] if strided else None
+    views = [sliding_window_view(r, nseg)[::step] for r in rows] if strided else None
     for i0 in range(0, starts.size, SEGMENT_BATCH):
         batch = starts[i0 : i0 + SEGMENT_BATCH]
         # the batch's one copy, in the transform's dtype; centred and windowed in place
-        if view is not None:
-            sel = np.array(view[:, i0 : i0 + batch.size], dtype=dtype)
-        else:
-            sel = np.array(data[:, batch[:, None] + offsets], dtype=dtype)
+        sel = _batch_copy(rows, views, i0, batch, offsets, dtype)
         sel -= sel.mean(axis=2, keepdims=True)  # pairwise sums: float32 keeps ~1e-7 of the mean
         sel *= w
         spec = rfft(sel, n=nfft, axis=2)
         if bins is not None:
             spec = spec[..., bins]
         yield np.transpose(spec, (1, 0, 2))
+
+
+def _batch_copy(
+    rows: Sequence[np.ndarray],
+    views: Sequence[np.ndarray] | None,
+    i0: int,
+    batch: np.ndarray,
+    offsets: np.ndarray,
+    dtype: type[np.floating],
+) -> np.ndarray:
+    """``(n_channels, n_batch, nseg)`` segments of a batch starting at ``batch``, in ``dtype``.
+
+    From the strided ``views`` (segment ``i0`` on) when given, C-ordered; else gathered
+    by index with the channel innermost in memory, the layout numpy's gather of a
+    stacked ``(n_channels, n)`` array gives, so the means (hence the spectra) are the
+    same to the bit as when the records were stacked.
+    """
+    if views is not None:
+        sel = np.empty((len(rows), batch.size, offsets.size), dtype=dtype)
+        for k, v in enumerate(views):
+            sel[k] = v[i0 : i0 + batch.size]
+        return sel
+    sel = np.empty((batch.size, offsets.size, len(rows)), dtype=dtype).transpose(2, 0, 1)
+    idx = batch[:, None] + offsets
+    for k, r in enumerate(rows):
+        sel[k] = r[idx]
+    return sel
+
+
+def _all_finite(rows: Sequence[np.ndarray]) -> np.ndarray:
+    """Where every record of ``rows`` is finite (one boolean mask, no stacked copy)."""
+    ok = np.isfinite(rows[0])
+    for r in rows[1:]:
+        ok &= np.isfinite(r)
+    return ok
 
 
 def _fast_rfft():
@@ -267,8 +302,9 @@ def spectral_sums(
     the sums are float64 either way.
     """
     nf = nfft // 2 + 1
-    data = np.vstack([x, y]) if y is not None else np.asarray(x)[None, :]
-    ok = np.isfinite(data[0]) if y is None else np.isfinite(data).all(axis=0)
+    # the records as they are, not stacked: a stacked pair was two whole-record copies
+    data = [np.asarray(x)] if y is None else [np.asarray(x), np.asarray(y)]
+    ok = _all_finite(data)
     starts, next_start = segment_starts(ok, win.size, step)
     sxx = np.zeros(nf)
     syy = np.zeros(nf) if y is not None else None
@@ -290,7 +326,7 @@ def spectral_sums(
             syy += (fy.real**2 + fy.imag**2).sum(axis=0)  # type: ignore[operator]
             sxy += (np.conj(fx) * fy).sum(axis=0)  # type: ignore[operator]
     used = int(starts.size) - overflowing
-    skipped = max(possible_segments(data.shape[1], win.size, step) - used, 0)
+    skipped = max(possible_segments(data[0].size, win.size, step) - used, 0)
     return SpectralSums(sxx, syy, sxy, used, skipped, next_start)
 
 

@@ -110,15 +110,108 @@ def test_lane_dtype_float32_but_coupling_and_track_channels():
     assert Channel("x", "car_body", np.zeros(3, np.int16), FS).samples.dtype == np.float64
 
 
+@pytest.mark.parametrize("out_dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("n, pad", [(3 * FILTER_CHUNK + 17, 3000), (5000, 300), (40, 1)])
-def test_chunked_zero_phase_filter_is_scipys(dtype, n, pad):
+def test_chunked_zero_phase_filter_is_scipys(dtype, out_dtype, n, pad):
+    """scipy's values; into a float32 result, scipy's float64 values rounded once."""
     x = np.random.default_rng(2).standard_normal(n).astype(dtype)
     sos = bandpass_sos((0.5, 10.0), FS)
-    out = np.empty(n)
+    out = np.empty(n, dtype=out_dtype)
     sosfiltfilt_into(sos, x, out, pad)
     ref = signal.sosfiltfilt(sos, x.astype(np.float64), padlen=pad)
-    np.testing.assert_array_equal(out, ref)
+    np.testing.assert_array_equal(out, ref.astype(out_dtype))
+
+
+def _report_growth_copies(func, short_n: int, long_n: int) -> float:
+    """Growth of ``func(n)``'s tracemalloc peak from ``short_n`` to ``long_n`` samples.
+
+    In float64 copies of the added samples.
+    """
+    func(short_n // 8)  # first-call costs (imports, filter designs) out of the way
+    grow = _peak_bytes(lambda: func(long_n)) - _peak_bytes(lambda: func(short_n))
+    return grow / (8 * (long_n - short_n))
+
+
+def _peak_bytes(func) -> int:
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        func()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return peak - base
+
+
+def _frame_run(n: int) -> tuple[Run, dict]:
+    """A float32 bogie frame of ``n`` samples at 500 Hz (7 Hz and noise), speed, envelope."""
+    from pipeline.wide.lane import Envelope
+
+    rng = np.random.default_rng(6)
+    t = np.arange(n) / FS
+    x = (np.sin(2 * np.pi * 7.0 * t) + 0.3 * rng.standard_normal(n)).astype(np.float32)
+    frame = Channel("bf1_lat", "bogie_frame", x, FS, direction="lateral", bogie=1)
+    speed = Channel("speed", "speed", np.full(n // 50, 60.0), FS / 50)
+    m = x[: n // 25 * 25].reshape(-1, 25)
+    env = Envelope(np.arange(m.shape[0]) * 25 / FS, m.min(axis=1), m.max(axis=1))
+    return Run("r", "r.mcap", {"bf1_lat": frame, "speed": speed}), {"bf1_lat": env}
+
+
+def test_report_overview_holds_a_float32_trace_of_one_frame():
+    """The overview's band-passed frame trace is float32 (0.5 copies), not float64 (1 copy).
+
+    Measured on the parent (a float64 band-pass of the whole float32 lane per frame
+    panel): 1.03 copies per added sample, 144 MB a frame at the report stage of a 10-h
+    run; the float32 trace (its values the float64 filter's, rounded once), with the
+    min/max bins reduced 1 M samples at a time (the overview's 2000 bins were one chunk),
+    0.50.
+    """
+    from pipeline.outputs.figures import overview_figure
+
+    runs = {}
+
+    def draw(n: int) -> None:
+        run, env = runs.get(n) or runs.setdefault(n, _frame_run(n))
+        overview_figure(run, env, [], (0.5, 15.0))
+
+    for n in (1_000_000, 3_000_000):
+        runs[n] = _frame_run(n)  # built outside the measured call
+    copies = _report_growth_copies(draw, 1_000_000, 3_000_000)
+    assert copies <= 0.7, f"the overview grows by {copies:.2f} float64 copies of a frame"
+
+
+def test_measured_transmissibility_holds_no_copy_of_the_pair():
+    """The whole-run H1 of a (car body, equipment) pair, for the report and the recording.
+
+    The pair's longest common stretch is half the record here (a gap in the middle).
+    Measured on the parent: the Welch sums stacked the two records (``np.vstack``),
+    1.06 float64 copies per added sample of the record (two of the stretch); the
+    records as they are, with one mask of where both are finite, 0.29. The values are
+    the stacked ones to the bit (tests/dsp/test_spectral_kernel.py).
+    """
+    from pipeline.outputs.fit_curves import measured_transmissibility
+
+    rng = np.random.default_rng(9)
+    pairs = {}
+    for n in (1_000_000, 3_000_000):
+        x = rng.standard_normal(n)
+        y = 0.5 * x + 0.1 * rng.standard_normal(n)
+        x[n // 2 : n // 2 + 100] = np.nan  # a gap: the gathered (not strided) segments
+        cb = Channel("cb_lat", "car_body", x, FS, direction="lateral", at_equipment="conv")
+        eq = Channel("conv_lat", "equipment", y, FS, direction="lateral", equipment="conv")
+        pairs[n] = (cb, eq)
+    got = []
+
+    def estimate(n: int) -> None:
+        cb, eq = pairs.get(n) or pairs[1_000_000]
+        got.append(measured_transmissibility(cb, eq, 0.5, 20.0))
+
+    copies = _report_growth_copies(estimate, 1_000_000, 3_000_000)
+    assert copies <= 0.5, f"the transmissibility grows by {copies:.2f} float64 copies"
+    tr = got[-1]
+    band = (tr.freqs_hz > 1.0) & (tr.freqs_hz < 15.0)
+    np.testing.assert_allclose(tr.magnitude[band], 0.5, atol=0.01)  # H1 of y = 0.5 x + noise
 
 
 def test_trailing_rms_by_stretches_is_the_whole_record_rms():

@@ -74,7 +74,13 @@ def _bandpass_sos(lo: float, hi: float, rate_hz: float, order: int, zero_phase: 
     return signal.butter(order, [lo, hi], btype="bandpass", fs=rate_hz, output="sos")
 
 
-def bandpass(x: np.ndarray, rate_hz: float, band_hz: Sequence[float], order: int = 4) -> np.ndarray:
+def bandpass(
+    x: np.ndarray,
+    rate_hz: float,
+    band_hz: Sequence[float],
+    order: int = 4,
+    dtype: type[np.floating] = np.float64,
+) -> np.ndarray:
     """Zero-phase Butterworth band-pass of ``x``, each finite stretch on its own.
 
     Forward-backward ``sosfiltfilt``: zero phase, and -3 dB at the band edges
@@ -95,6 +101,10 @@ def bandpass(x: np.ndarray, rate_hz: float, band_hz: Sequence[float], order: int
         ``[low, high]`` edges, Hz; ``high`` must be below ``rate_hz / 2``.
     order : int
         Butterworth order per edge (default 4).
+    dtype : numpy float type
+        The result's dtype: float64 (the default), or float32 for a signal that is
+        only shown (half the whole-record copy; the values are the float64
+        filter's, rounded once, see :func:`sosfiltfilt_into`).
 
     Raises
     ------
@@ -105,17 +115,24 @@ def bandpass(x: np.ndarray, rate_hz: float, band_hz: Sequence[float], order: int
     if not (arr.dtype == np.float32 and arr.ndim == 1):  # float32 is filtered in float64 chunks
         arr = as_1d("x", x)
     sos = bandpass_sos(band_hz, rate_hz, order)
-    return filtfilt_runs(arr, sos, padlen=int(math.ceil(3 * rate_hz / float(band_hz[0]))))
+    padlen = int(math.ceil(3 * rate_hz / float(band_hz[0])))
+    return filtfilt_runs(arr, sos, padlen=padlen, dtype=dtype)
 
 
-def filtfilt_runs(x: np.ndarray, sos: np.ndarray, padlen: int | None = None) -> np.ndarray:
+def filtfilt_runs(
+    x: np.ndarray,
+    sos: np.ndarray,
+    padlen: int | None = None,
+    dtype: type[np.floating] = np.float64,
+) -> np.ndarray:
     """``sosfiltfilt`` applied to each finite stretch of ``x`` separately (NaN elsewhere).
 
     Each stretch is padded by odd extension of ``padlen`` samples (default
     scipy's ``3 * (2 * len(sos) + 1)``; capped at the stretch length - 1). A
-    stretch of at most ``3 * (2 * len(sos) + 1)`` samples is left NaN.
+    stretch of at most ``3 * (2 * len(sos) + 1)`` samples is left NaN. The
+    result is ``dtype`` (:func:`sosfiltfilt_into`).
     """
-    out = np.full(x.shape, np.nan)
+    out = np.full(x.shape, np.nan, dtype=dtype)
     min_len = 3 * (2 * len(sos) + 1)
     pad = min_len if padlen is None else max(int(padlen), min_len)
     for a, b in finite_runs(x):
@@ -133,6 +150,12 @@ def sosfiltfilt_into(sos: np.ndarray, x: np.ndarray, out: np.ndarray, padlen: in
     while the memory is ``out`` plus one chunk instead of about five float64
     copies of ``x`` (the extended record, the forward pass, its reversal, the
     backward pass, the result). ``x`` may be float32; it is filtered in float64.
+
+    A float32 ``out`` (a signal only shown: half the memory of a float64 one)
+    cannot hold the forward pass without rounding it, so the forward pass keeps
+    only its state at each chunk's start and is run again chunk by chunk, in
+    float64, ahead of the backward pass: ``out`` gets scipy's values rounded
+    once to float32, for one more forward pass.
     """
     from scipy import signal
 
@@ -140,21 +163,31 @@ def sosfiltfilt_into(sos: np.ndarray, x: np.ndarray, out: np.ndarray, padlen: in
     zi = signal.sosfilt_zi(sos)
     left = 2 * float(x[0]) - np.asarray(x[padlen:0:-1], dtype=np.float64)
     right = 2 * float(x[-1]) - np.asarray(x[-2 : -(padlen + 2) : -1], dtype=np.float64)
+    keep = out.dtype == np.float64  # else the forward pass is re-run from its chunk states
+
+    def chunk(i: int) -> np.ndarray:
+        return np.asarray(x[i : i + FILTER_CHUNK], dtype=np.float64)
+
     # forward over the left extension (its outputs are cut off), the record, the right one
     z = zi * (left[0] if padlen else float(x[0]))
     if padlen:
         z = signal.sosfilt(sos, left, zi=z)[1]
+    states, last = [], 0.0
     for i in range(0, n, FILTER_CHUNK):
-        out[i : i + FILTER_CHUNK], z = signal.sosfilt(
-            sos, np.asarray(x[i : i + FILTER_CHUNK], dtype=np.float64), zi=z
-        )
+        states.append(z)
+        y, z = signal.sosfilt(sos, chunk(i), zi=z)
+        if keep:
+            out[i : i + FILTER_CHUNK] = y
+        last = float(y[-1])
     # backward from the end of the right extension
     if padlen:
         y_right = signal.sosfilt(sos, right, zi=z)[0]
         z = signal.sosfilt(sos, y_right[::-1], zi=zi * y_right[-1])[1]
     else:
-        z = zi * out[n - 1]
-    for j in range(n, 0, -FILTER_CHUNK):
-        i = max(0, j - FILTER_CHUNK)
-        y, z = signal.sosfilt(sos, out[i:j][::-1], zi=z)
+        z = zi * last
+    for k in range(len(states) - 1, -1, -1):
+        i = k * FILTER_CHUNK
+        j = min(n, i + FILTER_CHUNK)
+        fwd = out[i:j] if keep else signal.sosfilt(sos, chunk(i), zi=states[k])[0]
+        y, z = signal.sosfilt(sos, fwd[::-1], zi=z)
         out[i:j] = y[::-1]

@@ -133,9 +133,12 @@ def bandpassed(ch: Channel, band_hz: tuple[float, float]) -> np.ndarray:
     """``ch``'s samples zero-phase band-passed to ``band_hz`` (capped at 0.45 of the rate).
 
     The samples unchanged when the channel is too short (64 samples) or the
-    band is above the cap.
+    band is above the cap. Only drawn, so in the lane's own dtype: a float32
+    lane's whole-run trace (the overview's) is then a float32 copy, not a
+    float64 one (the float64 filter's values, rounded once).
     """
     hi = min(band_hz[1], 0.45 * ch.rate_hz)
     if ch.n_samples < 64 or hi <= band_hz[0]:
         return ch.samples
-    return bandpass(ch.samples, ch.rate_hz, (band_hz[0], hi))
+    dtype = np.float32 if ch.samples.dtype == np.float32 else np.float64
+    return bandpass(ch.samples, ch.rate_hz, (band_hz[0], hi), dtype=dtype)

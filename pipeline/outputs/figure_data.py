@@ -39,7 +39,8 @@ from pipeline.wide.lane import WideSpectrum
 HANN_ENBW_BINS = enbw_hz(window(256), 256.0)
 MIN_SPECTRUM_SAMPLES = 16  # shortest stretch given an amplitude spectrum
 SPECTRUM_MAX_HZ = 60.0  # spectra are shown up to here (the 49-50 Hz electromagnetic lines)
-MINMAX_CHUNK_BINS = 4096  # bins reduced at a time by :func:`minmax_indices`
+#: samples reduced at a time by :func:`minmax_indices` (at least one bin)
+MINMAX_CHUNK_SAMPLES = 1 << 20
 
 
 # --- time series ---------------------------------------------------------------------------
@@ -72,8 +73,10 @@ def minmax_downsample(
 def minmax_indices(x: np.ndarray, max_points: int) -> np.ndarray:
     """The sample indices :func:`minmax_downsample` keeps, ascending.
 
-    Bins are reduced :data:`MINMAX_CHUNK_BINS` at a time, so the temporaries
-    stay a few MB however long ``x`` is (a 10-h lane is hundreds of MB).
+    Whole bins of about :data:`MINMAX_CHUNK_SAMPLES` samples are reduced at a time, so
+    the temporaries stay a few MB however long ``x`` is (a 10-h lane is hundreds of
+    MB) and however few the bins (a report trace's 2000 bins of a 10-h lane were
+    one chunk, float32 and boolean copies of the whole lane).
     """
     n = x.size
     if n <= max_points:
@@ -81,8 +84,9 @@ def minmax_indices(x: np.ndarray, max_points: int) -> np.ndarray:
     per = int(math.ceil(2 * n / max(2, max_points)))
     nb = n // per
     out = np.empty((nb, 2), dtype=np.int64)
-    for b0 in range(0, nb, MINMAX_CHUNK_BINS):
-        b1 = min(nb, b0 + MINMAX_CHUNK_BINS)
+    chunk = max(1, MINMAX_CHUNK_SAMPLES // per)  # bins a chunk
+    for b0 in range(0, nb, chunk):
+        b1 = min(nb, b0 + chunk)
         xb = x[b0 * per : b1 * per].reshape(b1 - b0, per)
         nan = np.isnan(xb)
         ilo = np.where(nan, np.inf, xb).argmin(axis=1)

@@ -131,3 +131,34 @@ def test_hann_enbw_is_one_and_a_half_bins():
 def test_impossible_segment_lengths_name_the_parameter(fs, bw, match):
     with pytest.raises(spectral.SpectralParameterError, match=match):
         spectral.segment_length(fs, bw)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("gappy", [False, True])
+def test_unstacked_records_give_the_stacked_segments_to_the_bit(rng, dtype, gappy):
+    """A float32 and a float64 record, not stacked: the segments of the stacked pair.
+
+    The reference is the stacked pair's gather (``np.vstack``, then the segments by index
+    or as strided views, in ``dtype``); the records are no longer stacked (two whole-record
+    copies), and the batch keeps the gather's memory layout, so its means round alike.
+    """
+    x = rng.normal(size=40_000).astype(np.float32)
+    y = rng.normal(size=40_000)
+    if gappy:
+        x[5_000:5_300] = np.nan
+        y[22_222] = np.nan
+    nseg, step = 1_000, 500
+    win = spectral.window(nseg)
+    stacked = np.vstack([x, y])
+    starts, _ = spectral.segment_starts(np.isfinite(stacked).all(axis=0), nseg, step)
+    if gappy:
+        ref = np.array(stacked[:, starts[:, None] + np.arange(nseg)], dtype=dtype)
+    else:  # one stretch from sample 0: the strided view of the stack
+        view = np.lib.stride_tricks.sliding_window_view(stacked, nseg, axis=1)[:, ::step]
+        ref = np.array(view[:, : starts.size], dtype=dtype)
+    ref -= ref.mean(axis=2, keepdims=True)
+    ref *= np.asarray(win, dtype=dtype)
+    rfft = np.fft.rfft if dtype == np.float64 else __import__("scipy.fft").fft.rfft
+    want = np.transpose(rfft(ref, n=nseg, axis=2), (1, 0, 2))
+    got = np.concatenate(list(spectral.segment_ffts([x, y], win, step, nseg, dtype=dtype)))
+    np.testing.assert_array_equal(got, want)
