@@ -323,3 +323,91 @@ def test_a_pool_worker_reuses_a_freed_large_array_at_once_a_single_process_as_be
     code = "import os\nos.environ['MALLOC_TRIM_THRESHOLD_'] = '131072'\n"
     code += "from pipeline.commands.orchestrate import steady_malloc\nassert not steady_malloc()\n"
     assert _child(code + FAULTS + "print(json.dumps(four()))")[1] >= PAGES_2MIB - 16
+
+
+def _start(log: str, index: int, seconds: float) -> int:
+    """A pool job: its index appended to ``log`` as it starts, then ``seconds`` asleep."""
+    import time
+
+    with open(log, "a") as fh:
+        fh.write(f"{index}\n")
+    time.sleep(seconds)
+    return index
+
+
+def test_a_pool_hands_its_workers_the_costliest_jobs_first(tmp_path):
+    """3 jobs on 2 workers: the cheapest (job 0) starts last, outcomes still in job order.
+
+    Each job sleeps 0.5 s, so the third is taken only once a worker is done with one
+    of the first two; without ``cost`` the pool hands them out in job order.
+    """
+    from pipeline.commands.orchestrate import longest_first, run_jobs
+
+    assert longest_first([1.0, 3.0, 2.0, 3.0]) == [1, 3, 2, 0]  # equal costs in job order
+    for cost, last in (([1.0, 3.0, 2.0], 0), (None, 2)):
+        log = tmp_path / f"starts-{last}.txt"
+        jobs = [(str(log), i, 0.5) for i in range(3)]
+        assert run_jobs(_start, jobs, workers=2, cost=cost) == [0, 1, 2]
+        assert log.read_text().split()[-1] == str(last)
+
+
+def test_a_campaign_pool_is_given_each_runs_input_bytes_as_its_cost(tmp_path, monkeypatch):
+    """``process``'s pool gets the runs' sizes (a CSV run: its files'); one process gets none."""
+    from pipeline.commands import orchestrate, process
+    from pipeline.commands.process_run import RunOptions, input_bytes
+
+    big, small = tmp_path / "big.mcap", tmp_path / "small.mcap"
+    big.write_bytes(b"\0" * 3000)
+    small.write_bytes(b"\0" * 1000)
+    csv = tmp_path / "csvrun"
+    csv.mkdir()
+    (csv / "a.csv").write_text("time_s,x\n0.0,1.0\n")  # 17 bytes
+    (csv / "b.csv").write_text("time_s,y\n")  # 9 bytes
+    (csv / "notes.txt").write_text("not a run file")
+    assert input_bytes(csv) == 26 and input_bytes(tmp_path / "missing.mcap") == 0
+    seen: list = []
+    monkeypatch.setattr(orchestrate, "run_jobs", lambda *a, **k: seen.append(k["cost"]) or [])
+    monkeypatch.setattr("pipeline.commands.process_run.preload_for", lambda paths: ())
+    opts = RunOptions(report=False, rerun=False)
+    jobs = [(str(p), "c.toml", "o", p.stem, opts) for p in (small, big, csv)]
+    for workers in (2, 1):
+        process._execute(jobs, workers, None, lambda o: None)
+    assert seen == [[1000.0, 3000.0, 26.0], None]
+
+
+def test_gc_paused_stops_collections_within_and_restores_the_collector(monkeypatch):
+    """No collection while 50 000 containers are made inside; the collector as it was after."""
+    import gc
+
+    from pipeline.commands import orchestrate
+
+    runs: list[int] = []
+
+    def count(phase: str, info: dict) -> None:
+        if phase == "start":
+            runs.append(info["generation"])
+
+    gc.callbacks.append(count)
+    try:
+        with orchestrate.gc_paused():
+            assert not gc.isenabled()
+            held = [[i] for i in range(50_000)]
+            within = len(runs)
+        assert gc.isenabled() and within == 0
+        runs.clear()
+        held += [[i] for i in range(50_000)]
+        assert len(runs) >= 10  # the same allocations, collected as usual (one a 700 or so)
+        gc.disable()
+        with orchestrate.gc_paused():
+            pass
+        assert not gc.isenabled()  # a caller's own choice is kept
+    finally:
+        gc.enable()
+        gc.callbacks.remove(count)
+    del held
+    enabled: list[bool] = []
+    monkeypatch.setattr(
+        orchestrate.importlib, "import_module", lambda m: enabled.append(gc.isenabled())
+    )
+    orchestrate._import_all(["a", "b"])
+    assert enabled == [False, False] and gc.isenabled()

@@ -97,11 +97,14 @@ def process_campaign(
         A bad config, no ``[[channels]]``, clashing run names, ``workers < 1``
         or ``out`` still held by another call after ``lock_timeout_s``.
     """
-    from pipeline.commands.outlock import DEFAULT_TIMEOUT_S, out_lock
-    from pipeline.commands.process_run import RunOptions
-    from pipeline.config import load_config
+    from pipeline.commands.orchestrate import gc_paused
 
-    cfg = load_config(config)
+    with gc_paused():  # the imports of a campaign's start (numpy, pyarrow, the config's models)
+        from pipeline.commands.outlock import DEFAULT_TIMEOUT_S, out_lock
+        from pipeline.commands.process_run import RunOptions
+        from pipeline.config import load_config
+
+        cfg = load_config(config)
     if not cfg.channels:
         raise InputError(f"{config}: process needs [[channels]] in the config")
     out = Path(out)
@@ -200,9 +203,11 @@ def _execute(
 
     opts = jobs[0][-1] if jobs else pr.RunOptions()
     preload: tuple[str, ...] = ()
+    cost: list[float] | None = None
     if workers > 1 and len(jobs) > 1 and not scheduler:  # a local pool: its workers share these
         preload = pr.preload_for([job[0] for job in jobs])
         preload += pr.PRELOAD_REPORT * opts.report + pr.PRELOAD_RERUN * opts.rerun
+        cost = [float(pr.input_bytes(job[0])) for job in jobs]  # the longest runs first
     # what every run's manifest and report and the campaign report ask for (the package
     # versions from importlib.metadata, the compiled page template), cached once a process:
     # done here, before a pool forks, not once a worker
@@ -222,6 +227,7 @@ def _execute(
         crashed=pr.crashed_outcome,
         preload=preload,
         overlap=OVERLAP_REPORT * opts.report,
+        cost=cost,
     )
 
 

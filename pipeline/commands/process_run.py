@@ -152,6 +152,17 @@ def input_key(path: Path, cfg_text: str) -> str:
     return h.hexdigest()
 
 
+def input_bytes(path: str | Path) -> int:
+    """The size of a run's files (:func:`~pipeline.io.base.run_files`), bytes: its expected cost.
+
+    0 for a run whose files cannot be listed or read: its own processing says why.
+    """
+    try:
+        return sum(f.stat().st_size for f in run_files(Path(path)))
+    except (OSError, InputError):
+        return 0
+
+
 def input_hash(digests: Sequence[tuple[str, int, str]], cfg_text: str) -> str:
     """The content hash: SHA-256 over version, config text and each file's name, size and SHA-256.
 
