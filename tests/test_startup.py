@@ -411,3 +411,25 @@ def test_gc_paused_stops_collections_within_and_restores_the_collector(monkeypat
     )
     orchestrate._import_all(["a", "b"])
     assert enabled == [False, False] and gc.isenabled()
+
+
+def _collecting() -> bool:
+    import gc
+
+    return gc.isenabled()
+
+
+def test_pool_workers_collect_as_the_parent_did_though_forked_with_gc_paused():
+    """The workers' collector is on when the caller's was, off when he had turned it off."""
+    import gc
+
+    from pipeline.commands.orchestrate import run_jobs
+
+    assert run_jobs(_collecting, [(), ()], workers=2, preload=("tabnanny",)) == [True, True]
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        assert run_jobs(_collecting, [(), ()], workers=2) == [False, False]
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

@@ -36,10 +36,17 @@ PR_SET_PDEATHSIG = 1
 PARENT_POLL_S = 0.5
 
 
-def start_worker(parent: int) -> None:
-    """Pool worker initializer: :func:`die_with_parent` and :func:`steady_malloc`."""
+def start_worker(parent: int, collect: bool = True) -> None:
+    """Pool worker initializer: :func:`die_with_parent`, :func:`steady_malloc` and the gc on.
+
+    The parent forks its workers with the cyclic garbage collector paused
+    (:func:`run_jobs`); ``collect`` says whether it was on before, as the
+    worker's is then.
+    """
     die_with_parent(parent)
     steady_malloc()
+    if collect:
+        gc.enable()
 
 
 #: glibc ``mallopt`` parameters
@@ -162,7 +169,10 @@ def run_jobs(
         so that a long job does not start last and run alone at the end.
 
     Both ``preload`` and ``overlap`` are imported with the cyclic garbage
-    collector paused (:func:`gc_paused`).
+    collector paused (:func:`gc_paused`); a local pool's stays paused until
+    its workers are forked with every object in gc's permanent generation,
+    so neither the parent before the fork nor a worker after it traverses
+    what the imports made.
     """
     note = on_done or (lambda o: None)
     if scheduler:
@@ -173,9 +183,10 @@ def run_jobs(
             out.append(func(*job))
             note(out[-1])
         return out
-    _import_all(preload)
     order = longest_first(cost) if cost is not None else range(len(jobs))
-    return _run_pool(func, jobs, workers, note, crashed, overlap, order)
+    with gc_paused() as collect:  # until the fork (_run_pool): the preload is never traversed
+        _import_all(preload)
+        return _run_pool(func, jobs, workers, note, crashed, overlap, order, collect)
 
 
 def _run_pool(
@@ -186,6 +197,7 @@ def _run_pool(
     crashed: Callable,
     overlap: Sequence[str] = (),
     order: Sequence[int] | None = None,
+    collect: bool = True,
 ) -> list:
     # a dying worker breaks the whole pool: every job still pending is lost with it
     # and re-submitted to a fresh pool, up to POOL_ATTEMPTS pools
@@ -200,15 +212,18 @@ def _run_pool(
         with ProcessPoolExecutor(
             max_workers=min(workers, len(pending)),
             initializer=start_worker,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), collect),
         ) as pool:
             # the workers fork at the first submit: with the parent's objects in gc's permanent
             # generation, a worker's collections neither walk them nor write to (copy) their pages
+            gc.disable()  # (a retry's pool: paused again until its fork)
             gc.freeze()
             try:
                 futs = {pool.submit(func, *jobs[i]): i for i in pending}
             finally:
                 gc.unfreeze()  # this process (a notebook's, maybe) collects as before
+                if collect:
+                    gc.enable()
             # the workers are forked: they do not wait for the overlap imports
             free_after = _core_free_after(len(futs), min(workers, len(futs)))
             if free_after == 0:
@@ -259,18 +274,20 @@ def longest_first(cost: Sequence[float]) -> list[int]:
 
 
 @contextmanager
-def gc_paused() -> Iterator[None]:
-    """The cyclic garbage collector off within the block, then as it was.
+def gc_paused() -> Iterator[bool]:
+    """The cyclic garbage collector off within the block, then as it was; yields whether it was on.
 
     Importing a large package makes objects by the hundred thousand, and
     each 700 of them set off a collection of the youngest generation that
     finds almost nothing to free: the imports before a campaign's runs ran
-    about 320 collections, 9-10 % of their CPU (``gc.callbacks``).
+    about 320 collections, 9-10 % of their CPU (``gc.callbacks``). Paused,
+    they are traversed once by the first collection after the block (none
+    when a pool's fork freezes them first, :func:`run_jobs`).
     """
     was = gc.isenabled()
     gc.disable()
     try:
-        yield
+        yield was
     finally:
         if was:
             gc.enable()
