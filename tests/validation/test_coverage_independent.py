@@ -8,11 +8,12 @@ ratio 0.05-0.15, the diamond mode 0.3-1 Hz above or below the hunting
 frequency, hunting none / one / two episodes, low SNR. Each run is fitted as
 ``railvib process`` fits it (:func:`pipeline.fit.stage.fit_run`).
 
-The default suite runs each seed's scenario shortened to at most
-:data:`FAST_MAX_S` (60-90 s, to stay within the suite's time budget);
-``RAILVIB_FULL_VALIDATION=1`` runs them at their own lengths (60-360 s;
-``bench/bench_independent_coverage.py`` prints that campaign's table, the
-README's). What is asserted: the fit runs on every seed and records its model
+Each seed runs at its scenario's own length (60-360 s, as the issue asks;
+about 4 s CPU a run, 96 s for the 24); ``RAILVIB_QUICK_VALIDATION=1`` caps
+each at :data:`QUICK_MAX_S` for a quicker look (60-90 s: the limits are
+stated for the full lengths, so a quick run may fail or pass differently).
+``bench/bench_independent_coverage.py`` prints this campaign's table, the
+README's. What is asserted: the fit runs on every seed and records its model
 form and interval components; each done-when limit (coverage >= 90 %, median
 half-width <= 2 % / 25 %, median error <= 0.5 % / 10 %, at most a quarter of
 the intervals open) is its own test, and the limits the method does not meet
@@ -30,21 +31,17 @@ import pytest
 from .campaign import LIMITS, TEST_SEEDS, covers, run_seed, summary
 from .scenario import scenario
 
-#: Longest run of the default suite, s.
-FAST_MAX_S = 90.0
-FULL = os.environ.get("RAILVIB_FULL_VALIDATION") == "1"
-#: Done-when limits not met yet, with what was measured (default suite; full campaign in docs).
+#: Longest run with ``RAILVIB_QUICK_VALIDATION=1``, s.
+QUICK_MAX_S = 90.0
+QUICK = os.environ.get("RAILVIB_QUICK_VALIDATION") == "1"
+#: Done-when limits not met yet, with what was measured (the test seeds at their own lengths).
 NOT_MET: dict[tuple[str, str], str] = {
-    ("suspension_frequency", "coverage"): "measured 88 % (83 % before the node shift was "
-    "fitted): three misses by 1.03-1.2 half-widths, two boxes at the centre (-0.44 %, "
-    "-1.13 %) and one near the node where the forms with and without the shift agree "
-    "(-1.44 %); with the FE's exact mount-line ratios a development seed's centre miss "
-    "stayed (-0.48 %): the rest of the box's physics, not its base motion",
-    ("mode_damping", "half_width"): "measured 38 %: the band jackknife (the spread between "
+    ("mode_frequency", "coverage"): "measured 88 %: three misses, each a -0.48 % bias on an "
+    "interval of +-0.27-0.34 % (seeds 8, 10, 23)",
+    ("mode_damping", "half_width"): "measured 32 %: the band jackknife (the spread between "
     "frequency bands of a fit with the shape scales, the higher modes' terms and the secondary "
-    "dampers' scale free) sets it on most runs; 60-90 s resolve the resonance's width poorly",
-    ("mode_damping", "error"): "measured 12 % (development seeds 7 %; 14 % before the higher "
-    "modes' terms and the secondary dampers' scale): what is left is not isolated",
+    "dampers' scale free) sets it on most runs",
+    ("mode_damping", "error"): "measured 10.2 %",
 }
 
 
@@ -53,7 +50,7 @@ def rows() -> list[tuple]:
     out = []
     for seed in TEST_SEEDS:
         length = scenario(seed)["duration_s"]
-        out += run_seed(seed, duration_s=length if FULL else min(length, FAST_MAX_S))
+        out += run_seed(seed, duration_s=min(length, QUICK_MAX_S) if QUICK else length)
     return out
 
 
