@@ -237,7 +237,8 @@ def _run_pool(
                     lost.append(i)
                 if done == free_after:
                     _import_all(overlap)
-        pending = [i for i in pending if i in set(lost)]  # the same order in the next pool
+        gone = set(lost)
+        pending = [i for i in pending if i in gone]  # the same order in the next pool
         if not pending:
             break
     _import_all(overlap)  # when no core came free (or the pool broke first)
