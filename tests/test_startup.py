@@ -53,15 +53,20 @@ def _hunting_run(tmp_path, encoding="json"):
     return run, write_config(tmp_path / "c.toml", ch)
 
 
-def test_process_without_report_imports_no_query_engine(tmp_path):
-    run, cfg = _hunting_run(tmp_path)
-    out = tmp_path / "o"
+def _process_and_list_modules(run, cfg, out) -> str:
+    """A child's code: ``process --no-report --no-rerun`` of ``run``, then print its modules."""
     argv = ["process", str(run), "-c", str(cfg), "-o", str(out), "-q", "--no-report", "--no-rerun"]
-    code = (
+    return (
         "import sys, json\nfrom pipeline.commands.cli import main\n"
         f"assert main({argv!r}) == 0\n"
         "print(json.dumps(sorted(sys.modules)))"
     )
+
+
+def test_process_without_report_imports_no_query_engine(tmp_path):
+    run, cfg = _hunting_run(tmp_path)
+    out = tmp_path / "o"
+    code = _process_and_list_modules(run, cfg, out)
     mods = set(_child(code))
     assert [m for m in NOT_ON_THE_PROCESS_PATH if m in mods] == []
     # the campaign tables were written all the same: one row of quality for the one channel
@@ -75,12 +80,7 @@ def test_a_skipped_run_imports_no_scipy(tmp_path):
     """``process`` of an unchanged run (skipped) rebuilds the campaign tables without scipy."""
     run, cfg = _hunting_run(tmp_path)
     out = tmp_path / "o"
-    argv = ["process", str(run), "-c", str(cfg), "-o", str(out), "-q", "--no-report", "--no-rerun"]
-    code = (
-        "import sys, json\nfrom pipeline.commands.cli import main\n"
-        f"assert main({argv!r}) == 0\n"
-        "print(json.dumps(sorted(sys.modules)))"
-    )
+    code = _process_and_list_modules(run, cfg, out)
     first = set(_child(code))
     assert "scipy.signal" in first  # processed: the analysis lane's filters
     quality = out / "quality.parquet"
