@@ -127,6 +127,10 @@ def fit_mode(
         return make_result(prob, theta, cov, s2, dof, status, model_form=form)
     nuisance = _equipment_nuisance(*args, equipment_cov or {}, scaled)
     half, basis, parts = half_widths(prob, theta, cov, dof, nuisance)
+    parts["model_form"] = np.zeros(half.size)
+    parts["model_form"][:2] = form_spread(solved)
+    half = np.sqrt(half**2 + parts["model_form"] ** 2)
+    basis += " + spread between the model forms (frequency)"
     status, half = resolved(status, theta, half, (lo, hi), data_half(parts))
     return make_result(prob, theta, cov, s2, dof, status, half, basis, parts, form)
 
@@ -171,6 +175,28 @@ def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
     cov = np.zeros((lower.size, lower.size))
     cov[np.ix_(nl, nl)] = cov_nl
     return prob, theta, cov, s2, dof, lower, upper
+
+
+def form_spread(solved: Mapping[bool, tuple]) -> np.ndarray:
+    """The ``model_form`` term: 95 % half-widths of ``(ln f, ln zeta)`` from the spread
+    between the two forms' solutions, the frequency's alone (the damping's 0).
+
+    ``0.98 |ln f_scaled - ln f_plain|``: the between-forms term of
+    :func:`~model.identify.intervals.average_forms`, ``1.96 sqrt(sum w_i
+    (theta_i - mean)^2)``, with the two forms weighted equally whichever the
+    BIC reports. Both forms carry the model's coupling of the equipment and
+    the secondary suspension to the mode (the uniform beam's shape there, the
+    equipment's mounts as identified); where the car body's real mass
+    distribution makes that coupling wrong, the frequency moves with how
+    the rest is represented (fixed or scaled), and no data term sees it
+    (every band, output and time block agrees on the same biased value).
+    The damping's term is 0: the fixed shape reads the resonance's height
+    as damping, a known error of that form (+30 % on the independent
+    simulator) and not a plausible alternative value; its model-form error
+    is the band jackknife's (:func:`~model.identify.intervals.half_widths`).
+    """
+    f_plain, f_scaled = (float(solved[k][1][0]) for k in (False, True))
+    return np.array([0.98 * abs(f_scaled - f_plain), 0.0])
 
 
 def _select_form(solved: Mapping[bool, tuple]) -> bool:

@@ -11,6 +11,7 @@ from scipy import optimize
 
 from model.identify import identify_mode
 from model.identify.mode_model import higher_modes
+from model.identify.modes import form_spread
 from model.identify.projection import _bounded_lstsq
 
 INPUTS = ["bogie1.y", "bogie2.y"]
@@ -94,3 +95,25 @@ def test_an_exact_model_keeps_the_plain_form():
         prior = vehicle_with_mode(8.5, 0.03)
         fit = identify_mode(frames, outs, FS, OUTS, prior, eq, "diamond", INPUTS)
         assert fit.model_form == "carbody_modal", seed
+
+
+def test_the_forms_spread_is_the_equal_weight_between_forms_term_of_the_frequency():
+    """``0.98 |ln f_scaled - ln f_plain|`` (1.96 sd of two equally weighted values), damping 0."""
+    solved = {False: (None, np.log([8.0, 0.03, 1.0])), True: (None, np.log([8.08, 0.02, 1.0]))}
+    np.testing.assert_allclose(form_spread(solved), [0.98 * np.log(8.08 / 8.0), 0.0])
+    swapped = {False: solved[True], True: solved[False]}
+    np.testing.assert_allclose(form_spread(swapped), form_spread(solved))
+
+
+def test_the_forms_spread_widens_the_frequency_interval():
+    """A fit whose forms differ: the interval holds the spread in quadrature, the damping's not."""
+    eq, truth = [converter(6.8, 0.1)], vehicle_with_mode(8.6, 0.03)
+    frames, outs = mode_record(5, truth, eq, 200.0, OUTS, noise=0.05)
+    outs = _with_background(frames, outs, truth, 0.08)
+    fit = identify_mode(frames, outs, FS, OUTS, vehicle_with_mode(8.5, 0.03), eq, "diamond", INPUTS)
+    spread = fit.components["model_form"]
+    assert spread[0] > 1e-4 and spread[1] == 0.0
+    others = np.max([fit.components[k][0] for k in ("noise", "lack_of_fit")])
+    half = 0.5 * np.log(fit.frequency_ci95_hz[1] / fit.frequency_ci95_hz[0])
+    assert half >= np.hypot(others, spread[0]) - 1e-9
+    assert "model forms" in fit.ci_basis
