@@ -117,7 +117,7 @@ def mode_model(
 ) -> tuple[Callable[[np.ndarray], np.ndarray], Split, tuple[np.ndarray, ...]]:
     """``theta -> E[H1]`` stacked over the estimates (:mod:`~model.identify.leakage`), split, columns.
 
-    ``theta = (ln f, ln zeta, ln s_1..s_J, b_11..b_Jq, ln sigma, ln rho_1..rho_E, ln c_1..c_E)``:
+    ``theta = (ln f, ln zeta, ln s_1..s_J, b_11..b_Jq, ln sigma, ln rho_1..rho_E)``:
     ``s_j`` scales the mode's term at output ``j`` (the shape value there times
     the bogies'), so the damping is read from the resonance's width and not
     from its height, which a mode shape that is not the uniform beam's gets
@@ -131,8 +131,10 @@ def mode_model(
     as the car body's own, so a config's rate 10 % off moved the identified
     frequency by 0.1-0.6 % and the damping by up to 15 %); ``rho_e`` scales equipment ``e``'s rotation
     frequency on its two mount lines (near a node the mode's slope drives that
-    rotation and the two tune against each other), ``c_e`` its coupling
-    (:func:`with_rotation`). A ``theta`` of two entries holds the scales at 1
+    rotation and the two tune against each other; :func:`with_rotation`). The
+    equipment's coupling to the mode (its mass and mounts) is the config's and
+    its identified suspension's, not scaled: a free coupling scale traded
+    against the frequency (``docs/identification.md`` §4). A ``theta`` of two entries holds the scales at 1
     and the ``b`` at 0 (``shapes=False``: that form alone). The prediction is
     linear in the ``s_j`` and ``b``: the split
     (:data:`~model.identify.projection.Split`) takes ``theta`` without them
@@ -159,12 +161,7 @@ def mode_model(
             if n_sec and rest:
                 veh = with_secondary_damping(veh, prior.direction, rest[0])
                 rest = rest[1:]
-            n_eq = len(rest) // 2
-            eqs = (
-                with_rotation(equipment, prior.direction, rest[:n_eq], rest[n_eq:])
-                if n_eq
-                else equipment
-            )
+            eqs = with_rotation(equipment, prior.direction, rest) if rest else equipment
             h = frame_responses_with_laws(
                 veh, eqs, prior.direction, laws, fine_hz, inputs, rigid + modal
             )  # (n_fine, 2 n_out, q)
@@ -263,16 +260,15 @@ def higher_modes(
     return out
 
 
-#: Fit each equipment's rotation and coupling scales (:func:`mode_model`).
+#: Fit each equipment's rotation scale (:func:`mode_model`).
 EQUIPMENT_SCALES = True
 #: Bounds of the mode's shape scale at each output (a shape within a factor 2 of the beam's).
 SHAPE_BOUNDS = (0.5, 2.0)
 #: Bounds of each equipment's rotation (yaw, pitch) frequency over the config's (its inertia and
 #: the mounts' rotational stiffness are rarely known; near a node it tunes against the mode).
 ROTATION_BOUNDS = (0.6, 1.5)
-#: Bounds of each equipment's coupling to the car body over the model's (its mass and mounts
-#: scaled together: the mode shape's value at the equipment, squared, over the modal mass).
-COUPLING_BOUNDS = (0.7, 1.4)
+#: (A coupling scale per equipment, its mass and mounts together within 0.7-1.4, was fitted
+#: beside it until it was found to trade against the mode's frequency: docs/identification.md §4.)
 
 
 def n_rotations(equipment: Sequence[EquipmentParams]) -> int:
@@ -284,13 +280,13 @@ def mode_bounds(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of ``theta`` (:func:`mode_model`): log ``(f, zeta, s_1..s_J)``, the higher modes'
     coefficients ``b`` (``n_out * n_inputs`` of them, unbounded, not logs), log ``sigma`` (with
-    ``n_out``), log ``(rho, c)``."""
+    ``n_out``), log ``rho``."""
     lower = [0.5 * prior.frequency_hz, ZETA_BOUNDS[0], *[SHAPE_BOUNDS[0]] * n_out]
     upper = [2.0 * prior.frequency_hz, ZETA_BOUNDS[1], *[SHAPE_BOUNDS[1]] * n_out]
     if n_out:  # the secondary dampers' scale
         lower, upper = lower + [SECONDARY_BOUNDS[0]], upper + [SECONDARY_BOUNDS[1]]
-    lower += [ROTATION_BOUNDS[0]] * n_eq + [COUPLING_BOUNDS[0]] * n_eq
-    upper += [ROTATION_BOUNDS[1]] * n_eq + [COUPLING_BOUNDS[1]] * n_eq
+    lower += [ROTATION_BOUNDS[0]] * n_eq
+    upper += [ROTATION_BOUNDS[1]] * n_eq
     n_b = n_out * n_inputs
     lower, upper = np.log(lower), np.log(upper)
     at = 2 + n_out
@@ -301,32 +297,20 @@ def with_rotation(
     equipment: Sequence[EquipmentParams],
     direction: Direction,
     scales: Sequence[float],
-    coupling: Sequence[float] | None = None,
 ) -> list[EquipmentParams]:
-    """The (non-rigid) equipment with rotation frequencies times ``scales`` and couplings times ``coupling``.
+    """The (non-rigid) equipment with rotation frequencies times ``scales``.
 
-    The rotation scale divides the rotation's inertia by its square; the
-    coupling scales mass, inertias and mount stiffness together (the
-    suspension's frequencies and damping ratio unchanged, its force on the car
-    body times the scale).
+    The rotation scale divides the rotation's inertia by its square.
     """
     out, i = [], 0
     for e in equipment:
         if not e.rigid:
-            c = 1.0 if coupling is None else float(coupling[i])
-            yaw, pitch = e.yaw_inertia * c, e.pitch_inertia * c
+            yaw, pitch = e.yaw_inertia, e.pitch_inertia
             if direction == "lateral":
                 yaw /= scales[i] ** 2
             else:
                 pitch /= scales[i] ** 2
-            e = replace(
-                e,
-                mass_kg=e.mass_kg * c,
-                yaw_inertia_kg_m2=yaw,
-                pitch_inertia_kg_m2=pitch,
-                vertical_stiffness_n_per_m=e.vertical_stiffness_n_per_m * c,
-                lateral_stiffness_n_per_m=e.lateral_stiffness_n_per_m * c,
-            )
+            e = replace(e, yaw_inertia_kg_m2=yaw, pitch_inertia_kg_m2=pitch)
             i += 1
         out.append(e)
     return out

@@ -139,7 +139,7 @@ def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
     """One form's least-squares solution: ``(prob, theta, cov, s2, dof, lower, upper)``.
 
     ``scaled``: with the shape scales per output and each equipment's rotation
-    and coupling scales (:func:`_mode_predictor`), the shape scales eliminated
+    scale (:func:`_mode_predictor`), the shape scales eliminated
     by variable projection (:mod:`~model.identify.projection`: the search runs
     over the frequency, the damping and the equipment's scales); else
     ``(ln f, ln zeta)`` alone. ``cov`` is over the full ``theta``, zero in the

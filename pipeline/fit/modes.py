@@ -102,9 +102,9 @@ def _with_identified_rotation(
 ) -> tuple[EquipmentParams, ...]:
     """The equipment with the rotation scales a mode fit identified (its last nuisance parameters)."""
     n_eq = sum(1 for e in equipment if not e.rigid)
-    if n_eq == 0 or not EQUIPMENT_SCALES or fit.nuisance.size < 2 * n_eq:
+    if n_eq == 0 or not EQUIPMENT_SCALES or fit.nuisance.size < n_eq:
         return equipment
-    scales = np.exp(fit.nuisance[-2 * n_eq : -n_eq])
+    scales = np.exp(fit.nuisance[-n_eq:])
     return tuple(with_rotation(equipment, direction, scales))
 
 

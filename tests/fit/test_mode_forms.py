@@ -6,11 +6,12 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from fit_synth import FS, converter, mode_record, vehicle_with_mode
 from scipy import optimize
 
 from model.identify import identify_mode
-from model.identify.mode_model import higher_modes
+from model.identify.mode_model import ROTATION_BOUNDS, higher_modes, with_rotation
 from model.identify.modes import form_spread
 from model.identify.projection import _bounded_lstsq
 
@@ -117,3 +118,25 @@ def test_the_forms_spread_widens_the_frequency_interval():
     half = 0.5 * np.log(fit.frequency_ci95_hz[1] / fit.frequency_ci95_hz[0])
     assert half >= np.hypot(others, spread[0]) - 1e-9
     assert "model forms" in fit.ci_basis
+
+
+def test_the_rotation_scale_divides_the_rotation_inertia_alone():
+    """rho scales the yaw frequency: the yaw inertia over rho^2; mass and mounts (the coupling) kept."""
+    eq = converter(6.8, 0.1)
+    (out,) = with_rotation([eq], "lateral", [1.25])
+    assert out.yaw_inertia == pytest.approx(eq.yaw_inertia / 1.25**2)
+    assert out.pitch_inertia == pytest.approx(eq.pitch_inertia)
+    assert out.mass_kg == eq.mass_kg
+    assert out.lateral_stiffness_n_per_m == eq.lateral_stiffness_n_per_m
+
+
+def test_the_scaled_forms_nuisances_end_with_the_rotation_scales():
+    """(s_j, b_jb, sigma, rho_e): no coupling scale; the second suspension pass reads rho last."""
+    eq, truth = [converter(6.8, 0.1)], vehicle_with_mode(8.6, 0.03)
+    frames, outs = mode_record(5, truth, eq, 200.0, OUTS, noise=0.05)
+    outs = _with_background(frames, outs, truth, 0.08)
+    fit = identify_mode(frames, outs, FS, OUTS, vehicle_with_mode(8.5, 0.03), eq, "diamond", INPUTS)
+    assert fit.model_form == "carbody_modal_scaled"
+    assert fit.nuisance.size == len(OUTS) * (1 + len(INPUTS)) + 1 + len(eq)
+    lo, hi = np.log(ROTATION_BOUNDS)
+    assert lo <= fit.nuisance[-1] <= hi
