@@ -35,14 +35,8 @@ from .scenario import scenario
 QUICK_MAX_S = 90.0
 QUICK = os.environ.get("RAILVIB_QUICK_VALIDATION") == "1"
 #: Done-when limits not met yet, with what was measured (the test seeds at their own lengths).
-NOT_MET: dict[tuple[str, str], str] = {
-    ("mode_frequency", "coverage"): "measured 88 %: three misses, each a -0.48 % bias on an "
-    "interval of +-0.27-0.34 % (seeds 8, 10, 23)",
-    ("mode_damping", "half_width"): "measured 32 %: the band jackknife (the spread between "
-    "frequency bands of a fit with the shape scales, the higher modes' terms and the secondary "
-    "dampers' scale free) sets it on most runs",
-    ("mode_damping", "error"): "measured 10.2 %",
-}
+#: Every limit is met since session 11 (docs/identification.md §5.1 gives the figures).
+NOT_MET: dict[tuple[str, str], str] = {}
 
 
 @pytest.fixture(scope="module")
