@@ -253,6 +253,21 @@ def test_a_pool_on_busy_cores_imports_the_parents_later_modules_once_a_worker_is
     assert seen == [True, True]
 
 
+def test_the_console_script_leaves_its_objects_out_of_the_shutdowns_collection(tmp_path):
+    """``main()`` as the console script calls it freezes what is left; ``main(argv)`` does not."""
+    missing = str(tmp_path / "missing.mcap")  # a bad input: exit 2, the cheapest full return
+    code = (
+        "import gc, json, sys\nfrom pipeline.commands.cli import main\n"
+        f"assert main(['process', {missing!r}]) == 2\n"
+        "kept = gc.get_freeze_count()\n"
+        f"sys.argv = ['railvib', 'process', {missing!r}]\n"
+        "assert main() == 2\n"
+        "print(json.dumps([kept, gc.get_freeze_count()]))"
+    )
+    kept, frozen = _child(code)
+    assert kept == 0 and frozen > 10_000  # numpy's, railvib's objects
+
+
 def _frozen() -> int:
     import gc
 

@@ -12,6 +12,7 @@ stays fast.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from collections.abc import Sequence
@@ -217,7 +218,25 @@ def one_blas_thread() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit status."""
+    """Entry point of the console script; returns the exit status.
+
+    Called without ``argv`` (the console script, whose process ends on return),
+    every object left is moved to the garbage collector's permanent generation
+    before it returns (``gc.freeze``): the interpreter's shutdown then skips
+    its last full collection over the imports' and the run's objects, which
+    took 0.13-0.37 s of a ``process`` call (the sample run; 0.04-0.05 s after).
+    Files, ``atexit`` handlers and threads are finished as before. A caller
+    that passes ``argv`` (a notebook, a test) keeps its collector as it was.
+    """
+    try:
+        return _run(argv)
+    finally:
+        if argv is None:
+            gc.freeze()
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run its command; errors as the module docstring says."""
     from pipeline import scipy_docs
 
     scipy_docs.install()  # scipy.signal's import without its docstring rewriting (-0.6 s)
