@@ -262,14 +262,7 @@ def test_kinematic_mode_memory_does_not_grow_with_the_span():
 
 def _peak_copies(func, n: int) -> float:
     """tracemalloc peak of ``func()`` in float64 copies of ``n`` samples."""
-    tracemalloc.start()
-    try:
-        base = tracemalloc.get_traced_memory()[0]
-        func()
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    return (peak - base) / (8 * n)
+    return _peak_bytes(func) / (8 * n)
 
 
 def test_whole_record_helpers_hold_one_copy_at_most():

@@ -3,6 +3,7 @@ dampers' scale and the choice of form (model.identify.modes, mode_model, project
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -59,12 +60,22 @@ def _with_background(frames, outs, veh, amplitude):
     return [y + extra for y in outs]
 
 
-def test_the_higher_modes_terms_are_identified_and_keep_the_mode_right():
-    """A car body with a quasi-static background the model lacks: the scaled form takes it."""
+@functools.cache
+def _fit_with_background():
+    """A converter and a diamond mode at 8.6 Hz with a 0.08 background at bogie 1; its fit.
+
+    Computed once: three tests read it, none changes it.
+    """
     eq, truth = [converter(6.8, 0.1)], vehicle_with_mode(8.6, 0.03)
     frames, outs = mode_record(5, truth, eq, 200.0, OUTS, noise=0.05)
     outs = _with_background(frames, outs, truth, 0.08)
     fit = identify_mode(frames, outs, FS, OUTS, vehicle_with_mode(8.5, 0.03), eq, "diamond", INPUTS)
+    return eq, fit
+
+
+def test_the_higher_modes_terms_are_identified_and_keep_the_mode_right():
+    """A car body with a quasi-static background the model lacks: the scaled form takes it."""
+    eq, fit = _fit_with_background()
     assert fit.model_form == "carbody_modal_scaled"
     b = fit.nuisance[len(OUTS) : 3 * len(OUTS)].reshape(len(OUTS), 2)  # (output, bogie)
     np.testing.assert_allclose(b[:, 0], 0.08, atol=0.015)
@@ -108,10 +119,7 @@ def test_the_forms_spread_is_the_equal_weight_between_forms_term_of_the_frequenc
 
 def test_the_forms_spread_widens_the_frequency_interval():
     """A fit whose forms differ: the interval holds the spread in quadrature, the damping's not."""
-    eq, truth = [converter(6.8, 0.1)], vehicle_with_mode(8.6, 0.03)
-    frames, outs = mode_record(5, truth, eq, 200.0, OUTS, noise=0.05)
-    outs = _with_background(frames, outs, truth, 0.08)
-    fit = identify_mode(frames, outs, FS, OUTS, vehicle_with_mode(8.5, 0.03), eq, "diamond", INPUTS)
+    eq, fit = _fit_with_background()
     spread = fit.components["model_form"]
     assert spread[0] > 1e-4 and spread[1] == 0.0
     others = np.max([fit.components[k][0] for k in ("noise", "lack_of_fit")])
@@ -132,10 +140,7 @@ def test_the_rotation_scale_divides_the_rotation_inertia_alone():
 
 def test_the_scaled_forms_nuisances_end_with_the_rotation_scales():
     """(s_j, b_jb, sigma, rho_e): no coupling scale; the second suspension pass reads rho last."""
-    eq, truth = [converter(6.8, 0.1)], vehicle_with_mode(8.6, 0.03)
-    frames, outs = mode_record(5, truth, eq, 200.0, OUTS, noise=0.05)
-    outs = _with_background(frames, outs, truth, 0.08)
-    fit = identify_mode(frames, outs, FS, OUTS, vehicle_with_mode(8.5, 0.03), eq, "diamond", INPUTS)
+    eq, fit = _fit_with_background()
     assert fit.model_form == "carbody_modal_scaled"
     assert fit.nuisance.size == len(OUTS) * (1 + len(INPUTS)) + 1 + len(eq)
     lo, hi = np.log(ROTATION_BOUNDS)
