@@ -33,6 +33,10 @@ LIMITS = {  # median half-width, median |error|, both as a fraction of the value
 }
 
 
+#: one xdist worker runs the module, so its campaign (the module fixture) is fitted once
+pytestmark = pytest.mark.xdist_group("own_coverage")
+
+
 @pytest.fixture(scope="module")
 def table() -> list[tuple[int, str, float | None, list, float, str]]:
     """``(seed, parameter, value, ci95, truth, status)`` of every run (simulated once)."""

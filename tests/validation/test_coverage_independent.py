@@ -39,6 +39,10 @@ QUICK = os.environ.get("RAILVIB_QUICK_VALIDATION") == "1"
 NOT_MET: dict[tuple[str, str], str] = {}
 
 
+#: one xdist worker runs the module, so its campaign (the module fixture) is fitted once
+pytestmark = pytest.mark.xdist_group("independent_coverage")
+
+
 @pytest.fixture(scope="module")
 def rows() -> list[tuple]:
     out = []
