@@ -81,19 +81,28 @@ def minmax_indices(x: np.ndarray, max_points: int) -> np.ndarray:
     n = x.size
     if n <= max_points:
         return np.arange(n)
-    per = int(math.ceil(2 * n / max(2, max_points)))
+    # at most max_points // 2 bins, the last one the samples after the whole ones
+    per = int(math.ceil(n / max(1, max_points // 2)))
     nb = n // per
-    out = np.empty((nb, 2), dtype=np.int64)
+    out = np.empty((-(-n // per), 2), dtype=np.int64)
     chunk = max(1, MINMAX_CHUNK_SAMPLES // per)  # bins a chunk
     for b0 in range(0, nb, chunk):
         b1 = min(nb, b0 + chunk)
         xb = x[b0 * per : b1 * per].reshape(b1 - b0, per)
-        nan = np.isnan(xb)
-        ilo = np.where(nan, np.inf, xb).argmin(axis=1)
-        ihi = np.where(nan, -np.inf, xb).argmax(axis=1)
-        base = np.arange(b0, b1, dtype=np.int64)[:, None] * per
-        out[b0:b1] = base + np.column_stack([np.minimum(ilo, ihi), np.maximum(ilo, ihi)])
+        out[b0:b1] = b0 * per + _bin_extremes(xb, per)
+    if nb < out.shape[0]:  # the record's last samples: a shorter bin, not dropped
+        out[nb] = nb * per + _bin_extremes(x[nb * per :][None, :], per)[0]
     return out.ravel()
+
+
+def _bin_extremes(xb: np.ndarray, per: int) -> np.ndarray:
+    """``(n_bins, 2)`` indices into ``xb.ravel()`` (rows ``per`` apart) of each row's minimum and
+    maximum, the earlier first; NaN ignored (a row of NaN gives its first sample)."""
+    nan = np.isnan(xb)
+    ilo = np.where(nan, np.inf, xb).argmin(axis=1)
+    ihi = np.where(nan, -np.inf, xb).argmax(axis=1)
+    base = np.arange(xb.shape[0], dtype=np.int64)[:, None] * per
+    return base + np.column_stack([np.minimum(ilo, ihi), np.maximum(ilo, ihi)])
 
 
 def thin_envelope(

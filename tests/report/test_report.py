@@ -97,6 +97,22 @@ def test_minmax_downsample_keeps_extremes_and_bound():
     assert np.all(np.diff(td) >= 0)
 
 
+def test_minmax_indices_keep_the_record_s_last_samples():
+    """The samples after the last whole bin are a bin of their own, not dropped (a spike there
+    was missing from the overview and the recording: up to 36 s of a 10-h lane at 500 Hz)."""
+    x = np.zeros(11)
+    x[10] = 5.0  # per = 6 samples a bin: one whole bin, then 5 samples
+    idx = fd.minmax_indices(x, 4)
+    assert idx.size <= 4 and 10 in idx
+    rng = np.random.default_rng(4)
+    for n, m in ((100_003, 10_000), (100_003, 9_999), (12_345, 7)):
+        y = rng.normal(size=n)
+        y[-1] = 60.0
+        idx = fd.minmax_indices(y, m)
+        assert idx.size <= m
+        assert y[idx].max() == 60.0 and np.all(np.diff(idx) >= 0)
+
+
 def test_fit_results_are_shown(full_html):
     assert len(_table_rows(full_html, "fit-events")) == 1
     model = _table_rows(full_html, "model")
