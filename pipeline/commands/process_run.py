@@ -97,9 +97,16 @@ def preload_for(paths: Sequence[str | Path]) -> tuple[str, ...]:
 
 
 def _mcap_encodings(path: Path) -> set[str] | None:
-    """The message encodings of ``path``'s channels from its summary; None without one."""
+    """The message encodings of ``path``'s channels from its summary; None without one.
+
+    None for a path that is not a regular file, which is not opened: a named pipe
+    would block the parent for ever (:func:`~pipeline.io.registry.refuse_special`:
+    the worker that opens the run refuses it).
+    """
     from mcap.reader import make_reader
 
+    if not path.is_file():
+        return None
     try:
         with path.open("rb") as fh:
             summary = make_reader(fh).get_summary()

@@ -65,6 +65,18 @@ def test_a_named_pipe_is_refused_not_read_for_ever(tmp_path, where, command):
     assert "not a regular file" in line, line
 
 
+def test_a_named_pipe_among_mcap_runs_is_refused_by_a_pool_too(tmp_path):
+    """With two workers the parent reads each MCAP run's summary for its preload: a named
+    pipe named ``*.mcap`` was opened there and the call blocked for ever."""
+    good = base_mcap(tmp_path / "a.mcap", seconds=1.0)
+    pipe = tmp_path / "pipe.mcap"
+    os.mkfifo(pipe)
+    cfg = write_base_config(tmp_path / "c.toml")
+    outcome = process([good, pipe], cfg, tmp_path / "out", "--workers", "2", timeout_s=60)
+    line = outcome.refused("pipe.mcap")
+    assert "not a regular file" in line, line
+
+
 # --- numbers: tiny, huge and past int64 ----------------------------------------------------
 
 VEHICLE = config_toml(seed_vehicle(modes=(DIAMOND,)))
