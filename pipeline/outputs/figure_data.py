@@ -121,18 +121,14 @@ def thin_envelope(
     -------
     t, lo, hi : numpy.ndarray
         Unchanged when short enough, else every ``per`` bins merged (the first
-        one's time, the minimum of the lows, the maximum of the highs; a
-        trailing partial group is dropped).
+        one's time, the minimum of the lows, the maximum of the highs, NaN
+        ignored; a trailing group of fewer bins merged on its own).
     """
     if t.size <= max_rows:
         return t, lo, hi
     per = int(np.ceil(t.size / max_rows))
-    m = (t.size // per) * per
-    return (
-        t[:m:per],
-        np.fmin.reduce(lo[:m].reshape(-1, per), axis=1),
-        np.fmax.reduce(hi[:m].reshape(-1, per), axis=1),
-    )
+    first = np.arange(0, t.size, per)  # ceil(size / per) <= max_rows groups
+    return t[first], np.fmin.reduceat(lo, first), np.fmax.reduceat(hi, first)
 
 
 # --- tables and events ---------------------------------------------------------------------

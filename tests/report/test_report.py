@@ -113,6 +113,19 @@ def test_minmax_indices_keep_the_record_s_last_samples():
         assert y[idx].max() == 60.0 and np.all(np.diff(idx) >= 0)
 
 
+def test_thin_envelope_keeps_the_last_bins():
+    """A trailing group of fewer than ``per`` bins is merged on its own, not dropped (the
+    overview's and the recording's envelope ended before the run did)."""
+    t = np.arange(10.0)
+    lo, hi = np.zeros(10), np.zeros(10)
+    lo[9], hi[9] = -3.0, 7.0  # per = 3: groups 0-2, 3-5, 6-8, then bin 9 alone
+    tt, ll, hh = fd.thin_envelope(t, lo, hi, 4)
+    assert tt.tolist() == [0.0, 3.0, 6.0, 9.0]
+    assert ll[-1] == -3.0 and hh[-1] == 7.0 and ll.min() == -3.0 and hh.max() == 7.0
+    lo[4] = np.nan  # a gap's NaN is ignored within its group
+    assert fd.thin_envelope(t, lo, hi, 4)[1][1] == 0.0
+
+
 def test_fit_results_are_shown(full_html):
     assert len(_table_rows(full_html, "fit-events")) == 1
     model = _table_rows(full_html, "model")
