@@ -1,12 +1,14 @@
 """Coverage and error of the fit's 95 % intervals on railvib's own simulator (the README's figures).
 
-Run as ``python bench/bench_own_coverage.py [--seeds N]``. Simulates the
+Run as ``python bench/bench_own_coverage.py [--seeds N] [--per-seed]``. Simulates the
 coverage test's seeded hard runs (``tests/fit/coverage_kit.py``, seeds
 1..N, default 24), fits each as ``railvib process`` does and prints per
 parameter the coverage of the 95 % interval (an open bound counts as
 covering), the median half-width of the bounded intervals and the median,
 mean and rms of the relative error and its mean sign (all in %, of the true
-value), in process.
+value), in process. ``--per-seed`` also prints each seed's signed errors (%)
+and the mode's model form, the figures the README compares code versions by
+(run the script on each version's checkout).
 """
 
 from __future__ import annotations
@@ -57,12 +59,18 @@ def summary(rows: list[tuple]) -> dict[str, dict[str, float]]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=24)
+    ap.add_argument("--per-seed", action="store_true", help="each seed's signed errors, %%")
     args = ap.parse_args(argv)
     cfg, rows = config(), []
     for seed in range(1, args.seeds + 1):
         case = simulate_case(seed, cfg)
         fit = fit_run(case.run, config_for(cfg, case), None)
-        rows += [(seed, *e) for e in estimates(fit, case.truth)]
+        mine = [(seed, *e) for e in estimates(fit, case.truth)]
+        rows += mine
+        if args.per_seed:
+            form = next(m for m in fit["carbody_modes"] if m["name"] == "diamond")["model_form"]
+            errs = "  ".join(f"{p} {100 * (v / t - 1):+.2f}" for _, p, v, _, t, _ in mine)
+            print(f"seed {seed:2d}  {errs}  mode_form {form}", flush=True)
     for p, s in summary(rows).items():
         print(f"{p:22s} " + "  ".join(f"{k} {v:.3g}" for k, v in s.items()))
     return 0

@@ -9,7 +9,7 @@ frequency, hunting none / one / two episodes, low SNR. Each run is fitted as
 ``railvib process`` fits it (:func:`pipeline.fit.stage.fit_run`).
 
 Each seed runs at its scenario's own length (60-360 s, as the issue asks;
-about 4 s CPU a run, 96 s for the 24); ``RAILVIB_QUICK_VALIDATION=1`` caps
+the bench below prints the CPU time per run); ``RAILVIB_QUICK_VALIDATION=1`` caps
 each at :data:`QUICK_MAX_S` for a quicker look (60-90 s: the limits are
 stated for the full lengths, so a quick run may fail or pass differently).
 ``bench/bench_independent_coverage.py`` prints this campaign's table, the
