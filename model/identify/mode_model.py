@@ -7,7 +7,7 @@ fit itself is :mod:`~model.identify.modes`.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -104,18 +104,44 @@ def frame_responses_with_laws(
     return np.einsum("on,fnq->foq", rq, q) + direct[None]
 
 
+@dataclass(frozen=True)
+class ModeData:
+    """What a mode fit's model is evaluated on (:func:`mode_model`).
+
+    Attributes
+    ----------
+    fulls : sequence of FrfEstimate
+        Each output's H1 estimate over all its bins (the window smoothing's support).
+    subs : sequence of FrfEstimate
+        The same estimates restricted to the bins fitted.
+    outputs : sequence of str or Point
+        The model point of each estimate's output.
+    vehicle : VehicleParams
+        The vehicle; its mode ``prior.name`` is replaced by the fitted values.
+    equipment : sequence of EquipmentParams
+        The equipment, with their identified suspensions.
+    prior : ModeParams
+        The mode fitted (its name, direction, order and prior frequency).
+    inputs : sequence of str
+        Model inputs of the estimates' columns (bogie-frame motions).
+    laws : mapping of str to str
+        Per equipment name, its mount law (default ``"viscous"``).
+    """
+
+    fulls: Sequence[FrfEstimate]
+    subs: Sequence[FrfEstimate]
+    outputs: Sequence[str | Point]
+    vehicle: VehicleParams
+    equipment: Sequence[EquipmentParams]
+    prior: ModeParams
+    inputs: Sequence[str]
+    laws: Mapping[str, str]
+
+
 def mode_model(
-    fulls: Sequence[FrfEstimate],
-    subs: Sequence[FrfEstimate],
-    outputs: Sequence[str | Point],
-    vehicle: VehicleParams,
-    equipment: Sequence[EquipmentParams],
-    prior: ModeParams,
-    inputs: Sequence[str],
-    laws: Mapping[str, str],
-    shapes: bool = True,
+    data: ModeData, shapes: bool = True
 ) -> tuple[Callable[[np.ndarray], np.ndarray], Split, tuple[np.ndarray, ...]]:
-    """``theta -> E[H1]`` stacked over the estimates (:mod:`~model.identify.leakage`), split, columns.
+    """``theta -> E[H1]`` stacked over ``data``'s estimates (:mod:`~model.identify.leakage`), split, columns.
 
     ``theta = (ln f, ln zeta, ln s_1..s_J, b_11..b_Jq, ln sigma, ln rho_1..rho_E)``:
     ``s_j`` scales the mode's term at output ``j`` (the shape value there times
@@ -142,7 +168,8 @@ def mode_model(
     output); the columns are the higher modes' terms, which do not depend on
     ``theta`` (one per input, at every output).
     """
-    fine_hz, smooth = window_smoothers(fulls, subs)
+    vehicle, equipment, prior, inputs = data.vehicle, data.equipment, data.prior, data.inputs
+    fine_hz, smooth = window_smoothers(data.fulls, data.subs)
     n_out = len(smooth)
     n_shape = n_out if shapes else 0
     bg = higher_modes(vehicle, prior, fine_hz, len(inputs)) if shapes else []
@@ -151,7 +178,7 @@ def mode_model(
     cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
     # the output points depend on positions and shapes only, not on the fitted values
     rigid, modal = split_mode_term(
-        frame_input_model(vehicle, equipment, prior.direction), outputs, prior.name
+        frame_input_model(vehicle, equipment, prior.direction), data.outputs, prior.name
     )
 
     def parts(key: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -163,7 +190,7 @@ def mode_model(
                 rest = rest[1:]
             eqs = with_rotation(equipment, prior.direction, rest) if rest else equipment
             h = frame_responses_with_laws(
-                veh, eqs, prior.direction, laws, fine_hz, inputs, rigid + modal
+                veh, eqs, prior.direction, data.laws, fine_hz, inputs, rigid + modal
             )  # (n_fine, 2 n_out, q)
             cache.clear()
             cache[key] = (h[:, : len(rigid)], h[:, len(rigid) :])

@@ -6,7 +6,7 @@ model it fits is :mod:`~model.identify.mode_model`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from functools import lru_cache
 
@@ -14,7 +14,7 @@ import numpy as np
 from scipy import linalg
 
 from ..assembly import Point
-from ..params import EquipmentParams, ModeParams, VehicleParams
+from ..params import EquipmentParams, VehicleParams
 from .estimate import LOW_COHERENCE, FrfEstimate, usable_bins, welch_frf
 from .fitting import (
     MIN_SEGMENTS,
@@ -30,6 +30,7 @@ from .intervals import STEP, Nuisance, half_widths, resolved
 from .mode_model import (  # noqa: F401 (re-exported: the mode model's public names)
     EQUIPMENT_SCALES,
     SHAPE_BOUNDS,
+    ModeData,
     frame_input_model,
     frame_responses,
     frame_responses_with_laws,
@@ -110,8 +111,8 @@ def fit_mode(
         return failed_fit("low_coherence", (lo, hi))
     subs, outs, fulls = [k[0] for k in keep], [k[1] for k in keep], [k[2] for k in keep]
     laws = dict(laws or {})
-    args = (fulls, subs, outs, vehicle, equipment, prior, inputs, laws)
-    solved = {scaled: _solve_mode(args, start, scaled) for scaled in (False, True)}
+    data = ModeData(fulls, subs, outs, vehicle, equipment, prior, inputs, laws)
+    solved = {scaled: _solve_mode(data, start, scaled) for scaled in (False, True)}
     scaled = _select_form(solved)
     prob, theta, cov, s2, dof, lower, upper = solved[scaled]
     coherence = np.concatenate([s.coherence for s in subs])
@@ -125,7 +126,7 @@ def fit_mode(
     form = "carbody_modal_scaled" if scaled else "carbody_modal"
     if not intervals:
         return make_result(prob, theta, cov, s2, dof, status, model_form=form)
-    nuisance = _equipment_nuisance(*args, equipment_cov or {}, scaled)
+    nuisance = _equipment_nuisance(data, equipment_cov or {}, scaled)
     half, basis, parts = half_widths(prob, theta, cov, dof, nuisance)
     parts["model_form"] = np.zeros(half.size)
     parts["model_form"][:2] = form_spread(solved)
@@ -135,21 +136,21 @@ def fit_mode(
     return make_result(prob, theta, cov, s2, dof, status, half, basis, parts, form)
 
 
-def _solve_mode(args: tuple, start: np.ndarray | None, scaled: bool) -> tuple:
+def _solve_mode(data: ModeData, start: np.ndarray | None, scaled: bool) -> tuple:
     """One form's least-squares solution: ``(prob, theta, cov, s2, dof, lower, upper)``.
 
     ``scaled``: with the shape scales per output and each equipment's rotation
-    scale (:func:`_mode_predictor`), the shape scales eliminated
+    scale (:func:`~model.identify.mode_model.mode_model`), the shape scales eliminated
     by variable projection (:mod:`~model.identify.projection`: the search runs
     over the frequency, the damping and the equipment's scales); else
     ``(ln f, ln zeta)`` alone. ``cov`` is over the full ``theta``, zero in the
     eliminated scales' rows.
     """
-    fulls, subs, outs, vehicle, equipment, prior, inputs, laws = args
-    predict, split, static = mode_model(*args, shapes=scaled)
-    prob = make_problem(subs, predict)
-    n_shape = len(outs) if scaled else 0
-    n_eq = n_rotations(equipment) if scaled and EQUIPMENT_SCALES else 0
+    prior, inputs = data.prior, data.inputs
+    predict, split, static = mode_model(data, shapes=scaled)
+    prob = make_problem(data.subs, predict)
+    n_shape = len(data.outputs) if scaled else 0
+    n_eq = n_rotations(data.equipment) if scaled and EQUIPMENT_SCALES else 0
     n_col = 1 + len(inputs)  # per output: the mode's term, the higher modes' per input
     n_lin = n_shape * n_col
     lower, upper = mode_bounds(prior, n_shape, n_eq, len(inputs) if scaled else 0)
@@ -220,19 +221,10 @@ def _select_form(solved: Mapping[bool, tuple]) -> bool:
 
 
 def _equipment_nuisance(
-    fulls: Sequence[FrfEstimate],
-    subs: Sequence[FrfEstimate],
-    outputs: Sequence[str | Point],
-    vehicle: VehicleParams,
-    equipment: Sequence[EquipmentParams],
-    prior: ModeParams,
-    inputs: Sequence[str],
-    laws: Mapping[str, str],
-    equipment_cov: Mapping[str, np.ndarray],
-    shapes: bool = True,
+    data: ModeData, equipment_cov: Mapping[str, np.ndarray], shapes: bool = True
 ) -> Nuisance:
     """The mode model's derivative in each equipment's ``(ln f, ln zeta)``, with their covariance."""
-    d = prior.direction
+    d, equipment = data.prior.direction, data.equipment
     names = [e.name for e in equipment if np.shape(equipment_cov.get(e.name, ())) == (2, 2)]
 
     def perturbed(theta: np.ndarray, name: str, which: int, sign: float) -> np.ndarray:
@@ -247,9 +239,7 @@ def _equipment_nuisance(
             )
             for e in equipment
         ]
-        predict = _mode_predictor(
-            fulls, subs, outputs, vehicle, eqs, prior, inputs, laws, shapes=shapes
-        )
+        predict = mode_model(replace(data, equipment=eqs), shapes=shapes)[0]
         return predict(theta)
 
     def nuisance(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -264,11 +254,6 @@ def _equipment_nuisance(
         return np.stack(derivs), cov
 
     return nuisance
-
-
-def _mode_predictor(*args, shapes: bool = True) -> Callable[[np.ndarray], np.ndarray]:
-    """``theta -> E[H1]`` stacked over the estimates: :func:`~model.identify.mode_model.mode_model`'s prediction."""
-    return mode_model(*args, shapes=shapes)[0]
 
 
 def identify_mode(
