@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 from scipy import linalg, optimize, stats
@@ -166,14 +167,30 @@ def make_problem(estimates: Sequence[FrfEstimate], predict: Callable) -> Problem
     )
 
 
+class Residuals(Protocol):
+    """Anything with whitened residuals at ``theta`` (a :class:`Problem`, a
+    :class:`~model.identify.projection.Projected`)."""
+
+    def residuals(self, theta: np.ndarray) -> np.ndarray: ...
+
+
 def solve(
-    prob: Problem, starts: Sequence[np.ndarray], lower: np.ndarray, upper: np.ndarray
+    prob: Residuals,
+    starts: Sequence[np.ndarray],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    n_linear: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, float, int]:
     """Bounded least squares from the best of several starts: ``(theta, cov, s2, dof)`` (log).
 
     The starts are ranked by their cost and only the best is iterated (one
     solve, not one per start: the costs differ by orders of magnitude between
-    a damping start in the right decade and one outside it).
+    a damping start in the right decade and one outside it). ``n_linear``:
+    coefficients ``prob`` eliminates per evaluation (variable projection,
+    :class:`~model.identify.projection.Projected`); they count against the
+    residual variance's degrees of freedom, ``m - p - n_linear``, and ``cov``
+    is then the projected problem's (``theta``'s marginal covariance with the
+    coefficients free, to first order).
     """
     starts = [np.clip(x0, lower + 1e-9, upper - 1e-9) for x0 in starts]
     costs = [float(np.sum(prob.residuals(x0) ** 2)) if len(starts) > 1 else 0.0 for x0 in starts]
@@ -182,7 +199,7 @@ def solve(
         prob.residuals, x0, bounds=(lower, upper), x_scale=0.1, xtol=1e-6, ftol=1e-6
     )
     m, p = best.fun.size, best.x.size
-    dof = max(m - p, 1)
+    dof = max(m - p - n_linear, 1)
     s2 = 2.0 * best.cost / dof
     jtj = best.jac.T @ best.jac
     cov = s2 * np.linalg.pinv(jtj)

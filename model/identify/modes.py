@@ -41,7 +41,7 @@ from .mode_model import (  # noqa: F401 (re-exported: the mode model's public na
     with_mode,
     with_rotation,
 )
-from .projection import Projected, solve_projected
+from .projection import Projected
 
 
 def fit_mode(
@@ -167,7 +167,7 @@ def _solve_mode(data: ModeData, start: np.ndarray | None, scaled: bool) -> tuple
     lo_b = np.tile(np.r_[SHAPE_BOUNDS[0], np.full(n_col - 1, -np.inf)], (n_shape, 1))
     hi_b = np.tile(np.r_[SHAPE_BOUNDS[1], np.full(n_col - 1, np.inf)], (n_shape, 1))
     proj = Projected(prob, split, lo_b, hi_b, static)
-    phi, cov_nl, s2, dof = solve_projected(proj, starts, lower[nl], upper[nl], n_lin)
+    phi, cov_nl, s2, dof = solve(proj, starts, lower[nl], upper[nl], n_linear=n_lin)
     theta = np.empty(lower.size)
     theta[nl] = phi
     betas = proj.solution(phi)[1]  # (n_out, n_col)

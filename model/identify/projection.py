@@ -16,11 +16,10 @@ Problems* 19, 2003). Each column's coefficient is held within its bounds
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize
 
 from .fitting import Problem
 
@@ -96,30 +95,3 @@ def _bounded_lstsq(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray)
         x = np.clip(x, lo, hi)
         free &= ~out
     return x
-
-
-def solve_projected(
-    proj: Projected,
-    starts: Sequence[np.ndarray],
-    lower: np.ndarray,
-    upper: np.ndarray,
-    n_linear: int,
-) -> tuple[np.ndarray, np.ndarray, float, int]:
-    """Bounded least squares over ``phi`` alone: ``(phi, cov, s2, dof)``.
-
-    As :func:`model.identify.fitting.solve` (best start by cost, one solve),
-    the residual variance on ``m - p - n_linear`` degrees of freedom (the
-    eliminated coefficients count) and ``cov`` of ``phi`` the projected
-    problem's Jacobian's (the marginal covariance with the coefficients free,
-    to first order).
-    """
-    starts = [np.clip(x0, lower + 1e-9, upper - 1e-9) for x0 in starts]
-    costs = [float(np.sum(proj.residuals(x0) ** 2)) if len(starts) > 1 else 0.0 for x0 in starts]
-    x0 = starts[int(np.argmin(costs))]
-    best = optimize.least_squares(
-        proj.residuals, x0, bounds=(lower, upper), x_scale=0.1, xtol=1e-6, ftol=1e-6
-    )
-    dof = max(best.fun.size - best.x.size - n_linear, 1)
-    s2 = 2.0 * best.cost / dof
-    cov = s2 * np.linalg.pinv(best.jac.T @ best.jac)
-    return best.x, cov, s2, dof
