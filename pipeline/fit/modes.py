@@ -24,7 +24,7 @@ from model.identify import (
     with_mode,
 )
 from model.identify.intervals import ci_components
-from model.identify.modes import EQUIPMENT_SCALES, with_rotation
+from model.identify.modes import EQUIPMENT_SCALES, n_rotations, with_rotation
 from model.params import EquipmentParams, ModeParams, VehicleParams
 from pipeline.fit.equipment import (
     USABLE_STATUSES,
@@ -101,7 +101,7 @@ def _with_identified_rotation(
     equipment: tuple[EquipmentParams, ...], fit: FitResult, direction: str
 ) -> tuple[EquipmentParams, ...]:
     """The equipment with the rotation scales a mode fit identified (its last nuisance parameters)."""
-    n_eq = sum(1 for e in equipment if not e.rigid)
+    n_eq = n_rotations(equipment)
     if n_eq == 0 or not EQUIPMENT_SCALES or fit.nuisance.size < n_eq:
         return equipment
     scales = np.exp(fit.nuisance[-n_eq:])
