@@ -38,9 +38,11 @@ the uniform free-free beam's shapes; a real car body's (end masses, door
 cut-outs) has its nodes elsewhere, by ~0.1-0.2 m, and with the box near a
 node that changes the mode's share of the sensor's and the lines' motion by
 tens of % while leaving no residual a fixed ratio could take up. When the
-form carries ``shifted`` (the ratios with the modes' shapes read ``delta``
-further along the car body at the sensor and the lines), ``delta`` is a
-third fitted parameter (metres, within :data:`NODE_SHIFT_BOUND_M`): its
+form carries ``shifted`` (the ratios with the modes' shapes at the sensor
+and the lines read at ``x - delta``, ``x`` from the front end: a positive
+``delta`` moves the nodes ``delta`` towards the rear end),
+``delta`` is a third fitted parameter (metres, within
+:data:`NODE_SHIFT_BOUND_M`; ``fit.json``'s ``node_shift_m``): its
 uncertainty and its correlation with ``f_n`` enter every interval term.
 """
 

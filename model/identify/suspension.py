@@ -300,7 +300,8 @@ def shifted_line_ratios(
     ``B_mean`` and ``B_diff`` (:func:`base_motion_ratio` of the lines' mean and of
     their difference over ``2a``, to the car-body sensor at ``sensor_m``) with
     the car body's flexible mode shapes at the sensor and at the lines read at
-    ``x - delta`` (the rigid motion at ``x``): the model's response of each
+    ``x - delta`` (the rigid motion at ``x``; ``x`` from the front end, so a
+    positive ``delta_m`` moves the nodes towards the rear end): the model's response of each
     car-body coordinate to each frame is computed once per frequency grid,
     the ratios per shift from it. ``s_in(freqs_hz)`` gives the frames'
     cross-spectral matrix ``(nf, q, q)``.
