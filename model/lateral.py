@@ -39,7 +39,9 @@ def lateral_model(vehicle: VehicleParams, equipment: Sequence[EquipmentParams] =
     return carbody_on_frames(vehicle, equipment, "lateral")
 
 
-_SECONDARY = {
+#: Per direction, the frames' axis and the :class:`~model.params.VehicleParams` fields of the
+#: secondary suspension per bogie in it (stiffness N/m, damping N s/m).
+SECONDARY_FIELDS = {
     "lateral": ("y", "secondary_lateral_stiffness_n_per_m", "secondary_lateral_damping_ns_per_m"),
     "vertical": (
         "z",
@@ -60,7 +62,7 @@ def carbody_on_frames(
     ``bogie1.<y|z>``, ``bogie2.<y|z>`` (m) at the bogie centres; points
     ``carbody_centre``, ``carbody_at_<E>``, ``equipment_<E>``, ``bogie1``, ``bogie2``.
     """
-    axis, k_key, c_key = _SECONDARY[direction]
+    axis, k_key, c_key = SECONDARY_FIELDS[direction]
     cb = carbody_beam(vehicle, direction)
     parts = Parts(bodies=[cb])
     parts.points["carbody_centre"] = cb.point(vehicle.carbody_length_m / 2)

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..assembly import LinearModel, Point
 from ..frf import frf
-from ..lateral import carbody_on_frames
+from ..lateral import SECONDARY_FIELDS, carbody_on_frames
 from ..params import Direction, EquipmentParams, ModeParams, VehicleParams
 from .estimate import FrfEstimate
 from .fitting import ZETA_BOUNDS
@@ -228,11 +228,8 @@ SECONDARY_BOUNDS = (0.7, 1.4)
 
 def with_secondary_damping(vehicle: VehicleParams, direction: str, scale: float) -> VehicleParams:
     """``vehicle`` with its secondary dampers in ``direction`` times ``scale`` (both bogies)."""
-    if direction == "lateral":
-        c = vehicle.secondary_lateral_damping_ns_per_m * scale
-        return replace(vehicle, secondary_lateral_damping_ns_per_m=c)
-    c = vehicle.secondary_vertical_damping_ns_per_m * scale
-    return replace(vehicle, secondary_vertical_damping_ns_per_m=c)
+    c_key = SECONDARY_FIELDS[direction][2]
+    return replace(vehicle, **{c_key: getattr(vehicle, c_key) * scale})
 
 
 def higher_modes(
@@ -270,12 +267,8 @@ def higher_modes(
 
     lam = free_free_roots(prior.order + 1)
     f_next = prior.frequency_hz * (lam[-1] / lam[-2]) ** 2
-    if prior.direction == "lateral":
-        k = vehicle.secondary_lateral_stiffness_n_per_m
-        c = vehicle.secondary_lateral_damping_ns_per_m
-    else:
-        k = vehicle.secondary_vertical_stiffness_n_per_m
-        c = vehicle.secondary_vertical_damping_ns_per_m
+    _, k_key, c_key = SECONDARY_FIELDS[prior.direction]
+    k, c = getattr(vehicle, k_key), getattr(vehicle, c_key)
     w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
     norm = (k + 2 * np.pi * prior.frequency_hz * c) or 1.0
     g = (k + 1j * w * c) / norm / (1 - (np.asarray(freqs_hz) / f_next) ** 2)
