@@ -61,12 +61,14 @@ def refuse_special(path: Path) -> None:
     )
 
 
+def _reader_entry(p: Path) -> tuple[str, str] | None:
+    """``(module, class)`` of the reader of ``p`` (:data:`READERS`); None for an unknown kind."""
+    return DIRECTORY_READER if p.is_dir() else READERS.get(p.suffix.lower())
+
+
 def reader_module(path: str | Path) -> str | None:
     """The module of the reader that opens ``path`` (:data:`READERS`); None for an unknown kind."""
-    p = Path(path)
-    if p.is_dir():
-        return DIRECTORY_READER[0]
-    entry = READERS.get(p.suffix.lower())
+    entry = _reader_entry(Path(path))
     return entry[0] if entry is not None else None
 
 
@@ -90,11 +92,9 @@ def open_run(path: str | Path, cfg: Config) -> RunSource:
     if not p.exists():
         raise IngestError(f"{p}: no such file or directory")
     refuse_special(p)
-    if p.is_dir():
-        return _reader(*DIRECTORY_READER)(p, cfg)
-    suffix = p.suffix.lower()
-    if suffix in READERS:
-        return _reader(*READERS[suffix])(p, cfg)
+    entry = _reader_entry(p)
+    if entry is not None:
+        return _reader(*entry)(p, cfg)
     raise IngestError(
-        f"{p}: unknown run kind {suffix!r} (expected .mcap, .csv, .txt, .lvm, .mf4, .mdf, .tdms, .mat or a CSV directory)"
+        f"{p}: unknown run kind {p.suffix.lower()!r} (expected .mcap, .csv, .txt, .lvm, .mf4, .mdf, .tdms, .mat or a CSV directory)"
     )
