@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pipeline.dsp.checks import as_1d
+from pipeline.dsp.checks import as_1d_lane
 from pipeline.dsp.gaps import finite_runs
 from pipeline.errors import InputError
 
@@ -111,9 +111,7 @@ def bandpass(
     InputError
         The band is malformed or reaches the Nyquist frequency.
     """
-    arr = np.asarray(x)
-    if not (arr.dtype == np.float32 and arr.ndim == 1):  # float32 is filtered in float64 chunks
-        arr = as_1d("x", x)
+    arr = as_1d_lane("x", x)  # float32 is filtered in float64 chunks
     sos = bandpass_sos(band_hz, rate_hz, order)
     padlen = int(math.ceil(3 * rate_hz / float(band_hz[0])))
     return filtfilt_runs(arr, sos, padlen=padlen, dtype=dtype)

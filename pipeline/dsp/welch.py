@@ -11,7 +11,7 @@ import numpy as np
 
 from model import spectral
 from model.spectral import density_scale, segment_length, spectral_sums, window
-from pipeline.dsp.checks import as_1d, check_rate
+from pipeline.dsp.checks import as_1d, as_1d_lane, check_rate
 from pipeline.errors import InputError
 
 
@@ -160,10 +160,7 @@ def block_periodogram_sums(
     nperseg = welch_segment_length(fs, bin_width_hz)
     win = window(nperseg)
     step = nperseg - nperseg // 2
-    arr = np.asarray(x)
-    if not (arr.dtype == np.float32 and arr.ndim == 1):  # the lane's float32: float64 per batch
-        arr = as_1d("x", x)
-    data = arr[None, :]
+    data = as_1d_lane("x", x)[None, :]  # the lane's float32: float64 per batch
     freqs = np.fft.rfftfreq(nperseg, 1.0 / fs)
     scale = density_scale(win, fs, nperseg)
     starts = np.empty(0, np.int64)
