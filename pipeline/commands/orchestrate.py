@@ -80,11 +80,11 @@ def steady_malloc() -> bool:
     import ctypes
 
     try:
-        mallopt = ctypes.CDLL(None).mallopt
-        gnu = ctypes.CDLL(None).gnu_get_libc_version  # glibc's own: musl has no such symbol
+        libc = ctypes.CDLL(None)
+        libc.gnu_get_libc_version  # noqa: B018 - glibc's own: musl has no such symbol
+        mallopt = libc.mallopt
     except (OSError, AttributeError):
         return False
-    del gnu
     mmap_ok = mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_B) == 1
     return mmap_ok and mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD_B) == 1
 
