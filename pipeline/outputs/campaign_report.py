@@ -109,11 +109,13 @@ def _tuning(b: ReportBuilder, dirs: Sequence[Path]) -> None:
     report instead of computing the same map again.
     """
     usable = [d for d in dirs if (d / FRAME_CSD).is_file()]
-    if len(usable) == 1:  # nothing to pool: the same map is in the run's own report
+    doc: dict | None = None
+    if not usable:
+        why = f"no run folder has {FRAME_CSD}"
+    elif len(usable) == 1:  # nothing to pool: the same map is in the run's own report
         why = f"one run with {FRAME_CSD}: its mount tuning is in {usable[0].name}/report.html"
-        doc = None
     else:
-        doc, why = tune_doc(usable) if usable else (None, f"no run folder has {FRAME_CSD}")
+        doc, why = tune_doc(usable)
     add_tune_section(b, doc, "Mount tuning (runs pooled)", why)
 
 
