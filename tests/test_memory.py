@@ -65,17 +65,24 @@ def _run(seconds: float) -> Run:
     return Run("r", "r.mcap", chans)
 
 
-def _analysis_peak_bytes(seconds: float) -> int:
-    run, cfg = _run(seconds), _config()
+def _peak_bytes(func) -> int:
+    """tracemalloc peak of ``func()`` above what was traced before it, bytes."""
     tracemalloc.start()
     try:
         base = tracemalloc.get_traced_memory()[0]
-        result = analyse_run(run, cfg)
+        func()
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert len(result.events) == (6 if seconds > 300 else 2), "bursts found on both frames"
     return peak - base
+
+
+def _analysis_peak_bytes(seconds: float) -> int:
+    run, cfg = _run(seconds), _config()
+    results = []
+    peak = _peak_bytes(lambda: results.append(analyse_run(run, cfg)))
+    assert len(results[0].events) == (6 if seconds > 300 else 2), "bursts found on both frames"
+    return peak
 
 
 def test_analysis_memory_per_sample_is_a_few_copies_of_one_channel():
@@ -131,17 +138,6 @@ def _report_growth_copies(func, short_n: int, long_n: int) -> float:
     func(short_n // 8)  # first-call costs (imports, filter designs) out of the way
     grow = _peak_bytes(lambda: func(long_n)) - _peak_bytes(lambda: func(short_n))
     return grow / (8 * (long_n - short_n))
-
-
-def _peak_bytes(func) -> int:
-    tracemalloc.start()
-    try:
-        base = tracemalloc.get_traced_memory()[0]
-        func()
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    return peak - base
 
 
 def _frame_run(n: int) -> tuple[Run, dict]:
@@ -235,15 +231,10 @@ def _mode_peak_bytes(seconds: float) -> int:
 
     rng = np.random.default_rng(4)
     x = rng.standard_normal(int(seconds * FS)).astype(np.float32)
-    tracemalloc.start()
-    try:
-        base = tracemalloc.get_traced_memory()[0]
-        est = estimate_mode(x, FS, (2.0, 9.0), 0.1)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert est.n_segments == 2 * int(seconds / 10) - 1  # 10-s segments, half overlapping
-    return peak - base
+    ests = []
+    peak = _peak_bytes(lambda: ests.append(estimate_mode(x, FS, (2.0, 9.0), 0.1)))
+    assert ests[0].n_segments == 2 * int(seconds / 10) - 1  # 10-s segments, half overlapping
+    return peak
 
 
 def test_kinematic_mode_memory_does_not_grow_with_the_span():
