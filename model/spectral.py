@@ -140,7 +140,7 @@ def segment_starts(ok: np.ndarray, nseg: int, step: int) -> tuple[np.ndarray, in
     """
     n = int(ok.size)
     if ok.all():  # the usual record: one stretch
-        k = (n - nseg) // step + 1 if n >= nseg else 0
+        k = possible_segments(n, nseg, step)
         return np.arange(k, dtype=np.int64) * step, k * step
     parts = []
     next_start = n
@@ -148,7 +148,7 @@ def segment_starts(ok: np.ndarray, nseg: int, step: int) -> tuple[np.ndarray, in
     pad = np.zeros(1, np.int8)
     edges = np.flatnonzero(np.diff(np.concatenate((pad, ok.view(np.int8), pad))))
     for a, b in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
-        k = (b - a - nseg) // step + 1 if b - a >= nseg else 0
+        k = possible_segments(b - a, nseg, step)
         parts.append(a + np.arange(k, dtype=np.int64) * step)
         if b == n:
             next_start = a + k * step
