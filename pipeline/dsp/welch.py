@@ -163,9 +163,7 @@ def block_periodogram_sums(
     data = as_1d_lane("x", x)[None, :]  # the lane's float32: float64 per batch
     freqs = np.fft.rfftfreq(nperseg, 1.0 / fs)
     scale = density_scale(win, fs, nperseg)
-    starts = np.empty(0, np.int64)
-    if data.shape[1] >= nperseg:
-        starts, _ = spectral.segment_starts(np.isfinite(data[0]), nperseg, step)
+    starts, _ = spectral.segment_starts(np.isfinite(data[0]), nperseg, step)  # none if too short
     counts = np.array([b.size for b in np.array_split(np.arange(starts.size), n_blocks)])
     first = np.cumsum(counts) - counts  # the index of each block's first segment
     sums = np.zeros((counts.size, freqs.size))
