@@ -241,7 +241,7 @@ def _run_pool(
         pending = [i for i in pending if i in gone]  # the same order in the next pool
         if not pending:
             break
-    _import_all(overlap)  # when no core came free (or the pool broke first)
+    _import_all(overlap)  # when no core came free or the pool broke first (else a no-op: imported)
     for i in pending:
         results[i] = crashed(jobs[i], "worker process died (killed or out of memory)")
         note(results[i])
