@@ -80,11 +80,11 @@ def steady_malloc() -> bool:
     import ctypes
 
     try:
-        mallopt = ctypes.CDLL(None).mallopt
-        gnu = ctypes.CDLL(None).gnu_get_libc_version  # glibc's own: musl has no such symbol
+        libc = ctypes.CDLL(None)
+        libc.gnu_get_libc_version  # noqa: B018 - glibc's own: musl has no such symbol
+        mallopt = libc.mallopt
     except (OSError, AttributeError):
         return False
-    del gnu
     mmap_ok = mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_B) == 1
     return mmap_ok and mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD_B) == 1
 
@@ -241,7 +241,7 @@ def _run_pool(
         pending = [i for i in pending if i in gone]  # the same order in the next pool
         if not pending:
             break
-    _import_all(overlap)  # when no core came free (or the pool broke first)
+    _import_all(overlap)  # when no core came free or the pool broke first (else a no-op: imported)
     for i in pending:
         results[i] = crashed(jobs[i], "worker process died (killed or out of memory)")
         note(results[i])
