@@ -32,6 +32,25 @@ def _rows() -> list[dict]:
     ]
 
 
+def _fieller_kmh(t: float) -> tuple[float, float]:
+    """Fieller's 95 % interval of the zero of the exact line, from its closed form, km/h.
+
+    With equal standard errors ``SE`` and no excess scatter the fitted line's
+    variance at speed ``v`` is ``SE^2 (1/n + (v - mean)^2 / Sxx)``; the bounds
+    are the roots of ``z(v)^2 = t^2`` times it.
+    """
+    n, vbar = SPEEDS.size, SPEEDS.mean()
+    sxx = float(np.sum((SPEEDS - vbar) ** 2))
+    a, b = 0.15 * 330.0 / 150.0, -0.15 / 150.0  # z(v) = a + b v
+    k = (t * SE) ** 2
+    # (a + b v)^2 - k (1/n + (v - vbar)^2 / sxx) = 0, a quadratic in v
+    qa = b**2 - k / sxx
+    qb = 2 * a * b + 2 * k * vbar / sxx
+    qc = a**2 - k / n - k * vbar**2 / sxx
+    r = np.sort(np.roots([qa, qb, qc]).real)
+    return float(r[0]), float(r[1])
+
+
 def test_trend_line_band_and_figure():
     tr = speed_trends(_rows(), 0.05)["bf1_lat"]
     assert tr.critical_speed_kmh == pytest.approx(330.0, abs=1e-6)
@@ -63,5 +82,8 @@ def test_the_report_section_says_the_campaigns_critical_speed(monkeypatch, tmp_p
     b = ReportBuilder("t", "s")
     add_damping(b, tmp_path)
     html = b.render()
-    assert "bf1_lat: critical speed 330 km/h (95 % 318-346)" in html
+    from scipy.stats import t
+
+    lo, hi = _fieller_kmh(float(t.ppf(0.975, SPEEDS.size - 2)))  # 318-346
+    assert f"bf1_lat: critical speed 330 km/h (95 % {lo:.0f}-{hi:.0f})" in html
     assert "no steady span" not in html
