@@ -22,15 +22,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "fit")]
 
-from coverage_kit import config, config_for, estimates, simulate_case  # noqa: E402
+from coverage_kit import (  # noqa: E402
+    config,
+    config_for,
+    covers,
+    estimates,
+    open_bound,
+    simulate_case,
+)
 
 from pipeline.fit.stage import fit_run  # noqa: E402
 
 PARAMETERS = ("suspension_frequency", "suspension_damping", "mode_frequency", "mode_damping")
-
-
-def _bound(x: float | None) -> bool:
-    return x is not None and np.isfinite(x)
 
 
 def summary(rows: list[tuple]) -> dict[str, dict[str, float]]:
@@ -39,11 +42,12 @@ def summary(rows: list[tuple]) -> dict[str, dict[str, float]]:
     for p in PARAMETERS:
         r = [x for x in rows if x[1] == p and x[2] is not None]
         err = np.array([v / t - 1 for _, _, v, _, t, _ in r])
-        covered = [
-            (not _bound(lo) or lo <= t) and (not _bound(hi) or t <= hi)
-            for _, _, _, (lo, hi), t, _ in r
+        covered = [covers(ci, t) for _, _, _, ci, t, _ in r]
+        half = [
+            (hi - lo) / 2 / v
+            for _, _, v, (lo, hi), _, _ in r
+            if not open_bound(lo) and not open_bound(hi)
         ]
-        half = [(hi - lo) / 2 / v for _, _, v, (lo, hi), _, _ in r if _bound(lo) and _bound(hi)]
         out[p] = {
             "n": len(r),
             "coverage_pct": 100 * float(np.mean(covered)),

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from coverage_kit import config, config_for, estimates, simulate_case
+from coverage_kit import config, config_for, covers, estimates, open_bound, simulate_case
 
 from pipeline.fit.stage import fit_run
 
@@ -49,28 +49,18 @@ def table() -> list[tuple[int, str, float | None, list, float, str]]:
     return rows
 
 
-def _open(x: float | None) -> bool:
-    """A null bound (``fit.json``); in process, before writing, it is NaN."""
-    return x is None or np.isnan(x)
-
-
-def _covers(ci: list, truth: float) -> bool:
-    lo, hi = ci
-    return (_open(lo) or lo <= truth) and (_open(hi) or truth <= hi)
-
-
 @pytest.mark.parametrize("parameter", list(LIMITS))
 def test_intervals_cover_the_truth_and_stay_useful(table, parameter):
     rows = [r for r in table if r[1] == parameter]
     assert len(rows) == len(SEEDS)
-    covered = [_covers(ci, truth) for _, _, _, ci, truth, _ in rows]
+    covered = [covers(ci, truth) for _, _, _, ci, truth, _ in rows]
     missed = [
         (s, v, ci, truth, st)
         for (s, _, v, ci, truth, st), c in zip(rows, covered, strict=True)
         if not c
     ]
     assert np.mean(covered) >= 0.90, missed
-    bounded = [(v, ci) for _, _, v, ci, _, _ in rows if not any(map(_open, ci))]
+    bounded = [(v, ci) for _, _, v, ci, _, _ in rows if not any(map(open_bound, ci))]
     assert len(bounded) >= 0.75 * len(rows)
     half = np.median([(hi - lo) / 2 / v for v, (lo, hi) in bounded])
     errors = [abs(v / truth - 1) for _, _, v, _, truth, _ in rows if v is not None]
@@ -79,5 +69,5 @@ def test_intervals_cover_the_truth_and_stay_useful(table, parameter):
     assert np.median(errors) <= max_error
     # and a wrong interval is not a tight one far off: within 3 half-widths of the truth
     for s, v, (lo, hi), truth, st in missed:
-        if not _open(lo) and not _open(hi):
+        if not open_bound(lo) and not open_bound(hi):
             assert abs(np.log(v / truth)) <= 3 * np.log(hi / lo) / 2, (s, st)
