@@ -114,8 +114,37 @@ def fit_mode(
     data = ModeData(fulls, subs, outs, vehicle, equipment, prior, inputs, laws)
     solved = {scaled: _solve_mode(data, start, scaled) for scaled in (False, True)}
     scaled = _select_form(solved)
+    fit = _form_result(data, solved, scaled, (lo, hi), intervals, equipment_cov)
+    if fit.status == "unresolved":  # see _form_result
+        other = _form_result(data, solved, not scaled, (lo, hi), intervals, equipment_cov)
+        if other.status != "unresolved":
+            return other
+    return fit
+
+
+def _form_result(
+    data: ModeData,
+    solved: Mapping[bool, tuple],
+    scaled: bool,
+    band_hz: tuple[float, float],
+    intervals: bool,
+    equipment_cov: Mapping[str, np.ndarray] | None,
+) -> FitResult:
+    """The :class:`FitResult` of one of the two solved forms (``scaled`` or not).
+
+    :func:`fit_mode` reports the form :func:`_select_form` picks, unless that
+    form's data terms cannot resolve the mode (``unresolved``: the damping's
+    interval wider than a factor 2 or the frequency's than 10 %) and the
+    other form's can. A form that cannot resolve the mode has spent the
+    resonance's shape on its nuisance parameters: on railvib's own simulator,
+    with a hunting line on the mode, the scaled form's scales took up the
+    line's structure (its BIC 6 lower) and read the damping 70 % low and
+    the frequency 2 % high, unresolved, where the fixed shape read it +13 %
+    and +0.5 %. The frequency's ``model_form`` term (:func:`form_spread`)
+    spans the two forms either way.
+    """
     prob, theta, cov, s2, dof, lower, upper = solved[scaled]
-    coherence = np.concatenate([s.coherence for s in subs])
+    coherence = np.concatenate([s.coherence for s in data.subs])
     status = "ok"
     if theta[0] <= lower[0] + 1e-3 or theta[0] >= upper[0] - 1e-3:
         status = "at_bound"
@@ -132,7 +161,7 @@ def fit_mode(
     parts["model_form"][:2] = form_spread(solved)
     half = np.sqrt(half**2 + parts["model_form"] ** 2)
     basis += " + spread between the model forms (frequency)"
-    status, half = resolved(status, theta, half, (lo, hi), data_half(parts))
+    status, half = resolved(status, theta, half, band_hz, data_half(parts))
     return make_result(prob, theta, cov, s2, dof, status, half, basis, parts, form)
 
 

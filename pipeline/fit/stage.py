@@ -35,7 +35,7 @@ from pipeline.analysis.hunting import HuntingEvent
 from pipeline.analysis.stage import AnalysisResult
 from pipeline.config import Config
 from pipeline.context import RunContext
-from pipeline.fit.equipment import MIN_EVENT_S, equipment_fits
+from pipeline.fit.equipment import MIN_EVENT_S, USABLE_STATUSES, equipment_fits
 from pipeline.fit.frame_csd import write_frame_csd
 from pipeline.fit.modes import mode_fits
 from pipeline.fit.mount_lines import base_motion_corrections
@@ -97,10 +97,17 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
         modes, mskipped, vehicle_id, eq_id = mode_fits(run, vehicle, equipment, identified)
         corrections = base_motion_corrections(run, cfg, vehicle_id, eq_id, identified)
         if corrections:  # second pass: the flexible car body's motion at the mount lines
+            held = identified_modes(modes)
             rows, skipped, identified = equipment_fits(*args, corrections, identified)
             modes, mskipped, vehicle_id, eq_id = mode_fits(
                 run, vehicle, equipment, identified, modes
             )
+            if identified_modes(modes) - held:  # third pass: see identified_modes
+                corrections = base_motion_corrections(run, cfg, vehicle_id, eq_id, identified)
+                rows, skipped, identified = equipment_fits(*args, corrections, identified)
+                modes, mskipped, vehicle_id, eq_id = mode_fits(
+                    run, vehicle, equipment, identified, modes
+                )
     except SegmentError as exc:  # NaN gaps or a dead channel: no mode fit, said why
         modes, mskipped, vehicle_id = [], [{"reason": f"no car-body mode fit: {exc}"}], vehicle
     clipped = unreliable_channels(run)
@@ -110,6 +117,24 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
     out["skipped"] = skipped + mskipped
     out["model_vs_measurement"] = model_vs_measurement(run, cfg, vehicle_id, equipment, identified)
     return rounded(out)
+
+
+def identified_modes(rows: list[dict]) -> set[str]:
+    """Names of the ``carbody_modes`` rows whose estimate the identified vehicle carries.
+
+    A mode fit of another status (``unresolved``: its damping or frequency
+    interval too wide) leaves the config's nominal mode in the identified
+    vehicle, and with it in the mount-line form's model of the car body's
+    motion at the lines. When the second pass identifies a mode the first
+    could not (the ``sdof`` suspensions' error was what blurred it), the
+    mount-line form was built on the nominal mode: a mode 6 % off in
+    frequency near a box at the node puts a smooth error into the lines'
+    motion that the fitted node shift takes up, and the suspension damping
+    with it (+4 to +7 % on railvib's own simulator, whose node is the
+    model's). :func:`fit_run` then builds the form again on the identified
+    mode and fits once more (a third pass, only then).
+    """
+    return {r["name"] for r in rows if r.get("status") in USABLE_STATUSES}
 
 
 def _method(cfg: Config) -> dict:
