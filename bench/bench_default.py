@@ -17,7 +17,8 @@ Figures, each a ratio of whole processes timed in the same run, alternating:
    band-pass per channel. Target: ``--no-report --no-rerun`` <= 1.2x that floor.
 2. **campaign**: 4 runs (``--campaign-minutes`` each) processed with the
    defaults on 2 workers against the same on 1 worker, alternating, median
-   of ``--repeat`` after a warm-up of each; target >= 1.8x faster. Beside it
+   of ``--repeat`` after a warm-up of each, timed with nothing watching
+   (``bench_scale._wall``); target >= 1.8x faster. Beside it
    the speed-up the CPU times give with a free core per process (the 1-worker
    run's CPU over the 2-worker run's parent CPU plus its busiest worker's,
    :func:`cpu_tree`): on a machine whose CPU is shared per session, a second
@@ -219,12 +220,20 @@ def campaign(root: Path, minutes: float, repeat: int) -> dict:
     cmds = {w: [*_railvib(runs, cfg, root / f"c{w}"), "--workers", str(w)] for w in (1, 2)}
     for cmd in cmds.values():
         _wall(cmd)
+    # the wall figure from runs nothing watches: cpu_tree's sampler (psutil over the tree every
+    # 20 ms) takes CPU from the 2 workers on 2 cores, not from the 1 worker (a core is free)
+    walls: dict[int, list[dict]] = {1: [], 2: []}
+    for _ in range(repeat):
+        for w, cmd in cmds.items():
+            wall, cpu = _wall(cmd)
+            walls[w].append({"wall_s": wall, "cpu_s": cpu, "load": _load()})
     got: dict[int, list[dict]] = {1: [], 2: []}
     for _ in range(repeat):
         for w, cmd in cmds.items():
             row = cpu_tree(cmd)
             got[w].append(row | {"load": _load()})
-    one, two = _median(got[1], "wall_s"), _median(got[2], "wall_s")
+    one, two = _median(walls[1], "wall_s"), _median(walls[2], "wall_s")
+    sampled = _median(got[1], "wall_s") / _median(got[2], "wall_s")
     # on a machine whose CPU is shared by session (autogroup), more workers get no more CPU;
     # the CPU times say what the speed-up is with a free core per process: the 1-worker run's
     # CPU over the 2-worker run's critical path (the parent's own CPU plus its busiest worker)
@@ -237,14 +246,16 @@ def campaign(root: Path, minutes: float, repeat: int) -> dict:
     print(
         f"campaign       4 runs of {minutes:g} min, defaults: 1 worker {one:.1f} s, 2 workers "
         f"{two:.1f} s = {one / two:.2f}x faster (target >= {CAMPAIGN_TARGET}x; median of "
-        f"{repeat}, alternating, after a warm-up); from CPU times with a core per process "
+        f"{repeat}, alternating, after a warm-up; {sampled:.2f}x with the CPU sampler "
+        f"running beside); from CPU times with a core per process "
         f"{model:.2f}x (1 worker {_median(got[1], 'cpu_s'):.1f} s CPU; 2 workers: parent "
         f"{_median(got[2], 'parent_cpu_s'):.1f} s + busiest worker "
         f"{_median(got[2], 'worker_cpu_s'):.1f} s); serial share {serial:.0%}: Amdahl's bound "
         f"on 2 free cores {amdahl:.2f}x [load {_load()}]",
         flush=True,
     )
-    res = {"runs": {str(k): v for k, v in got.items()}, "speedup": one / two, "cpu_model": model}
+    res = {"runs": {str(k): v for k, v in walls.items()}, "sampled": got}
+    res |= {"speedup": one / two, "speedup_sampled": sampled, "cpu_model": model}
     res |= {"phases": serial_phases(runs, cfg, root / "c2", repeat)}
     res |= {"per_run": per_run(got, res["phases"], len(runs))}
     return res | {"serial_share": serial, "amdahl_bound": amdahl}

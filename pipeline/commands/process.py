@@ -35,6 +35,9 @@ if TYPE_CHECKING:
 
 #: what this process needs only after the runs (the campaign report's DuckDB queries):
 #: imported while a local pool's workers run, not after them
+#: imported by a pool's parent while its workers run: the campaign tables' modules, and with
+#: the report the campaign report's
+OVERLAP = ("pipeline.campaign",)
 OVERLAP_REPORT = ("duckdb", "pipeline.outputs.campaign_report")
 
 
@@ -137,7 +140,6 @@ def _process_locked(
     cfg: Config | None = None,
 ) -> int:
     """:func:`process_campaign` once it holds ``out``'s lock: repair, runs, campaign tables."""
-    from pipeline.campaign import rebuild_campaign_tables
     from pipeline.commands.runfolder import repair_out_dir
 
     for note in repair_out_dir(out):
@@ -150,6 +152,10 @@ def _process_locked(
     _say_failures(bad, out)  # before the campaign tables, which may fail in turn (a full disk)
     fresh = [o.name for o in outcomes if o.status in ("done", "skipped")]
     notes: list[str] = []
+    # imported here, not before the runs: a pool's parent imports it while its workers run
+    # (OVERLAP), 0.05 s less before the fork
+    from pipeline.campaign import rebuild_campaign_tables
+
     with pandas_hidden():  # pyarrow's conversions would import it to no purpose
         included = rebuild_campaign_tables(
             out, {o.name: o.message for o in bad}, fresh, cfg=cfg, notes=notes
@@ -226,7 +232,7 @@ def _execute(
         on_done=report,
         crashed=pr.crashed_outcome,
         preload=preload,
-        overlap=OVERLAP_REPORT * opts.report,
+        overlap=OVERLAP + OVERLAP_REPORT * opts.report,
         cost=cost,
     )
 
