@@ -15,7 +15,10 @@ Figures, each a ratio of whole processes timed in the same run, alternating:
    The same for the 6-minute run as a CSV directory (``--only csv``), whose floor is
    ``bench_scale``'s: ``pyarrow.csv.read_csv`` of every file, ``to_numpy`` and one
    band-pass per channel. Target: ``--no-report --no-rerun`` <= 1.2x that floor.
-2. **campaign**: 4 runs (``--campaign-minutes`` each) processed with the
+2. **campaign**: 4 runs (``--campaign-minutes`` each, default 15: the README's
+   campaign row that issue 29 quotes, 4 runs of 15 min; a campaign of shorter
+   runs is bound lower by the call's fixed cost, the imports each process
+   running jobs needs, about 1.1 s: 4 runs of 6 min give about 1.7x) processed with the
    defaults on 2 workers against the same on 1 worker, alternating, median
    of ``--repeat`` after a warm-up of each, timed with nothing watching
    (``bench_scale._wall``); target >= 1.8x faster. Beside it
@@ -39,7 +42,7 @@ The load average (``os.getloadavg``, what ``uptime`` prints) is written
 beside every figure: the machine may be shared, and only ratios measured in
 the same run mean anything there.
 
-Run: ``python bench/bench_default.py [--repeat 3] [--minutes 6] [--campaign-minutes 6]
+Run: ``python bench/bench_default.py [--repeat 3] [--minutes 6] [--campaign-minutes 15]
 [--only sample|six|csv|campaign|memory|demo] [--no-day]``; the figures also go to
 ``bench/out/default.json``.
 """
@@ -422,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--minutes", type=float, default=6.0)
-    ap.add_argument("--campaign-minutes", type=float, default=6.0)
+    ap.add_argument("--campaign-minutes", type=float, default=15.0)
     only = ("sample", "six", "csv", "campaign", "memory", "demo")
     ap.add_argument("--only", choices=only, default=None)
     ap.add_argument("--no-day", action="store_true", help="skip the 10-h memory run")
