@@ -332,8 +332,10 @@ def test_a_pool_worker_reuses_a_freed_large_array_at_once_a_single_process_as_be
     pool += "print(json.dumps(run_jobs(four, [(), ()], workers=2)))"
     workers = _child(FAULTS + pool)
     plain = _child(FAULTS + "print(json.dumps(four()))")
+    # a worker that took both jobs reuses the pages in its second job's first array too
+    assert max(got[0] for got in workers) >= PAGES_2MIB - 16  # a fresh worker faults it in
     for got in workers:
-        assert got[0] >= PAGES_2MIB - 16 and max(got[1:]) < 16
+        assert max(got[1:]) < 16
     assert min(plain[:2]) >= PAGES_2MIB - 16  # glibc's dynamic threshold: paid twice
     code = "import os\nos.environ['MALLOC_TRIM_THRESHOLD_'] = '131072'\n"
     code += "from pipeline.commands.orchestrate import steady_malloc\nassert not steady_malloc()\n"
