@@ -3,14 +3,17 @@
 It also writes ``frame_csd.npz`` (:mod:`pipeline.fit.frame_csd`), the frame
 cross-spectral matrix ``railvib tune`` needs.
 
-:func:`fit_run` identifies one run's parameters in two passes:
+:func:`fit_run` identifies one run's parameters in two passes, at times three:
 
 1. the equipment suspensions (:mod:`pipeline.fit.equipment`), then the
    car-body modes with the equipment at those suspensions
    (:mod:`pipeline.fit.modes`);
-2. when a direction has both identified modes and bogie-frame inputs, the
-   suspensions again with the flexible car body's motion at the mount lines
+2. when a direction has ``[[vehicle.modes]]`` and bogie-frame inputs, the
+   suspensions again (on the identified modes, a mode the first pass could not
+   identify at the config's values) with the flexible car body's motion at the mount lines
    (:func:`pipeline.fit.mount_lines.base_motion_corrections`), and the modes with them;
+3. only when the second pass identified a mode the first held at the config's value
+   (:func:`identified_modes`), the second pass again on it;
 
 then compares the identified model, driven by the measured bogie frames,
 with every channel (:mod:`pipeline.fit.validation`). The array-level
@@ -95,19 +98,18 @@ def fit_run(run: Run, cfg: Config, analysis: AnalysisResult | None = None) -> di
     rows, skipped, identified = equipment_fits(*args)
     try:
         modes, mskipped, vehicle_id, eq_id = mode_fits(run, vehicle, equipment, identified)
-        corrections = base_motion_corrections(run, cfg, vehicle_id, eq_id, identified)
-        if corrections:  # second pass: the flexible car body's motion at the mount lines
+        held: set[str] | None = None  # the modes the last mount-line form was built on
+        for _ in range(2):  # the second pass; a third only as identified_modes says
+            if held is not None and not identified_modes(modes) - held:
+                break
+            corrections = base_motion_corrections(run, cfg, vehicle_id, eq_id, identified)
+            if not corrections:  # no direction with modes and bogie frames: sdof stays
+                break
             held = identified_modes(modes)
             rows, skipped, identified = equipment_fits(*args, corrections, identified)
             modes, mskipped, vehicle_id, eq_id = mode_fits(
                 run, vehicle, equipment, identified, modes
             )
-            if identified_modes(modes) - held:  # third pass: see identified_modes
-                corrections = base_motion_corrections(run, cfg, vehicle_id, eq_id, identified)
-                rows, skipped, identified = equipment_fits(*args, corrections, identified)
-                modes, mskipped, vehicle_id, eq_id = mode_fits(
-                    run, vehicle, equipment, identified, modes
-                )
     except SegmentError as exc:  # NaN gaps or a dead channel: no mode fit, said why
         modes, mskipped, vehicle_id = [], [{"reason": f"no car-body mode fit: {exc}"}], vehicle
     clipped = unreliable_channels(run)
