@@ -260,21 +260,24 @@ def campaign(root: Path, minutes: float, repeat: int) -> dict:
     res = {"runs": {str(k): v for k, v in walls.items()}, "sampled": got}
     res |= {"speedup": one / two, "speedup_sampled": sampled, "cpu_model": model}
     res |= {"phases": serial_phases(runs, cfg, root / "c2", repeat)}
-    res |= {"per_run": per_run(got, res["phases"], len(runs))}
+    res |= {"per_run": per_run(walls, got, res["phases"], len(runs))}
     return res | {"serial_share": serial, "amdahl_bound": amdahl}
 
 
-def per_run(got: dict[int, list[dict]], phases: dict, n: int) -> dict:
+def per_run(walls: dict[int, list[dict]], got: dict[int, list[dict]], phases: dict, n: int) -> dict:
     """Where the 2-worker time goes: a run's seconds on 1 worker and on each of 2, faults, threads.
 
     The serial part is the 2-worker parent's (in process: before the pool and after it, wall;
-    its own CPU); a run's wall is what is left of the call's over the runs one worker does
-    (``n`` on 1, ``n / 2`` on 2), its CPU the workers' over ``n`` (1 worker: the call's CPU
-    less the serial CPU). With 2 workers as fast a run as with 1, the speed-up is
-    ``(serial + n run) / (serial + n/2 run)``: printed as the bound beside.
+    its own CPU); a run's wall is what is left of the call's (the unwatched runs, ``walls``)
+    over the runs one worker does (``n`` on 1, ``n / 2`` on 2), its CPU the workers' over
+    ``n`` (1 worker: the call's CPU less the serial CPU; the sampled runs, ``got``). With 2
+    workers as fast a run as with 1, the speed-up is ``(serial + n run) / (serial + n/2 run)``:
+    printed as the bound beside.
     """
     serial_wall = phases["before_pool_s"] + phases["after_pool_s"]
-    wall = {w: (_median(got[w], "wall_s") - serial_wall) / (n if w == 1 else n / 2) for w in got}
+    wall = {
+        w: (_median(walls[w], "wall_s") - serial_wall) / (n if w == 1 else n / 2) for w in walls
+    }
     cpu1 = (_median(got[1], "cpu_s") - _median(got[2], "parent_cpu_s")) / n
     cpu2 = _median(got[2], "workers_cpu_s") / n
     bound = (serial_wall + n * wall[1]) / (serial_wall + n / 2 * wall[1])
