@@ -450,3 +450,26 @@ def test_pool_workers_collect_as_the_parent_did_though_forked_with_gc_paused():
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+def test_a_pool_imports_the_campaign_tables_modules_while_its_workers_run(tmp_path):
+    """``pipeline.campaign`` is not imported before a campaign's runs; it is an overlap import."""
+    code = (
+        "import json, sys\nfrom pathlib import Path\n"
+        "from pipeline.commands import orchestrate, process\n"
+        "from pipeline.commands.process_run import RunOptions\n"
+        "seen = []\n"
+        "def jobs(*a, **k):\n"
+        "    seen.append(['pipeline.campaign' in sys.modules, list(k['overlap'])])\n"
+        "    return []\n"
+        "orchestrate.run_jobs = jobs\n"
+        f"out = Path({str(tmp_path)!r})\n"
+        "opts = RunOptions(report=False, rerun=False)\n"
+        "job = ('a.mcap', 'c.toml', str(out), 'a', opts)\n"
+        "try:\n"
+        "    process._process_locked([job, job], out, 2, None, opts)\n"
+        "except Exception:\n"
+        "    pass  # the campaign tables of no runs: not what is asked\n"
+        "print(json.dumps(seen))\n"
+    )
+    assert _child(code) == [[False, ["pipeline.campaign"]]]

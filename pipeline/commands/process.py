@@ -33,11 +33,10 @@ if TYPE_CHECKING:
     from pipeline.commands.process_run import RunOptions, RunOutcome
     from pipeline.config import Config
 
-#: what this process needs only after the runs (the campaign report's DuckDB queries):
-#: imported while a local pool's workers run, not after them
-#: imported by a pool's parent while its workers run: the campaign tables' modules, and with
-#: the report the campaign report's
+#: what this process needs only after the runs, imported while a local pool's workers run
+#: (not before the fork, not after them): the campaign tables' modules ...
 OVERLAP = ("pipeline.campaign",)
+#: ... and, with reports, the campaign report's (its DuckDB queries)
 OVERLAP_REPORT = ("duckdb", "pipeline.outputs.campaign_report")
 
 
@@ -152,9 +151,7 @@ def _process_locked(
     _say_failures(bad, out)  # before the campaign tables, which may fail in turn (a full disk)
     fresh = [o.name for o in outcomes if o.status in ("done", "skipped")]
     notes: list[str] = []
-    # imported here, not before the runs: a pool's parent imports it while its workers run
-    # (OVERLAP), 0.05 s less before the fork
-    from pipeline.campaign import rebuild_campaign_tables
+    from pipeline.campaign import rebuild_campaign_tables  # after the runs: OVERLAP
 
     with pandas_hidden():  # pyarrow's conversions would import it to no purpose
         included = rebuild_campaign_tables(
