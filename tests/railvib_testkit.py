@@ -145,3 +145,30 @@ def one_error_line(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("railvib: error: "), err
     return err[0]
+
+
+def force_unresolved_first_pass(monkeypatch, mode: str = "diamond") -> list[float]:
+    """Make ``fit_run``'s first mode pass report every mode ``unresolved`` (the vehicle left at
+    the config's modes) and record the frequency of ``mode`` each mount-line form is built on.
+
+    Returns the list the frequencies are appended to, one per
+    :func:`pipeline.fit.mount_lines.base_motion_corrections` call.
+    """
+    import pipeline.fit.stage as stage
+
+    built: list[float] = []
+    corrections, modes = stage.base_motion_corrections, stage.mode_fits
+
+    def spy(run, cfg, vehicle, equipment, fits):
+        built.append(next(m.frequency_hz for m in vehicle.modes if m.name == mode))
+        return corrections(run, cfg, vehicle, equipment, fits)
+
+    def first_pass_unresolved(run, vehicle, equipment, fits, *rest):
+        rows, skipped, vehicle_id, eq_id = modes(run, vehicle, equipment, fits, *rest)
+        if rest:  # a later pass (it gets the earlier rows): as fitted
+            return rows, skipped, vehicle_id, eq_id
+        return [{**r, "status": "unresolved"} for r in rows], skipped, vehicle, equipment
+
+    monkeypatch.setattr(stage, "base_motion_corrections", spy)
+    monkeypatch.setattr(stage, "mode_fits", first_pass_unresolved)
+    return built

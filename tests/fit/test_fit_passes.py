@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import pytest
 from coverage_kit import config, config_for, estimates, simulate_case
+from railvib_testkit import force_unresolved_first_pass
 
 import pipeline.fit.stage as stage
 
@@ -40,21 +41,7 @@ def _errors(fit: dict, truth: dict) -> dict[str, float]:
 
 def test_mount_lines_rebuilt_on_the_mode_the_second_pass_identified(cfg, monkeypatch):
     case = simulate_case(42, cfg)
-    built_on = []
-    corrections, modes = stage.base_motion_corrections, stage.mode_fits
-
-    def spy(run, c, vehicle, equipment, fits):
-        built_on.append(next(m.frequency_hz for m in vehicle.modes if m.name == "diamond"))
-        return corrections(run, c, vehicle, equipment, fits)
-
-    def first_pass_unresolved(run, vehicle, equipment, fits, *rest):
-        rows, skipped, vehicle_id, eq_id = modes(run, vehicle, equipment, fits, *rest)
-        if rest:  # a later pass: as fitted
-            return rows, skipped, vehicle_id, eq_id
-        return [{**r, "status": "unresolved"} for r in rows], skipped, vehicle, equipment
-
-    monkeypatch.setattr(stage, "base_motion_corrections", spy)
-    monkeypatch.setattr(stage, "mode_fits", first_pass_unresolved)
+    built_on = force_unresolved_first_pass(monkeypatch)
     fit = stage.fit_run(case.run, config_for(cfg, case))
     nominal = next(m.frequency_hz for m in cfg.vehicle.modes if m.name == "diamond")
     truth = next(m for m in case.truth["carbody_modes"] if m["name"] == "diamond")

@@ -13,6 +13,7 @@ its frequency interval missing the truth); forced, through the third pass, +0.48
 from __future__ import annotations
 
 import pytest
+from railvib_testkit import force_unresolved_first_pass
 
 import pipeline.fit.stage as stage
 
@@ -23,21 +24,7 @@ SEED = 1006
 
 def test_third_pass_on_the_independent_simulator_keeps_every_interval_on_the_truth(monkeypatch):
     sim = simulate(SEED)
-    built = []
-    corrections, modes = stage.base_motion_corrections, stage.mode_fits
-
-    def spy(run, cfg, vehicle, equipment, fits):
-        built.append(next(m.frequency_hz for m in vehicle.modes if m.name == "diamond"))
-        return corrections(run, cfg, vehicle, equipment, fits)
-
-    def first_pass_unresolved(run, vehicle, equipment, fits, *rest):
-        rows, skipped, vehicle_id, eq_id = modes(run, vehicle, equipment, fits, *rest)
-        if rest:
-            return rows, skipped, vehicle_id, eq_id
-        return [{**r, "status": "unresolved"} for r in rows], skipped, vehicle, equipment
-
-    monkeypatch.setattr(stage, "base_motion_corrections", spy)
-    monkeypatch.setattr(stage, "mode_fits", first_pass_unresolved)
+    built = force_unresolved_first_pass(monkeypatch)
     fit = stage.fit_run(lateral_only(sim.run), sim.config(), None)
     rows = {r[0]: r for r in estimates(sim, fit)}
     nominal = next(m.frequency_hz for m in sim.config().vehicle.modes if m.name == "diamond")
