@@ -78,6 +78,12 @@ class FitResult:
     nuisance : numpy.ndarray
         The fit's further (log) parameters beyond ``(ln f, ln zeta)`` (modes: shape
         and rotation scales, :func:`model.identify.modes.fit_mode`).
+    nuisance_penalty : float
+        The nuisances' effective number of parameters in a comparison of model
+        forms: the sum of their variance inflations
+        (:func:`~model.identify.intervals.half_widths`, Takeuchi's
+        ``tr(J^-1 K)``); NaN when the intervals were not computed (their count
+        is then used).
     """
 
     frequency_hz: float
@@ -103,6 +109,7 @@ class FitResult:
     form_weights: Mapping[str, float] = field(default_factory=dict)
     cost: float = math.nan
     nuisance: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    nuisance_penalty: float = math.nan
 
 
 def _frequency_whitener(bins: np.ndarray, rho: Sequence[float]) -> np.ndarray:

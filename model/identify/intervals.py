@@ -194,8 +194,8 @@ def half_widths(
     cov: np.ndarray,
     dof: int,
     nuisance: Nuisance | None = None,
-) -> tuple[np.ndarray, str, dict[str, np.ndarray]]:
-    """95 % half-widths of ``theta`` (log parameters), the terms that made them, and each term's.
+) -> tuple[np.ndarray, str, dict[str, np.ndarray], np.ndarray]:
+    """95 % half-widths of ``theta`` (log parameters), the terms that made them, each term's, the inflation.
 
     The largest of the Jacobian interval (``noise``: Student t on ``dof``),
     the lack-of-fit sandwich (``lack_of_fit``, :func:`lack_of_fit_cov`), the
@@ -208,18 +208,25 @@ def half_widths(
     variance exceeds the Jacobian's by the 95 % quantile of ``F(B - 1, dof)``,
     more spread than the noise explains, and is recorded in any case); with ``nuisance``, the
     propagated term (``propagated``) added in quadrature (``1.96`` sigma).
+
+    The inflation is, per parameter, the largest variance of the terms used
+    (the sandwich estimates of the estimator's variance: lack of fit, time
+    and band jackknife) over the noise model's, at least 1: the diagonal of
+    Takeuchi's ``J^-1 K`` (the parameter's share of the TIC penalty,
+    :func:`form_weights`).
     """
     from scipy import stats
 
     deriv = model_derivative(prob.predict, theta)
     sd = lambda c: np.sqrt(np.maximum(np.diag(c), 0.0))  # noqa: E731
     parts = {"noise": float(stats.t.ppf(0.975, dof)) * sd(cov)}
-    parts["lack_of_fit"] = float(stats.t.ppf(0.975, dof)) * sd(
-        lack_of_fit_cov(prob, theta, deriv, lack_of_fit_lags(prob, theta))
-    )
+    sds = {"noise": sd(cov)}  # each used term's standard deviation, for the inflation
+    sds["lack_of_fit"] = sd(lack_of_fit_cov(prob, theta, deriv, lack_of_fit_lags(prob, theta)))
+    parts["lack_of_fit"] = float(stats.t.ppf(0.975, dof)) * sds["lack_of_fit"]
     jk, k = jackknife_cov(prob, theta, deriv)
     if jk is not None:
-        parts["time_jackknife"] = float(stats.t.ppf(0.975, k - 1)) * sd(jk)
+        sds["time_jackknife"] = sd(jk)
+        parts["time_jackknife"] = float(stats.t.ppf(0.975, k - 1)) * sds["time_jackknife"]
     used = dict(parts)
     groups = band_rows(prob)
     if len(groups) >= MIN_JACKKNIFE_BLOCKS:
@@ -228,7 +235,11 @@ def half_widths(
         gate = float(stats.f.ppf(0.95, len(groups) - 1, max(dof, 1)))
         evident = sd(bjk) ** 2 > gate * sd(cov) ** 2  # more spread than the noise explains
         used["band_jackknife"] = np.where(evident, parts["band_jackknife"], 0.0)
+        sds["band_jackknife"] = np.where(evident, sd(bjk), 0.0)
     half = np.max(np.stack(list(used.values())), axis=0)
+    var = np.max(np.stack(list(sds.values())), axis=0) ** 2
+    noise_var = sds["noise"] ** 2
+    inflation = np.where(noise_var > 0, var / np.where(noise_var > 0, noise_var, 1.0), 1.0)
     basis = "max(" + ", ".join(parts) + ")"
     if nuisance is not None:
         n_deriv, n_cov = nuisance(theta)
@@ -237,7 +248,7 @@ def half_widths(
             parts["propagated"] = extra
             half = np.sqrt(half**2 + extra**2)
             basis += " + identified equipment propagated"
-    return half, basis, parts
+    return half, basis, parts, np.maximum(inflation, 1.0)
 
 
 #: Widest 95 % half-width (log) at which a frequency counts as resolved (+-10 %).
@@ -288,26 +299,35 @@ AVERAGED_STATUSES = ("ok", "resolution_limited", "damping_at_bound", "low_cohere
 
 
 def form_weights(fits: Mapping[str, FitResult]) -> dict[str, float]:
-    """Evidence (Akaike) weights of fits of one estimate under different model forms.
+    """Evidence weights of fits of one estimate under different model forms (Takeuchi's TIC).
 
-    ``w_i ~ exp(-AIC_i / 2)``, ``AIC = chi2 / s2_min + 2 k``, with ``chi2 = 2 cost``
-    the whitened residuals' sum of squares, ``k`` the fitted parameters
-    (``(ln f, ln zeta)`` and the nuisances) and ``s2_min`` the best fit's
+    ``w_i ~ exp(-TIC_i / 2)``, ``TIC = chi2 / s2_min + 2 k``, with ``chi2 = 2 cost``
+    the whitened residuals' sum of squares, ``s2_min`` the best fit's
     residual variance, floored at 1 (never sharper than the noise model; the
-    error scale the data show; Burnham and Anderson, *Model Selection and
-    Multimodel Inference*, 2002, sec. 2.9).
+    error scale the data show), and ``k`` the fitted parameters: 2 for
+    ``(ln f, ln zeta)``, which every form has, plus each nuisance counted by
+    its variance inflation (:attr:`FitResult.nuisance_penalty`; its count
+    when not known). With the noise model right that is Akaike's ``k``; a
+    nuisance that the data's own spread (time and frequency jackknife, lack
+    of fit) shows to be far less determined than the noise model says costs
+    that much more: ``tr(J^-1 K)``, Takeuchi's penalty (Burnham and Anderson,
+    *Model Selection and Multimodel Inference*, 2002, sec. 2.9 and 7.3).
     """
     usable = {k: f for k, f in fits.items() if math.isfinite(f.cost)}
     if not usable:
         return {}
     best = min(usable.values(), key=lambda f: f.cost)
     scale = max(best.chi2_reduced, 1.0) if math.isfinite(best.chi2_reduced) else 1.0
-    raw = {
-        k: math.exp(-(f.cost - best.cost) / scale - (f.nuisance.size - best.nuisance.size))
-        for k, f in usable.items()
-    }
+    log_w = {k: -(f.cost - best.cost) / scale - _penalty(f) for k, f in usable.items()}
+    top = max(log_w.values())  # the lowest cost need not be the heaviest: no overflow
+    raw = {k: math.exp(v - top) for k, v in log_w.items()}
     total = sum(raw.values())
     return {k: v / total for k, v in raw.items()}
+
+
+def _penalty(fit: FitResult) -> float:
+    """The nuisances' share of ``k`` in :func:`form_weights`."""
+    return fit.nuisance.size if math.isnan(fit.nuisance_penalty) else fit.nuisance_penalty
 
 
 def average_forms(fits: Mapping[str, FitResult]) -> FitResult:

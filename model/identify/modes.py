@@ -156,7 +156,7 @@ def _form_result(
     if not intervals:
         return make_result(prob, theta, cov, s2, dof, status, model_form=form)
     nuisance = _equipment_nuisance(data, equipment_cov or {}, scaled)
-    half, basis, parts = half_widths(prob, theta, cov, dof, nuisance)
+    half, basis, parts, _ = half_widths(prob, theta, cov, dof, nuisance)
     parts["model_form"] = np.zeros(half.size)
     parts["model_form"][:2] = form_spread(solved)
     half = np.sqrt(half**2 + parts["model_form"] ** 2)

@@ -111,14 +111,17 @@ def fit_transmissibility(
     starts = [np.concatenate([x0[:2], np.zeros(extra)]) for x0 in starts]
     theta, cov, s2, dof = solve(prob, starts, lower, upper)
     status = _status(theta, lower, upper, sub, f_top)
-    half, basis, parts = half_widths(prob, theta, cov, dof) if intervals else (None, "Jacobian", {})
+    half, basis, parts, inflation = (
+        half_widths(prob, theta, cov, dof) if intervals else (None, "Jacobian", {}, None)
+    )
     if (
         half is not None and status != "above_band"
     ):  # above the band the interval's lower end is the answer
         band = (sub.freqs_hz.min(), sub.freqs_hz.max())
         status, half = resolved(status, theta, half, band, data_half(parts))
     fit = make_result(prob, theta, cov, s2, dof, status, half, basis, parts, form.name)
-    return replace(fit, mount_law={form.law: 1.0})
+    penalty = math.nan if inflation is None else float(np.sum(inflation[2:]))
+    return replace(fit, mount_law={form.law: 1.0}, nuisance_penalty=penalty)
 
 
 def _status(

@@ -210,3 +210,28 @@ def test_akaike_weights_charge_the_node_shift_its_parameter() -> None:
     avg = average_forms({"a": plain, "b": hyst})
     assert avg.mount_law == pytest.approx({"viscous": 0.5, "hysteretic": 0.5})
     assert avg.form_weights == pytest.approx({"mount_lines": 0.5, "mount_lines_shifted": 0.5})
+
+
+def test_takeuchi_penalty_charges_a_nuisance_its_variance_inflation() -> None:
+    """TIC = chi2/s2 + 2 k with each nuisance counted by its variance inflation (tr J^-1 K).
+
+    A shift that lowers the cost by 3 (chi2 by 6 s2) weighs e^(3 - 1) of the plain form when the
+    noise model holds (Akaike's count, no inflation known), e^(3 - 4) when the data's own spread
+    says its variance is 4 times the noise model's; an enormous inflation on the lowest-cost
+    form neither overflows nor keeps weight.
+    """
+    base = replace(failed_fit("ok"), cost=10.0, chi2_reduced=1.0, cov_log=np.eye(2) * 1e-6,
+                   frequency_hz=6.0, damping_ratio=0.1, frequency_ci95_hz=(5.94, 6.06),
+                   damping_ratio_ci95=(0.09, 0.11), components={"noise": np.array([0.01, 0.1])})  # fmt: skip
+    plain = replace(base, model_form="mount_lines")
+    shifted = replace(plain, model_form="mount_lines_shifted", nuisance=np.array([0.6]), cost=7.0)
+    w = form_weights({"a": plain, "b": shifted})
+    assert w["b"] / w["a"] == pytest.approx(math.exp(2.0))
+    w = form_weights({"a": plain, "b": replace(shifted, nuisance_penalty=4.0)})
+    assert w["b"] / w["a"] == pytest.approx(math.exp(-1.0))
+    # the residual scale still divides the cost: s2 = 2 halves the shift's gain
+    w = form_weights({"a": replace(plain, chi2_reduced=2.0),
+                      "b": replace(shifted, nuisance_penalty=4.0, chi2_reduced=2.0)})  # fmt: skip
+    assert w["b"] / w["a"] == pytest.approx(math.exp(1.5 - 4.0))
+    w = form_weights({"a": plain, "b": replace(shifted, nuisance_penalty=5000.0)})
+    assert w["a"] == pytest.approx(1.0) and 0.0 <= w["b"] < 1e-300
