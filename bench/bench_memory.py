@@ -12,7 +12,7 @@ sampled from outside every 20 ms (psutil, else ``/proc``); the figure is the
 largest single process's peak.
 
 Figures: the 1-h peak over the 6-min peak (median of 3 pairs, alternating;
-target <= 2x, goal 1.3x) and the 10-h peak (once; target < 2 GB). The files
+target <= 1.5x, issue 29) and the 10-h peak (once; target < 1.5 GB). The files
 live in a temporary directory that is deleted at the end (the 10-h file is
 about 4.4 GB). ``--quick`` writes 2 and 20 minutes and skips the 10-h run;
 ``--profile`` also runs the 1-h file in-process with a 10 ms RSS sampler and
@@ -259,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         results |= {"short_mb": s_mb, "long_mb": l_mb, "ratio": ratio}
         print(
             f"memory  {long_s / 60:g}-min run peak {l_mb:.0f} MB vs {short_s / 60:g}-min {s_mb:.0f} MB"
-            f" = {ratio:.2f}x (median of {args.repeat}; target <= 2x, goal 1.3x); "
+            f" = {ratio:.2f}x (median of {args.repeat}; target <= 1.5x); "
             f"{long_s / 60:g}-min run in {statistics.median(p[2] for p in pairs):.1f} s",
             flush=True,
         )
@@ -284,9 +284,9 @@ def day_peak(root: Path, cfg: Path) -> dict[str, float]:
     print(f"wrote the 10-h run ({day.stat().st_size / 1e9:.1f} GB)", flush=True)
     mb, sec = process_peak(day, cfg, root / "out")
     day.unlink()
-    verdict = "met" if mb < 2048 else "NOT met"
+    verdict = "met" if mb < 1500 else "NOT met"  # MiB: the stricter reading of 1.5 GB
     print(
-        f"memory  10-h run peak {mb:.0f} MB (target < 2 GB: {verdict}) in {sec:.0f} s", flush=True
+        f"memory  10-h run peak {mb:.0f} MB (target < 1.5 GB: {verdict}) in {sec:.0f} s", flush=True
     )
     return {"day_mb": mb, "day_s": sec}
 

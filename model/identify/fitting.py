@@ -78,6 +78,10 @@ class FitResult:
     nuisance : numpy.ndarray
         The fit's further (log) parameters beyond ``(ln f, ln zeta)`` (modes: shape
         and rotation scales, :func:`model.identify.modes.fit_mode`).
+    form_reason : str
+        Why ``model_form`` was reported where there was a choice (modes:
+        ``"lower_bic"``, or ``"other_form_unresolved"`` when the lower-BIC form
+        could not resolve the mode and this one could; empty otherwise).
     nuisance_penalty : float
         The nuisances' effective number of parameters in a comparison of model
         forms: the sum of their variance inflations
@@ -110,6 +114,7 @@ class FitResult:
     cost: float = math.nan
     nuisance: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
     nuisance_penalty: float = math.nan
+    form_reason: str = ""
 
 
 def _frequency_whitener(bins: np.ndarray, rho: Sequence[float]) -> np.ndarray:

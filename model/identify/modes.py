@@ -118,8 +118,8 @@ def fit_mode(
     if fit.status == "unresolved":  # see _form_result
         other = _form_result(data, solved, not scaled, (lo, hi), intervals, equipment_cov)
         if other.status != "unresolved":
-            return other
-    return fit
+            return replace(other, form_reason="other_form_unresolved")
+    return replace(fit, form_reason="lower_bic")
 
 
 def _form_result(

@@ -138,6 +138,7 @@ def _mode_row(mode: ModeParams, fit: FitResult, setup: FrameInputs, cbs: list[Ch
         "fit_band_hz": list(fit.band_hz),
         "ci_basis": fit.ci_basis,
         "model_form": fit.model_form,
+        "model_form_reason": fit.form_reason or None,
         "ci_components": ci_components(fit),
     }
     if len(setup.input_names) == 1:

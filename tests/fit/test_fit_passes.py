@@ -26,6 +26,7 @@ import pytest
 from coverage_kit import config, config_for, estimates, simulate_case
 from railvib_testkit import force_unresolved_first_pass
 
+import pipeline.fit.modes as fit_modes
 import pipeline.fit.stage as stage
 
 
@@ -65,16 +66,30 @@ def test_no_third_pass_when_the_first_pass_resolved_the_mode(cfg, monkeypatch):
         return original(*a)
 
     monkeypatch.setattr(stage, "base_motion_corrections", spy)
-    stage.fit_run(case.run, config_for(cfg, case))
-    assert len(calls) == 1
-
-
-def test_unresolved_form_gives_way_to_the_one_that_resolves_the_mode(cfg):
-    case = simulate_case(27, cfg)
     fit = stage.fit_run(case.run, config_for(cfg, case))
+    assert len(calls) == 1
+    md = next(m for m in fit["carbody_modes"] if m["name"] == "diamond")
+    assert md["model_form_reason"] == "lower_bic"
+
+
+def test_unresolved_form_gives_way_to_the_one_that_resolves_the_mode(cfg, monkeypatch):
+    case = simulate_case(27, cfg)
+    first = []
+    original = fit_modes.identify_mode
+
+    def spy(*a, **k):
+        first.append(original(*a, **k))
+        return first[-1]
+
+    monkeypatch.setattr(fit_modes, "identify_mode", spy)
+    fit = stage.fit_run(case.run, config_for(cfg, case))
+    # the first pass: the BIC's scaled form unresolved, the fixed form reported and saying so
+    assert first[0].model_form == "carbody_modal" and first[0].status != "unresolved"
+    assert first[0].form_reason == "other_form_unresolved"
     md = next(m for m in fit["carbody_modes"] if m["name"] == "diamond")
     assert md["status"] != "unresolved"
     assert md["model_form"] == "carbody_modal"
+    assert md["model_form_reason"] == "lower_bic"  # built on that pass, the BIC's own choice
     err = _errors(fit, case.truth)
     assert abs(err["mode_frequency"]) < 0.5
     assert abs(err["mode_damping"]) < 20.0
