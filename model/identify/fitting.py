@@ -83,11 +83,11 @@ class FitResult:
         ``"lower_bic"``, or ``"other_form_unresolved"`` when the lower-BIC form
         could not resolve the mode and this one could; empty otherwise).
     nuisance_penalty : float
-        The nuisances' effective number of parameters in a comparison of model
-        forms: the sum of their variance inflations
-        (:func:`~model.identify.intervals.half_widths`, Takeuchi's
-        ``tr(J^-1 K)``); NaN when the intervals were not computed (their count
-        is then used).
+        The nuisances' penalty in a comparison of model forms: the sum of
+        their variance inflations
+        (:func:`~model.identify.intervals.variance_inflation`, a
+        Takeuchi-motivated count); NaN when the intervals were not computed
+        (their count is then used).
     """
 
     frequency_hz: float

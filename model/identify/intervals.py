@@ -195,7 +195,7 @@ def half_widths(
     dof: int,
     nuisance: Nuisance | None = None,
 ) -> tuple[np.ndarray, str, dict[str, np.ndarray], np.ndarray]:
-    """95 % half-widths of ``theta`` (log parameters), the terms that made them, each term's, the inflation.
+    """95 % half-widths of ``theta`` (log), their basis, each term's, and the variance inflation.
 
     The largest of the Jacobian interval (``noise``: Student t on ``dof``),
     the lack-of-fit sandwich (``lack_of_fit``, :func:`lack_of_fit_cov`), the
@@ -209,11 +209,9 @@ def half_widths(
     more spread than the noise explains, and is recorded in any case); with ``nuisance``, the
     propagated term (``propagated``) added in quadrature (``1.96`` sigma).
 
-    The inflation is, per parameter, the largest variance of the terms used
-    (the sandwich estimates of the estimator's variance: lack of fit, time
-    and band jackknife) over the noise model's, at least 1: the diagonal of
-    Takeuchi's ``J^-1 K`` (the parameter's share of the TIC penalty,
-    :func:`form_weights`).
+    The inflation (:func:`variance_inflation`) is, per parameter, the
+    largest variance of the terms used over the noise model's, at least 1:
+    the penalty of a nuisance in :func:`form_weights`.
     """
     from scipy import stats
 
@@ -237,9 +235,6 @@ def half_widths(
         used["band_jackknife"] = np.where(evident, parts["band_jackknife"], 0.0)
         sds["band_jackknife"] = np.where(evident, sd(bjk), 0.0)
     half = np.max(np.stack(list(used.values())), axis=0)
-    var = np.max(np.stack(list(sds.values())), axis=0) ** 2
-    noise_var = sds["noise"] ** 2
-    inflation = np.where(noise_var > 0, var / np.where(noise_var > 0, noise_var, 1.0), 1.0)
     basis = "max(" + ", ".join(parts) + ")"
     if nuisance is not None:
         n_deriv, n_cov = nuisance(theta)
@@ -248,7 +243,34 @@ def half_widths(
             parts["propagated"] = extra
             half = np.sqrt(half**2 + extra**2)
             basis += " + identified equipment propagated"
-    return half, basis, parts, np.maximum(inflation, 1.0)
+    return half, basis, parts, variance_inflation(sds)
+
+
+def variance_inflation(sds: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Per parameter, the largest variance of an interval's terms over the noise model's, at least 1.
+
+    Parameters
+    ----------
+    sds : mapping of str to numpy.ndarray
+        Each term's standard deviations of the parameters (log), without its
+        quantile: ``noise`` (the Jacobian's, ``s^2 (J^T J)^-1``) and the
+        robust estimates of the estimator's spread used in the interval (the
+        lack-of-fit sandwich, the time jackknife, the band jackknife where its
+        F gate passed, else 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``max_t sd_t^2 / sd_noise^2`` over every term, the noise model's too
+        (so at least 1: never sharper than the noise model); 1 where the
+        noise model's variance is 0; NaN where a term is
+        NaN (:func:`form_weights` then counts the parameter as 1). For a
+        parameter uncorrelated with the others this is its term of
+        Takeuchi's ``tr(J^-1 K)``.
+    """
+    noise_var = np.asarray(sds["noise"], float) ** 2
+    var = np.max(np.stack([np.asarray(v, float) for v in sds.values()]), axis=0) ** 2
+    return np.where(noise_var > 0, var / np.where(noise_var > 0, noise_var, 1.0), 1.0)
 
 
 #: Widest 95 % half-width (log) at which a frequency counts as resolved (+-10 %).
@@ -299,19 +321,26 @@ AVERAGED_STATUSES = ("ok", "resolution_limited", "damping_at_bound", "low_cohere
 
 
 def form_weights(fits: Mapping[str, FitResult]) -> dict[str, float]:
-    """Evidence weights of fits of one estimate under different model forms (Takeuchi's TIC).
+    """Evidence weights of fits of one estimate under different model forms.
 
-    ``w_i ~ exp(-TIC_i / 2)``, ``TIC = chi2 / s2_min + 2 k``, with ``chi2 = 2 cost``
+    ``w_i ~ exp(-C_i / 2)``, ``C = chi2 / s2_min + 2 k``, with ``chi2 = 2 cost``
     the whitened residuals' sum of squares, ``s2_min`` the best fit's
     residual variance, floored at 1 (never sharper than the noise model; the
     error scale the data show), and ``k`` the fitted parameters: 2 for
-    ``(ln f, ln zeta)``, which every form has, plus each nuisance counted by
-    its variance inflation (:attr:`FitResult.nuisance_penalty`; its count
-    when not known). With the noise model right that is Akaike's ``k``; a
-    nuisance that the data's own spread (time and frequency jackknife, lack
-    of fit) shows to be far less determined than the noise model says costs
-    that much more: ``tr(J^-1 K)``, Takeuchi's penalty (Burnham and Anderson,
-    *Model Selection and Multimodel Inference*, 2002, sec. 2.9 and 7.3).
+    ``(ln f, ln zeta)`` in every form, plus each nuisance charged its
+    variance inflation (:attr:`FitResult.nuisance_penalty`,
+    :func:`variance_inflation`; its count when not known) instead of
+    Akaike's 1. A penalty motivated by Takeuchi's criterion (TIC, penalty
+    ``tr(J^-1 K)``): a nuisance that the data's own spread (lack of fit, time
+    and band jackknife) shows to be far less determined than the noise model
+    says costs that much more. It is not the full TIC (the largest of
+    several estimates, floored at 1, marginal per parameter), and it exceeds
+    1 even where the noise model holds: the band jackknife is not corrected
+    for leverage, so a nuisance that one band alone determines (the node
+    shift, near the mode) counts as poorly determined (docs: identification
+    §3). Akaike
+    weights: Burnham and Anderson, *Model Selection and Multimodel
+    Inference*, 2002, sec. 2.9; TIC: Takeuchi 1976, discussed there too.
     """
     usable = {k: f for k, f in fits.items() if math.isfinite(f.cost)}
     if not usable:
@@ -319,7 +348,9 @@ def form_weights(fits: Mapping[str, FitResult]) -> dict[str, float]:
     best = min(usable.values(), key=lambda f: f.cost)
     scale = max(best.chi2_reduced, 1.0) if math.isfinite(best.chi2_reduced) else 1.0
     log_w = {k: -(f.cost - best.cost) / scale - _penalty(f) for k, f in usable.items()}
-    top = max(log_w.values())  # the lowest cost need not be the heaviest: no overflow
+    top = max(
+        log_w.values()
+    )  # relative to the heaviest: a large penalty cannot underflow all to 0/0
     raw = {k: math.exp(v - top) for k, v in log_w.items()}
     total = sum(raw.values())
     return {k: v / total for k, v in raw.items()}

@@ -238,9 +238,10 @@ def _without_shift(
     """``form`` without its node shift, fitted where the shifted fit ended (its estimate and status).
 
     The two enter the average over model forms
-    (:func:`~model.identify.intervals.average_forms`): the shift costs a
-    parameter (its correlation with ``f_n`` widens the interval), and its weight
-    says how much the data show the model's node is wrong.
+    (:func:`~model.identify.intervals.average_forms`): the shift costs its
+    variance inflation (:func:`~model.identify.intervals.form_weights`; its
+    correlation with ``f_n`` widens the interval), and its weight says how
+    much the data show the model's node is wrong.
     """
     warm = np.log([shifted.frequency_hz, shifted.damping_ratio])
     plain = fit_transmissibility(

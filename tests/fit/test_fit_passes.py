@@ -22,6 +22,8 @@ Truth: the simulator's parameters; limits in per cent of them.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from coverage_kit import config, config_for, estimates, simulate_case
 from railvib_testkit import force_unresolved_first_pass
@@ -96,3 +98,17 @@ def test_unresolved_form_gives_way_to_the_one_that_resolves_the_mode(cfg, monkey
     lo, hi = md["damping_ratio_ci95"]
     t = next(m for m in case.truth["carbody_modes"] if m["name"] == "diamond")["damping_ratio"]
     assert lo <= t <= hi
+
+
+def test_fit_json_carries_the_mode_fits_reason(cfg, monkeypatch):
+    """The row writer passes the fit's ``form_reason`` on: a fallback is visible in ``fit.json``."""
+    case = simulate_case(2, cfg)
+    original = fit_modes.identify_mode
+
+    def tagged(*a, **k):
+        return replace(original(*a, **k), form_reason="other_form_unresolved")
+
+    monkeypatch.setattr(fit_modes, "identify_mode", tagged)
+    fit = stage.fit_run(case.run, config_for(cfg, case))
+    md = next(m for m in fit["carbody_modes"] if m["name"] == "diamond")
+    assert md["model_form_reason"] == "other_form_unresolved"

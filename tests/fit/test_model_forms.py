@@ -19,6 +19,7 @@ from model.identify.intervals import (
     ci_components,
     form_weights,
     resolved,
+    variance_inflation,
 )
 from model.identify.mounts import MountForm, stiffness_ratio, transmissibility
 from model.identify.suspension import shifted_line_ratios
@@ -235,3 +236,23 @@ def test_takeuchi_penalty_charges_a_nuisance_its_variance_inflation() -> None:
     assert w["b"] / w["a"] == pytest.approx(math.exp(1.5 - 4.0))
     w = form_weights({"a": plain, "b": replace(shifted, nuisance_penalty=5000.0)})
     assert w["a"] == pytest.approx(1.0) and 0.0 <= w["b"] < 1e-300
+    # both forms far from the best cost's scale: weights relative to the heaviest, not 0/0
+    far = replace(plain, cost=shifted.cost + 800.0)
+    w = form_weights({"a": far, "b": replace(shifted, nuisance_penalty=5000.0)})
+    assert w == pytest.approx({"a": 1.0, "b": 0.0})
+
+
+def test_variance_inflation_is_the_largest_term_over_the_noise_model() -> None:
+    """max_t sd_t^2 / sd_noise^2 per parameter, at least 1; a gated-out (0) term adds nothing."""
+    sds = {
+        "noise": np.array([0.02, 0.10, 0.15]),
+        "lack_of_fit": np.array([0.01, 0.12, 0.30]),
+        "time_jackknife": np.array([0.03, 0.05, 0.20]),
+        "band_jackknife": np.array([0.0, 0.0, 1.0]),
+    }
+    got = variance_inflation(sds)
+    np.testing.assert_allclose(got, [(0.03 / 0.02) ** 2, (0.12 / 0.10) ** 2, (1.0 / 0.15) ** 2])
+    # the noise model is one of the terms (never below it); one it pins (sd 0) counts as 1
+    calm = {"noise": np.array([0.1, 0.0]), "lack_of_fit": np.array([0.05, 0.02])}
+    np.testing.assert_allclose(variance_inflation(calm), [1.0, 1.0])
+    assert np.isnan(variance_inflation({"noise": np.array([0.1]), "x": np.array([np.nan])}))[0]
