@@ -7,7 +7,7 @@ shift is not a feature of the data: the delete-one-band jackknife spreads it by 
 against the noise model's 0.15 m (a variance inflation of about 44). Counted as one
 parameter (Akaike) the shifted form took 96 % of the weight and read the suspension
 frequency -0.68 %, its damping +3.9 % and the diamond damping +10.3 %; charged its
-inflation (Takeuchi, :func:`model.identify.intervals.form_weights`) it takes none, and
+inflation (:func:`model.identify.intervals.form_weights`) it takes none, and
 the fit reads what the fixed-node form reads (-0.22 %, +2.7 %, +0.3 %).
 :mod:`tests.validation.test_node_shift_independent` checks the other side: a node the
 data do show is kept.

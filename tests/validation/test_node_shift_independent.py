@@ -2,7 +2,7 @@
 
 Development seed 1006: the box near the diamond mode's node. Here the shift is a feature of
 the data (fitted -0.37 m, its spread over time and frequency bands within 1.3 times the noise
-model's), so charging it its variance inflation (Takeuchi) leaves it the weight: the suspension
+model's), so charging it its variance inflation leaves it the weight: the suspension
 frequency reads +0.87 %, against +4.9 % with the node fixed at the uniform beam's.
 :mod:`tests.fit.test_node_shift_evidence` checks the other side on railvib's own simulator.
 Akaike's count kept this weight too: the test guards against a penalty too large for a real
