@@ -217,24 +217,25 @@ def half_widths(
 
     deriv = model_derivative(prob.predict, theta)
     sd = lambda c: np.sqrt(np.maximum(np.diag(c), 0.0))  # noqa: E731
-    parts = {"noise": float(stats.t.ppf(0.975, dof)) * sd(cov)}
-    sds = {"noise": sd(cov)}  # each used term's standard deviation, for the inflation
+    t95 = lambda n: float(stats.t.ppf(0.975, n))  # noqa: E731
+    # each term used: its standard deviations (for the inflation) and its 95 % quantile
+    sds = {"noise": sd(cov)}
     sds["lack_of_fit"] = sd(lack_of_fit_cov(prob, theta, deriv, lack_of_fit_lags(prob, theta)))
-    parts["lack_of_fit"] = float(stats.t.ppf(0.975, dof)) * sds["lack_of_fit"]
+    quantile = {"noise": t95(dof), "lack_of_fit": t95(dof)}
     jk, k = jackknife_cov(prob, theta, deriv)
     if jk is not None:
-        sds["time_jackknife"] = sd(jk)
-        parts["time_jackknife"] = float(stats.t.ppf(0.975, k - 1)) * sds["time_jackknife"]
-    used = dict(parts)
-    groups = band_rows(prob)
+        sds["time_jackknife"], quantile["time_jackknife"] = sd(jk), t95(k - 1)
+    groups, band_sd = band_rows(prob), None
     if len(groups) >= MIN_JACKKNIFE_BLOCKS:
-        bjk = group_jackknife_cov(prob, theta, deriv, groups)
-        parts["band_jackknife"] = float(stats.t.ppf(0.975, len(groups) - 1)) * sd(bjk)
+        band_sd = sd(group_jackknife_cov(prob, theta, deriv, groups))
+        quantile["band_jackknife"] = t95(len(groups) - 1)
         gate = float(stats.f.ppf(0.95, len(groups) - 1, max(dof, 1)))
-        evident = sd(bjk) ** 2 > gate * sd(cov) ** 2  # more spread than the noise explains
-        used["band_jackknife"] = np.where(evident, parts["band_jackknife"], 0.0)
-        sds["band_jackknife"] = np.where(evident, sd(bjk), 0.0)
-    half = np.max(np.stack(list(used.values())), axis=0)
+        evident = band_sd**2 > gate * sds["noise"] ** 2  # more spread than the noise explains
+        sds["band_jackknife"] = np.where(evident, band_sd, 0.0)
+    parts = {name: quantile[name] * s for name, s in sds.items()}
+    half = np.max(np.stack(list(parts.values())), axis=0)
+    if band_sd is not None:  # recorded whether or not it entered the half-width
+        parts["band_jackknife"] = quantile["band_jackknife"] * band_sd
     basis = "max(" + ", ".join(parts) + ")"
     if nuisance is not None:
         n_deriv, n_cov = nuisance(theta)
@@ -338,9 +339,9 @@ def form_weights(fits: Mapping[str, FitResult]) -> dict[str, float]:
     1 even where the noise model holds: the band jackknife is not corrected
     for leverage, so a nuisance that one band alone determines (the node
     shift, near the mode) counts as poorly determined (docs: identification
-    §3). Akaike
-    weights: Burnham and Anderson, *Model Selection and Multimodel
-    Inference*, 2002, sec. 2.9; TIC: Takeuchi 1976, discussed there too.
+    §3). Akaike weights: Burnham and Anderson, *Model Selection and
+    Multimodel Inference*, 2002, sec. 2.9; TIC: Takeuchi 1976, discussed
+    there too.
     """
     usable = {k: f for k, f in fits.items() if math.isfinite(f.cost)}
     if not usable:
@@ -348,9 +349,8 @@ def form_weights(fits: Mapping[str, FitResult]) -> dict[str, float]:
     best = min(usable.values(), key=lambda f: f.cost)
     scale = max(best.chi2_reduced, 1.0) if math.isfinite(best.chi2_reduced) else 1.0
     log_w = {k: -(f.cost - best.cost) / scale - _penalty(f) for k, f in usable.items()}
-    top = max(
-        log_w.values()
-    )  # relative to the heaviest: a large penalty cannot underflow all to 0/0
+    # relative to the heaviest: a large penalty on the lowest cost cannot underflow all to 0/0
+    top = max(log_w.values())
     raw = {k: math.exp(v - top) for k, v in log_w.items()}
     total = sum(raw.values())
     return {k: v / total for k, v in raw.items()}

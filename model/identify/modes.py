@@ -137,10 +137,11 @@ def _form_result(
     interval wider than a factor 2 or the frequency's than 10 %) and the
     other form's can. A form that cannot resolve the mode has spent the
     resonance's shape on its nuisance parameters: on railvib's own simulator,
-    with a hunting line on the mode, the scaled form's scales took up the
-    line's structure (its BIC 6 lower) and read the damping 70 % low and
-    the frequency 2 % high, unresolved, where the fixed shape read it +13 %
-    and +0.5 %. The frequency's ``model_form`` term (:func:`form_spread`)
+    with a hunting line on the mode (development seed 27's first pass), the
+    scaled form's scales took up the line's structure (its BIC the lower)
+    and read the damping 80 % low and the frequency 2.4 % high, unresolved,
+    where the fixed shape read them +16 % and +0.8 % (the run's final fit,
+    on the mount-line suspensions: +10.8 % and +0.17 %). The frequency's ``model_form`` term (:func:`form_spread`)
     spans the two forms either way.
     """
     prob, theta, cov, s2, dof, lower, upper = solved[scaled]

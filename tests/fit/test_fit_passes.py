@@ -13,9 +13,9 @@ near or on the mode:
   test forces that first pass (its mode rows unresolved, the vehicle
   nominal): with the form built again on the mode the second pass
   identified (a third pass), the damping reads within 2 %.
-- seed 27: a hunting ramp ends on the mode; the scaled form wins the BIC by
-  6 and reads the damping 70 % low, ``unresolved``; the fixed-shape form
-  resolves it (+9 %).
+- seed 27: a hunting ramp ends on the mode; in the first pass the scaled
+  form wins the BIC and reads the damping 80 % low, ``unresolved``; the
+  fixed-shape form resolves it (+16 %; the final fit +10.8 %).
 
 Truth: the simulator's parameters; limits in per cent of them.
 """
