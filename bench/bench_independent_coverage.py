@@ -17,7 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path[:0] = [
+    str(Path(__file__).resolve().parents[1]),
+    str(Path(__file__).resolve().parents[1] / "tests"),
+]
 
 from tests.validation.campaign import DEV_SEEDS, TEST_SEEDS, run_seed, summary, table  # noqa: E402
 from tests.validation.scenario import scenario  # noqa: E402

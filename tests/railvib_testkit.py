@@ -8,6 +8,7 @@ the parameter objects the model tests build come from one definition.
 
 from __future__ import annotations
 
+import math
 import textwrap
 from pathlib import Path
 
@@ -172,3 +173,14 @@ def force_unresolved_first_pass(monkeypatch, mode: str = "diamond") -> list[floa
     monkeypatch.setattr(stage, "base_motion_corrections", spy)
     monkeypatch.setattr(stage, "mode_fits", first_pass_unresolved)
     return built
+
+
+def open_bound(x: float | None) -> bool:
+    """An interval bound the fit left open: null in ``fit.json``, NaN (not finite) in process."""
+    return x is None or not math.isfinite(x)
+
+
+def covers(ci: list, truth: float) -> bool:
+    """Whether the interval ``ci`` holds ``truth`` (an open bound holds every value on its side)."""
+    lo, hi = ci
+    return (open_bound(lo) or lo <= truth) and (open_bound(hi) or truth <= hi)

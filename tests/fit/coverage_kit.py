@@ -155,14 +155,3 @@ def estimates(fit: dict, truth: dict) -> list[tuple[str, float, list, float, str
         ("mode_damping", md["damping_ratio"], md["damping_ratio_ci95"], t_md["damping_ratio"],
          md["status"]),
     ]  # fmt: skip
-
-
-def open_bound(x: float | None) -> bool:
-    """A null bound (``fit.json``); in process, before writing, it is NaN (or not finite)."""
-    return x is None or not np.isfinite(x)
-
-
-def covers(ci: list, truth: float) -> bool:
-    """Whether the interval ``ci`` holds ``truth`` (an open bound holds every value)."""
-    lo, hi = ci
-    return (open_bound(lo) or lo <= truth) and (open_bound(hi) or truth <= hi)

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from coverage_kit import config, config_for, covers, estimates, open_bound, simulate_case
+from coverage_kit import config, config_for, estimates, simulate_case
+from railvib_testkit import covers, open_bound
 
 from pipeline.fit.stage import fit_run
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from railvib_testkit import covers, open_bound
 
 from pipeline.fit.stage import fit_run
 from pipeline.types import Run
@@ -64,16 +65,6 @@ def run_seed(seed: int, **overrides: object) -> list[tuple]:
     return [(seed, *e) for e in estimates(sim, fit)]
 
 
-def _open(x: float | None) -> bool:
-    return x is None or not math.isfinite(x)
-
-
-def covers(ci: list, truth: float) -> bool:
-    """An interval covers the truth; an open bound (null in ``fit.json``, NaN in process) covers its side."""
-    lo, hi = ci
-    return (_open(lo) or lo <= truth) and (_open(hi) or truth <= hi)
-
-
 def summary(rows: list[tuple]) -> dict[str, dict[str, float]]:
     """Per parameter: coverage, median half-width and median |error| (fractions), open share, n.
 
@@ -84,7 +75,9 @@ def summary(rows: list[tuple]) -> dict[str, dict[str, float]]:
     out = {}
     for p in LIMITS:
         mine = [r for r in rows if r[1] == p]
-        bounded = [(v, ci) for _, _, v, ci, *_ in mine if v is not None and not any(map(_open, ci))]
+        bounded = [
+            (v, ci) for _, _, v, ci, *_ in mine if v is not None and not any(map(open_bound, ci))
+        ]
         errors = [abs(v / t - 1) for _, _, v, _, t, *_ in mine if v is not None]
         out[p] = {
             "n": len(mine),
@@ -95,7 +88,9 @@ def summary(rows: list[tuple]) -> dict[str, dict[str, float]]:
             "error": float(np.median(errors)) if errors else math.nan,
             "open": 1.0 - len(bounded) / max(len(mine), 1),
             "bounded_coverage": float(
-                np.mean([covers(ci, t) for _, _, _, ci, t, *_ in mine if not any(map(_open, ci))])
+                np.mean(
+                    [covers(ci, t) for _, _, _, ci, t, *_ in mine if not any(map(open_bound, ci))]
+                )
             )
             if bounded
             else math.nan,

@@ -27,8 +27,9 @@ import os
 
 import numpy as np
 import pytest
+from railvib_testkit import covers
 
-from .campaign import LIMITS, TEST_SEEDS, covers, run_seed, summary
+from .campaign import LIMITS, TEST_SEEDS, run_seed, summary
 from .scenario import scenario
 
 #: Longest run with ``RAILVIB_QUICK_VALIDATION=1``, s.

@@ -13,11 +13,11 @@ its frequency interval missing the truth); forced, through the third pass, +0.48
 from __future__ import annotations
 
 import pytest
-from railvib_testkit import force_unresolved_first_pass
+from railvib_testkit import covers, force_unresolved_first_pass
 
 import pipeline.fit.stage as stage
 
-from .campaign import covers, estimates, lateral_only, simulate
+from .campaign import estimates, lateral_only, simulate
 
 SEED = 1006
 

@@ -12,9 +12,11 @@ short for the bins the damping needs, so it reads high, and says so), ``model_fo
 
 from __future__ import annotations
 
+from railvib_testkit import covers
+
 from pipeline.fit.stage import fit_run
 
-from .campaign import covers, lateral_only, simulate
+from .campaign import lateral_only, simulate
 
 SEED = 1069
 

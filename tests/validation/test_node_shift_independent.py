@@ -11,9 +11,11 @@ shift (it fails with every inflation set to 1000), not against a return to that 
 
 from __future__ import annotations
 
+from railvib_testkit import covers
+
 from pipeline.fit.stage import fit_run
 
-from .campaign import covers, estimates, lateral_only, simulate
+from .campaign import estimates, lateral_only, simulate
 
 SEED = 1006
 
