@@ -84,3 +84,44 @@ def mode_record(
         y = np.fft.irfft(h[:, j, 0] * spec[0] + h[:, j, 1] * spec[1], n=n)
         outs.append(y + noise * np.std(y) * rng.normal(size=n))
     return frames, outs
+
+
+def mount_record(h_of_f, seed: int = 3, duration_s: float = 300.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(car-body sensor, equipment)`` records: broadband base motion through ``h_of_f``.
+
+    Sensor noise 0.01 on the base and 0.2 on the equipment (the base has unit rms).
+    """
+    rng = np.random.default_rng(seed)
+    n = int(duration_s * FS)
+    base = broadband(n, rng)
+    eq = apply_response(base, h_of_f)
+    return base + 0.01 * rng.normal(size=n), eq + 0.2 * rng.normal(size=n)
+
+
+def near_node_lines():
+    """A 1.8 t box 0.35 m from the diamond mode's node, its sensor 1.2 m away across the node.
+
+    Returns ``(vehicle, eq, model, inputs, s_in, sensor_m, shifted)``: the
+    lateral frame-input model, the frames' cross-spectral matrix function
+    (partly coherent bogies, a delayed common part) and the mount lines'
+    ratios as functions of the node shift
+    (:func:`model.identify.suspension.shifted_line_ratios`).
+    """
+    from model.identify.suspension import shifted_line_ratios
+
+    vehicle = vehicle_with_mode(8.0, 0.03)
+    node = 0.2242 * vehicle.carbody_length_m  # the free-free beam's first node, 0.2242 L
+    eq = example_converter(6.5, mass_kg=1800.0, position_m=node + 0.35, length_m=2.4)
+    model = frame_input_model(vehicle, [eq], "lateral")
+    inputs = ["bogie1.y", "bogie2.y"]
+
+    def s_in(f: np.ndarray) -> np.ndarray:
+        s = np.empty((f.size, 2, 2), complex)
+        s[:, 0, 0] = s[:, 1, 1] = 1.0
+        s[:, 0, 1] = 0.6 * np.exp(-2j * np.pi * f * 0.08)
+        s[:, 1, 0] = np.conj(s[:, 0, 1])
+        return s
+
+    sensor = node - 0.85
+    shifted = shifted_line_ratios(model, vehicle, eq, "lateral", inputs, sensor, s_in)
+    return vehicle, eq, model, inputs, s_in, sensor, shifted

@@ -7,12 +7,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fit_synth import FS, apply_response, broadband, vehicle_with_mode
+from fit_synth import FS, mount_record, near_node_lines
 
 from model.assembly import Point
 from model.beam import mode_shape
 from model.carbody import carbody_point
-from model.identify import base_motion_ratio, frame_input_model, identify_suspension
+from model.identify import base_motion_ratio, identify_suspension
 from model.identify.fitting import data_half, failed_fit
 from model.identify.intervals import (
     average_forms,
@@ -22,8 +22,6 @@ from model.identify.intervals import (
     variance_inflation,
 )
 from model.identify.mounts import MountForm, stiffness_ratio, transmissibility
-from model.identify.suspension import shifted_line_ratios
-from model.seed import example_converter
 
 
 @pytest.mark.parametrize("zeta", [0.05, 0.15])
@@ -46,14 +44,6 @@ def test_form_names() -> None:
     assert MountForm(mean_ratio=lambda f: np.ones(f.size)).name == "mount_lines"
 
 
-def _record(h_of_f, seed: int = 3, duration_s: float = 300.0) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    n = int(duration_s * FS)
-    base = broadband(n, rng)
-    eq = apply_response(base, h_of_f)
-    return base + 0.01 * rng.normal(size=n), eq + 0.2 * rng.normal(size=n)
-
-
 def _ratio(f: np.ndarray) -> np.ndarray:
     """A base-motion ratio of the mount lines to the sensor: 8 % less motion, rising with f."""
     return 0.92 + 0.004 * np.asarray(f) + 0.02j
@@ -61,7 +51,7 @@ def _ratio(f: np.ndarray) -> np.ndarray:
 
 def test_mount_lines_form_recovers_the_suspension_the_sdof_form_misses() -> None:
     """The equipment follows the lines' motion B(f) x (sensor): the right form finds (6 Hz, 0.08)."""
-    x, y = _record(lambda f: transmissibility(f, 6.0, 0.08, "hysteretic") * _ratio(f))
+    x, y = mount_record(lambda f: transmissibility(f, 6.0, 0.08, "hysteretic") * _ratio(f))
     right = identify_suspension(
         x, y, FS, (0.5, 15.0), form=MountForm(mean_ratio=_ratio), laws=("viscous", "hysteretic")
     )
@@ -117,29 +107,9 @@ def test_model_form_terms_widen_but_do_not_open() -> None:
 # --------------------------------------------------------------------------- node shift
 
 
-def _near_node(delta_true: float = 0.0):
-    """A 1.8 t box 0.35 m from the diamond mode's node, its sensor 1.2 m away across the node."""
-    vehicle = vehicle_with_mode(8.0, 0.03)
-    node = 0.2242 * vehicle.carbody_length_m  # the free-free beam's first node, 0.2242 L
-    eq = example_converter(6.5, mass_kg=1800.0, position_m=node + 0.35, length_m=2.4)
-    model = frame_input_model(vehicle, [eq], "lateral")
-    inputs = ["bogie1.y", "bogie2.y"]
-
-    def s_in(f: np.ndarray) -> np.ndarray:  # the bogies partly coherent (a delayed common part)
-        s = np.empty((f.size, 2, 2), complex)
-        s[:, 0, 0] = s[:, 1, 1] = 1.0
-        s[:, 0, 1] = 0.6 * np.exp(-2j * np.pi * f * 0.08)
-        s[:, 1, 0] = np.conj(s[:, 0, 1])
-        return s
-
-    sensor = node - 0.85
-    shifted = shifted_line_ratios(model, vehicle, eq, "lateral", inputs, sensor, s_in)
-    return vehicle, eq, model, inputs, s_in, sensor, shifted
-
-
 def test_shifted_ratios_are_the_base_motion_ratio_of_the_shifted_shape() -> None:
     """At a shift delta the ratios are base_motion_ratio with the mode shape read at x - delta."""
-    vehicle, eq, model, inputs, s_in, sensor, shifted = _near_node()
+    vehicle, eq, model, inputs, s_in, sensor, shifted = near_node_lines()
     f = np.linspace(3.0, 12.0, 37)
     length = vehicle.carbody_length_m
 
@@ -166,7 +136,7 @@ def test_shifted_ratios_are_the_base_motion_ratio_of_the_shifted_shape() -> None
 
 def test_a_fitted_node_shift_recovers_the_suspension_a_fixed_shape_misses() -> None:
     """Data from a car body whose node is 0.3 m off the model's: the shift is found, f_n with it."""
-    *_, shifted = _near_node()
+    *_, shifted = near_node_lines()
     arm = 0.1
     form = MountForm(
         mean_ratio=lambda f: shifted(f)(0.0)[0],
@@ -181,7 +151,7 @@ def test_a_fitted_node_shift_recovers_the_suspension_a_fixed_shape_misses() -> N
         f = np.where(f > 0, f, 1e-6)
         return truth(f)(6.5, 0.08, 0.3)
 
-    x, y = _record(h_true, seed=5, duration_s=240.0)
+    x, y = mount_record(h_true, seed=5, duration_s=240.0)
     fit = identify_suspension(x, y, FS, (0.5, 15.0), form=form, laws=("viscous",))
     assert fit.frequency_hz == pytest.approx(6.5, rel=0.005)
     assert fit.nuisance[0] == pytest.approx(0.3, abs=0.1)
